@@ -93,7 +93,7 @@ def main() -> None:
         solution = solve_trial(problem, trial, workers=args.workers)
         best = min(best, solution.solve_seconds)
     result = solution.result
-    err = np.rad2deg(np.abs(result.angles_rad - q[:, 7:]))
+    err = np.rad2deg(np.abs(result.coordinates - q[:, 7:]))
     print(f"markers: {problem.n_markers}, frames: {args.frames}, workers: {args.workers}")
     print(f"problem build (compile or cache): {build_s:.1f} s")
     print(f"solve: {best:.3f} s -> {args.frames / best:.0f} frames/s (best of {args.repeats})")

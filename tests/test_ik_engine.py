@@ -67,7 +67,9 @@ def test_jacobian_matches_finite_differences(setup):
         dx = np.zeros(J.shape[1])
         dx[i] = eps
         moved = FramePose(
-            pose.p_lab_root_m + dx[:3], pose.R_lab_root @ exp_so3(dx[3:6]), pose.angles_rad + dx[6:]
+            pose.p_lab_root_m + dx[:3],
+            pose.R_lab_root @ exp_so3(dx[3:6]),
+            pose.coordinates + dx[6:],
         )
         numeric[:, i] = (solver.evaluate(moved, targets.T, sqrt_w)[0] - r0) / eps
     assert np.abs(numeric - J).max() < 1e-5
@@ -88,7 +90,7 @@ def test_exact_markers_recover_the_configuration(setup):
             _pose(start),
             max_iterations=300,
         )
-        worst = max(worst, float(np.abs(sol.pose.angles_rad - q[7:]).max()))
+        worst = max(worst, float(np.abs(sol.pose.coordinates - q[7:]).max()))
     assert np.rad2deg(worst) < 0.05
 
 
@@ -104,9 +106,9 @@ def test_solution_respects_joint_limits(setup):
     sol = FrameSolver(problem).solve(
         targets, np.sqrt(problem.weights), _pose(q), max_iterations=200
     )
-    assert sol.pose.angles_rad[knee] >= problem.lower_rad[knee] - 1e-12
-    assert np.all(sol.pose.angles_rad >= problem.lower_rad - 1e-12)
-    assert np.all(sol.pose.angles_rad <= problem.upper_rad + 1e-12)
+    assert sol.pose.coordinates[knee] >= problem.lower[knee] - 1e-12
+    assert np.all(sol.pose.coordinates >= problem.lower - 1e-12)
+    assert np.all(sol.pose.coordinates <= problem.upper + 1e-12)
 
 
 def _trial(human, markerset, problem, n_frames=40):
@@ -131,12 +133,12 @@ def test_missing_root_markers_flag_not_solved_and_missing_segment_underdetermine
     positions[20:23, hand] = np.nan
     result = solve_trial(problem, markers.replace(positions_m=positions), workers=1).result
     assert result.flags[10] & FrameFlag.NOT_SOLVED
-    assert np.isnan(result.angles_rad[10]).all()
+    assert np.isnan(result.coordinates[10]).all()
     assert all(result.flags[f] & FrameFlag.UNDERDETERMINED for f in (20, 21, 22))
     assert not result.flags[5] & (FrameFlag.NOT_SOLVED | FrameFlag.UNDERDETERMINED)
     clean = result.flags == 0
     assert clean.sum() >= 30
-    assert np.rad2deg(np.abs(result.angles_rad[clean] - qs[clean, 7:]).max()) < 0.05
+    assert np.rad2deg(np.abs(result.coordinates[clean] - qs[clean, 7:]).max()) < 0.05
 
 
 def test_results_do_not_depend_on_the_number_of_workers(setup):
@@ -147,7 +149,7 @@ def test_results_do_not_depend_on_the_number_of_workers(setup):
     )
     one = solve_trial(small, markers, workers=1).result
     two = solve_trial(small, markers, workers=2).result
-    np.testing.assert_array_equal(one.angles_rad, two.angles_rad)
+    np.testing.assert_array_equal(one.coordinates, two.coordinates)
 
 
 def test_trial_without_shared_markers_is_an_error(setup):
@@ -165,7 +167,7 @@ def test_local_minimum_is_detected_and_resolved(setup):
     tracker.solve_frame(markers.positions_m[0], sqrt_w, False)
     # A warm start far from the truth (arms flipped) must be caught and re-solved cold.
     bad = qs[1].copy()
-    bad[7:] = np.clip(bad[7:] + 1.2, problem.lower_rad, problem.upper_rad)
+    bad[7:] = np.clip(bad[7:] + 1.2, problem.lower, problem.upper)
     tracker.previous = _pose(bad)
     _, errors, flags, _ = tracker.solve_frame(markers.positions_m[1], sqrt_w, False)
     assert flags & FrameFlag.RESOLVED

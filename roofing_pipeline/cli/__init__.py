@@ -19,6 +19,7 @@ from roofing_pipeline.errors import RoofingError
 COMMAND_MODULES = (
     "roofing_pipeline.cli.info",
     "roofing_pipeline.cli.markers",
+    "roofing_pipeline.cli.import_osim",
     "roofing_pipeline.cli.scale",
     "roofing_pipeline.cli.ik",
     "roofing_pipeline.cli.calibrate",

@@ -11,7 +11,11 @@ def register(subparsers) -> None:
         "scale", help="scale the model to a subject from a static trial and place the markers"
     )
     p.add_argument("static", type=Path, help="static trial (.c3d or .trc)")
-    p.add_argument("--markerset", required=True, metavar="NAME|PATH", help="e.g. hamner2010")
+    p.add_argument(
+        "--markerset",
+        metavar="NAME|PATH",
+        help="e.g. hamner2010 (default: the model's own marker set, for imported models)",
+    )
     p.add_argument("--mass", type=float, metavar="KG", help="subject mass (kg)")
     p.add_argument(
         "--time-range", type=float, nargs=2, metavar=("A", "B"), help="static window (s)"
@@ -34,7 +38,12 @@ def register(subparsers) -> None:
     p.add_argument(
         "--config", type=Path, help="settings TOML ([settings.scale], [settings.ik] tables)"
     )
-    p.add_argument("--model", default="human36", help="model definition (models/NAME.toml)")
+    p.add_argument(
+        "--model",
+        default="human36",
+        metavar="NAME|DIR",
+        help="model: a shipped name (models/) or a folder from import-osim (default human36)",
+    )
     p.add_argument("--subject", help="subject prefix to keep when the file has several")
     p.add_argument("-o", "--output", type=Path, required=True, help="subject folder to write")
     p.set_defaults(run=run)
@@ -58,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.markers.io import read_markers
     from roofing_pipeline.model.definition import load_model_definition
     from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset import markerset_for
     from roofing_pipeline.provenance import sha256_file
     from roofing_pipeline.subject.folder import scale_report, write_subject
     from roofing_pipeline.subject.scale import ScaleOptions, scale_subject
@@ -66,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if args.mass is not None and not args.mass > 0:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
     definition = load_model_definition(args.model)
-    markerset = load_markerset(args.markerset, model=build_human_model(definition))
+    markerset = markerset_for(args.markerset, build_human_model(definition))
     static = read_markers(args.static, subject=args.subject)
     options = ScaleOptions(
         mass_kg=args.mass,
@@ -96,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
     )
     write_subject(subject, args.output, report)
     print(format_scale_summary(report))
-    print(f"wrote {args.output}/ (model.urdf, markerset.toml, scale_report.json)")
+    model_file = "model.osim" if definition.kind == "osim" else "model.urdf"
+    print(f"wrote {args.output}/ ({model_file}, model.toml, markerset.toml, scale_report.json)")
     return 0
 
 
@@ -104,12 +114,24 @@ def format_scale_summary(report: dict) -> str:
     """Factors per segment with their source, then the static fit."""
     lines = ["segment        factor  source"]
     for seg, factor in report["scale_factors"].items():
-        lines.append(f"{seg:<14} {factor:6.3f}  {report['factor_sources'][seg]}")
+        source = report["factor_sources"][seg]
+        if isinstance(factor, (list, tuple)):
+            if all(s == "unscaled" for s in source):
+                continue
+            values = " ".join(f"{v:6.3f}" for v in factor)
+            kinds = ", ".join(sorted(set(source)))
+            lines.append(f"{seg:<14} {values}  {kinds}")
+        else:
+            lines.append(f"{seg:<14} {factor:6.3f}  {source}")
     for meas, a, b in report["missing_pairs"]:
         lines.append(f"missing pair ({meas}): {a} - {b} seen in no static frame")
     lines.append(
         f"static marker RMS {report['static_marker_rms_m'] * 1000:.1f} mm, "
-        f"max {report['static_marker_max_m'] * 1000:.1f} mm ({report['worst_marker']}); "
-        f"standing height {report['standing_height_m'] * 1000:.0f} mm"
+        f"max {report['static_marker_max_m'] * 1000:.1f} mm ({report['worst_marker']})"
+        + (
+            f"; standing height {report['standing_height_m'] * 1000:.0f} mm"
+            if report["standing_height_m"] is not None
+            else ""
+        )
     )
     return "\n".join(lines)

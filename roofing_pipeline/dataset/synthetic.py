@@ -102,7 +102,7 @@ def write_ik_h5(
     chunk = ChunkResult(
         p_lab_root_m=keypoints[:, 0],
         R_lab_root=rotations[:, 0],
-        angles_rad=np.zeros((F, 0)),
+        coordinates=np.zeros((F, 0)),
         marker_errors_m=errors,
         flags=flags,
         iterations=np.ones(F, np.int32),

@@ -22,6 +22,7 @@ class IKH5Writer:
         h5: h5py.File,
         *,
         coordinate_names: tuple[str, ...],
+        coordinate_rotational: np.ndarray,
         marker_names: tuple[str, ...],
         keypoint_names: tuple[str, ...],
         hinge: np.ndarray,
@@ -32,8 +33,8 @@ class IKH5Writer:
         K, M, C = len(keypoint_names), len(marker_names), len(coordinate_names)
         shapes = {
             "time_s": ((), "f8", "s", "time from the first sample of the trial"),
-            "q": ((nq,), "f8", "m|rad", "Pinocchio q: root position (lab), quat xyzw, angles"),
-            "coordinates": ((C,), "f8", "m|rad", "see attribute names; pelvis_r* are ZXY"),
+            "q": ((nq,), "f8", "m|rad", "Pinocchio q: root position (lab), quat xyzw, joints"),
+            "coordinates": ((C,), "f8", "m|rad", "see attributes names, units, root"),
             "keypoints_lab_m": ((K, 3), "f4", "m", "joint centres in the lab frame"),
             "rotations/matrix": ((K, 3, 3), "f4", "1", "R_parent_child"),
             "rotations/zxy_deg": ((K, 3), "f4", "deg", "intrinsic ZXY, stored (z, x, y)"),
@@ -55,6 +56,9 @@ class IKH5Writer:
             ds.attrs["units"] = units
             ds.attrs["convention"] = convention
         h5["coordinates"].attrs["names"] = list(coordinate_names)
+        h5["coordinates"].attrs["units"] = [
+            "rad" if r else "m" for r in np.asarray(coordinate_rotational, bool)
+        ]
         h5["marker_errors_m"].attrs["names"] = list(marker_names)
         h5.create_dataset("keypoint_names", data=np.array(keypoint_names, dtype="S"))
         h5.create_dataset("marker_names", data=np.array(marker_names, dtype="S"))
@@ -94,7 +98,7 @@ class IKH5Writer:
 
 
 def mot_header(name: str, n_rows: int, names: tuple[str, ...]) -> str:
-    """OpenSim .mot header and column line: angles in degrees, pelvis_t* in metres."""
+    """OpenSim .mot header and column line: angles in degrees, translations in metres."""
     return (
         f"{name}\nversion=1\nnRows={n_rows}\nnColumns={len(names) + 1}\ninDegrees=yes\n\n"
         "Units are S.I. units (second, meters, Newtons, ...)\nAngles are in degrees.\n\n"
@@ -102,11 +106,11 @@ def mot_header(name: str, n_rows: int, names: tuple[str, ...]) -> str:
     )
 
 
-def mot_rows(time_s: np.ndarray, names: tuple[str, ...], coords: np.ndarray) -> np.ndarray:
-    """Rows of a .mot file: time, then coordinates with angles converted to degrees."""
+def mot_rows(time_s: np.ndarray, rotational: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """Rows of a .mot file: time, then coordinates with the rotational ones (mask (C,)) in
+    degrees and the translational ones in metres."""
     values = coords.copy()
-    angular = np.array([not n.startswith("pelvis_t") for n in names])
-    values[:, angular] = np.rad2deg(values[:, angular])
+    values[:, rotational] = np.rad2deg(values[:, rotational])
     return np.column_stack([time_s, values])
 
 

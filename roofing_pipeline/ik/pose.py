@@ -9,20 +9,19 @@ import pinocchio as pin
 
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.model.human import HumanModel
-from roofing_pipeline.rotations import matrix_to_zxy_deg
-
-ROOT_COORDINATES = ("pelvis_tx", "pelvis_ty", "pelvis_tz", "pelvis_rz", "pelvis_rx", "pelvis_ry")
 
 
 @dataclass(frozen=True)
 class PoseOutputs:
     """Per-frame model outputs (NaN rows where a frame was not solved).
 
-    q: (F, nq) Pinocchio configuration: root position (lab, m), quaternion xyzw, angles (rad).
-    coordinates: (F, 6 + n) pelvis_tx/ty/tz (lab, m); pelvis_rz/rx/ry, the intrinsic ZXY angles
-        (rad) of the pelvis in the model-world frame (Y up); then the revolute angles (rad).
+    q: (F, nq) Pinocchio configuration: root position (lab, m), quaternion xyzw, joint values.
+    coordinates: (F, 6 + n) the six root coordinates (see model.root: URDF models
+        pelvis_tx/ty/tz in the lab (m) and pelvis_rz/rx/ry, intrinsic ZXY in the model world
+        (rad); OpenSim models their root joint's coordinates), then every model coordinate
+        (rad or m), locked and coupled ones included: see `coordinate_names`.
     keypoints_lab_m: (F, 14, 3) joint centres in the lab frame.
-    local_rotations: (F, 14, 3, 3) R_parent_child of each keypoint (see models/*.toml).
+    local_rotations: (F, 14, 3, 3) R_parent_child of each keypoint (see the definition).
     """
 
     q: np.ndarray
@@ -33,18 +32,21 @@ class PoseOutputs:
 
 def coordinate_names(human: HumanModel) -> tuple[str, ...]:
     """Names of the columns of PoseOutputs.coordinates."""
-    return ROOT_COORDINATES + human.joint_names
+    return human.root.names + tuple(c.name for c in human.coordinates)
 
 
-def q_from_chunk(chunk: ChunkResult) -> np.ndarray:
-    """(F, 7 + n) Pinocchio q from a chunk's root poses and angles."""
+def coordinate_rotational(human: HumanModel) -> np.ndarray:
+    """Per column of PoseOutputs.coordinates: True for an angle (rad), False for metres."""
+    return np.array(human.root.rotational() + tuple(c.rotational for c in human.coordinates))
+
+
+def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
+    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates."""
     F = len(chunk.flags)
-    q = np.full((F, 7 + chunk.angles_rad.shape[1]), np.nan)
+    q = np.full((F, human.model.nq), np.nan)
     for f in range(F):
         if np.isfinite(chunk.p_lab_root_m[f, 0]):
-            q[f, :3] = chunk.p_lab_root_m[f]
-            q[f, 3:7] = pin.Quaternion(chunk.R_lab_root[f]).normalized().coeffs()
-            q[f, 7:] = chunk.angles_rad[f]
+            q[f] = human.q_of(chunk.p_lab_root_m[f], chunk.R_lab_root[f], chunk.coordinates[f])
     return q
 
 
@@ -54,34 +56,67 @@ def _body_rotation(human: HumanModel, data: pin.Data, body: str) -> np.ndarray:
     return data.oMf[human.body_frame_id(body)].rotation
 
 
-def pose_outputs_from_q(human: HumanModel, q: np.ndarray) -> PoseOutputs:
-    """Coordinates, keypoints and keypoint local rotations of Pinocchio configurations.
+def _coordinates(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
+    R_model_lab = human.definition.R_model_lab
+    root = human.root.coordinates(chunk.p_lab_root_m, chunk.R_lab_root, R_model_lab)
+    rest = human.coordinate_map.full(chunk.coordinates)
+    return np.concatenate([root, rest], axis=1)
 
-    q: (F, nq) with NaN rows for frames without a solution (their outputs stay NaN).
-    """
+
+def pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
+    """Coordinates, keypoints and keypoint local rotations of a solved chunk."""
+    q = q_from_chunk(human, chunk)
     F, K = q.shape[0], len(human.definition.keypoints)
     keypoints = np.full((F, K, 3), np.nan)
     rotations = np.full((F, K, 3, 3), np.nan)
-    coords = np.full((F, 6 + human.n_joints), np.nan)
     model, data = human.model, human.model.createData()
-    joint_ids = [human.joint_id(kp.joint) for kp in human.definition.keypoints]
-    R_model_lab = human.definition.R_model_lab
+    frame_ids = [human.joint_frame_id(kp.joint) for kp in human.definition.keypoints]
     for f in range(F):
         if not np.isfinite(q[f, 0]):
             continue
         pin.framesForwardKinematics(model, data, q[f])
         for k, kp in enumerate(human.definition.keypoints):
-            keypoints[f, k] = data.oMi[joint_ids[k]].translation
+            keypoints[f, k] = data.oMf[frame_ids[k]].translation
             R_parent = _body_rotation(human, data, kp.parent_body)
             rotations[f, k] = R_parent.T @ _body_rotation(human, data, kp.child_body)
-        coords[f, :3] = q[f, :3]
-        coords[f, 3:6] = np.deg2rad(matrix_to_zxy_deg(R_model_lab @ data.oMi[1].rotation))
-        coords[f, 6:] = q[f, 7:]
+    solved = np.isfinite(q[:, 0])
+    coords = np.full((F, len(coordinate_names(human))), np.nan)
+    if solved.any():
+        coords[solved] = _coordinates(human, _rows(chunk, solved))
     return PoseOutputs(
         q=q, coordinates=coords, keypoints_lab_m=keypoints, local_rotations=rotations
     )
 
 
+def _rows(chunk: ChunkResult, mask: np.ndarray) -> ChunkResult:
+    return ChunkResult(**{k: getattr(chunk, k)[mask] for k in ChunkResult.__dataclass_fields__})
+
+
+def chunk_from_q(human: HumanModel, q: np.ndarray) -> ChunkResult:
+    """A ChunkResult holding Pinocchio configurations of a model whose joints are its free
+    coordinates (URDF models), for outputs of poses that were not solved (synthetic truth)."""
+    if not human.coordinate_map.identity:
+        raise ValueError("chunk_from_q needs a model whose joints are its coordinates")
+    F = q.shape[0]
+    R = np.full((F, 3, 3), np.nan)
+    for f in range(F):
+        if np.isfinite(q[f, 0]):
+            R[f] = pin.Quaternion(q[f, 3:7]).normalized().toRotationMatrix()
+    return ChunkResult(
+        p_lab_root_m=q[:, :3],
+        R_lab_root=R,
+        coordinates=q[:, 7:],
+        marker_errors_m=np.full((F, 0), np.nan),
+        flags=np.zeros(F, dtype=np.uint16),
+        iterations=np.zeros(F, dtype=np.int32),
+    )
+
+
+def pose_outputs_from_q(human: HumanModel, q: np.ndarray) -> PoseOutputs:
+    """Pose outputs of Pinocchio configurations (F, nq) of a URDF model; NaN rows stay NaN."""
+    return pose_outputs(human, chunk_from_q(human, q))
+
+
 def compute_pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
-    """Pose outputs of a solved chunk (see pose_outputs_from_q)."""
-    return pose_outputs_from_q(human, q_from_chunk(chunk))
+    """Pose outputs of a solved chunk (see pose_outputs)."""
+    return pose_outputs(human, chunk)

@@ -13,15 +13,15 @@ from roofing_pipeline.rotations import exp_so3
 
 @dataclass(frozen=True)
 class FramePose:
-    """A model configuration: root pose in the lab and the revolute angles.
+    """A model configuration: root pose in the lab and the free coordinates.
 
     p_lab_root_m: (3,) root position (m). R_lab_root: (3, 3) root orientation.
-    angles_rad: (n,) revolute joint angles in model q order.
+    coordinates: (n,) free coordinates in model order (rad, or m for translations).
     """
 
     p_lab_root_m: np.ndarray
     R_lab_root: np.ndarray
-    angles_rad: np.ndarray
+    coordinates: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -44,39 +44,44 @@ class FrameSolver:
 
     def __init__(self, problem: IKProblem) -> None:
         self.problem = problem
-        self._n_x = 6 + problem.n_angles
+        self._n_x = 6 + problem.n_coordinates
+        self._pulls = problem.pulls(0.0)
 
     def evaluate(self, pose: FramePose, targets, sqrt_w):
-        """Residual, Jacobian, cost and model points; targets/sqrt_w None = as last call."""
+        """Residual, Jacobian, cost and model points; targets/sqrt_w None = as last call
+        (the coordinate-task pulls follow the frame's total marker weight)."""
         prob = self.problem
+        if sqrt_w is not None:
+            self._pulls = prob.pulls(float(np.dot(sqrt_w, sqrt_w)))
         r, J, points = prob.residual(
             pose.p_lab_root_m,
             pose.R_lab_root,
-            pose.angles_rad,
+            pose.coordinates,
             targets,
             sqrt_w,
             prob.offsets_in_joint_m,
             prob.translations_m,
-            prob.sqrt_regularization,
+            prob.drive_scales,
+            *self._pulls,
         )
         r = r.ravel().copy()
         return r, J.copy(), float(r @ r), points.T.copy()
 
     def _step(self, pose: FramePose, dx: np.ndarray) -> FramePose:
         prob = self.problem
-        angles = np.clip(pose.angles_rad + dx[6:], prob.lower_rad, prob.upper_rad)
+        coordinates = np.clip(pose.coordinates + dx[6:], prob.lower, prob.upper)
         return FramePose(
             p_lab_root_m=pose.p_lab_root_m + dx[:3],
             R_lab_root=pose.R_lab_root @ exp_so3(dx[3:6]),
-            angles_rad=angles,
+            coordinates=coordinates,
         )
 
     def _free_mask(self, pose: FramePose, g: np.ndarray) -> np.ndarray:
-        # An angle on a bound whose gradient points outwards stays fixed this iteration.
+        # A coordinate on a bound whose gradient points outwards stays fixed this iteration.
         prob = self.problem
-        a = pose.angles_rad
-        at_lower = (a <= prob.lower_rad + 1e-12) & (g[6:] > 0)
-        at_upper = (a >= prob.upper_rad - 1e-12) & (g[6:] < 0)
+        a = pose.coordinates
+        at_lower = (a <= prob.lower + 1e-12) & (g[6:] > 0)
+        at_upper = (a >= prob.upper - 1e-12) & (g[6:] < 0)
         free = np.ones(self._n_x, dtype=bool)
         free[6:] = ~(at_lower | at_upper)
         return free

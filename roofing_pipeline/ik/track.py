@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from roofing_pipeline.ik.branches import canonical_branch
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.solver import FramePose, FrameSolution, FrameSolver
@@ -18,14 +19,15 @@ from roofing_pipeline.rotations import kabsch
 class ChunkResult:
     """Solved frames of one chunk.
 
-    p_lab_root_m: (F, 3); R_lab_root: (F, 3, 3); angles_rad: (F, n); NaN where not solved.
+    p_lab_root_m: (F, 3); R_lab_root: (F, 3, 3); coordinates: (F, n) free coordinates (rad
+    or m); NaN where not solved.
     marker_errors_m: (F, M) distance model-measured (m), NaN where the marker was missing.
     flags: (F,) FrameFlag bits; iterations: (F,) LM iterations spent (re-solves included).
     """
 
     p_lab_root_m: np.ndarray
     R_lab_root: np.ndarray
-    angles_rad: np.ndarray
+    coordinates: np.ndarray
     marker_errors_m: np.ndarray
     flags: np.ndarray
     iterations: np.ndarray
@@ -38,32 +40,12 @@ def frame_weights(problem: IKProblem, valid: np.ndarray, filled: np.ndarray) -> 
 
 
 def cold_start(problem: IKProblem, targets_m: np.ndarray, present: np.ndarray) -> FramePose | None:
-    """Root pose from the root markers by a rigid fit, joint angles at 0 (clipped to limits)."""
+    """Root pose from the root markers by a rigid fit, coordinates at the default pose."""
     root = present & problem.root_marker_mask
     if root.sum() < max(problem.settings.min_root_markers, 3):
         return None
     R, t = kabsch(problem.offsets_in_joint_m[:, root].T, targets_m[root])
-    angles = np.clip(np.zeros(problem.n_angles), problem.lower_rad, problem.upper_rad)
-    return FramePose(p_lab_root_m=t, R_lab_root=R, angles_rad=angles)
-
-
-# Segments solved first on a cold start (proximal), then the next ring, then everything.
-PROXIMAL_STAGES = (
-    ("pelvis", "torso", "head", "r_thigh", "l_thigh", "r_upper_arm", "l_upper_arm"),
-    ("r_shank", "l_shank", "r_forearm", "l_forearm"),
-)
-
-
-def cold_start_stages(problem: IKProblem) -> list[np.ndarray]:
-    """(M,) 0/1 masks of the markers used in each cold-start stage (cumulative)."""
-    segments = np.array(problem.marker_segments)
-    masks, allowed = [], set()
-    for stage in PROXIMAL_STAGES:
-        allowed |= set(stage)
-        mask = np.isin(segments, sorted(allowed)).astype(float)
-        if mask.any() and (not masks or (mask != masks[-1]).any()):
-            masks.append(mask)
-    return masks
+    return FramePose(p_lab_root_m=t, R_lab_root=R, coordinates=problem.start.copy())
 
 
 def _marker_errors(solution: FrameSolution, targets, sqrt_w) -> np.ndarray:
@@ -82,12 +64,21 @@ class TrialTracker:
     def __init__(self, problem: IKProblem) -> None:
         self.problem = problem
         self.solver = FrameSolver(problem)
+        # Cold starts keep every coordinate within its range, clamped or not: from the default
+        # pose (OpenSim's arms out, near an Euler singularity) unclamped angles otherwise
+        # wander off by whole turns before the markers pull them back.
+        ranged = dataclasses.replace(
+            problem,
+            lower=np.maximum(problem.lower, problem.sample_lower),
+            upper=np.minimum(problem.upper, problem.sample_upper),
+        )
+        self.cold_solver = FrameSolver(ranged)
         self.previous: FramePose | None = None
         self._rms_history: deque[float] = deque(maxlen=25)
-        self._stages = cold_start_stages(problem)
+        self._stages = list(problem.stages)
         self._frames_since_retry = 0
 
-    def _cold(self, targets, sqrt_w, present) -> FrameSolution | None:
+    def cold_solve(self, targets, sqrt_w, present) -> FrameSolution | None:
         """Solve from scratch, proximal segments first, so distal markers cannot drag a limb
         into a wrong branch before its proximal joints are in place."""
         pose = cold_start(self.problem, targets, present)
@@ -96,11 +87,21 @@ class TrialTracker:
         iters = self.problem.settings.first_frame_iterations
         solution = None
         for stage in self._stages:
-            solution = self.solver.solve(targets, sqrt_w * stage, pose, max_iterations=iters)
+            solution = self.cold_solver.solve(targets, sqrt_w * stage, pose, max_iterations=iters)
             pose = solution.pose
-        if len(self._stages) > 1:
-            solution = self.solver.solve(targets, sqrt_w, pose, max_iterations=iters)
-        return self._restart_if_stuck(solution, targets, sqrt_w)
+        solution = self.cold_solver.solve(targets, sqrt_w, pose, max_iterations=iters)
+        return self._canonical(self._restart_if_stuck(solution, targets, sqrt_w))
+
+    def _canonical(self, solution: FrameSolution) -> FrameSolution:
+        """The same pose with three-rotation joints in their canonical Euler branch."""
+        prob = self.problem
+        coordinates = canonical_branch(
+            solution.pose.coordinates, prob.euler_triples, prob.sample_lower, prob.sample_upper
+        )
+        if np.array_equal(coordinates, solution.pose.coordinates):
+            return solution
+        pose = dataclasses.replace(solution.pose, coordinates=coordinates)
+        return dataclasses.replace(solution, pose=pose)
 
     def _restart_if_stuck(self, solution: FrameSolution, targets, sqrt_w) -> FrameSolution:
         """Random restarts of the joints moving the badly fitted markers, best kept.
@@ -118,13 +119,13 @@ class TrialTracker:
         rows = J[: 3 * len(errors)].reshape(len(errors), 3, -1)
         joints = np.abs(rows[bad, :, 6:]).sum(axis=(0, 1)) > 0
         rng = np.random.default_rng(0)
-        lower, upper = self.problem.lower_rad, self.problem.upper_rad
+        lower, upper = self.problem.sample_lower, self.problem.sample_upper
         best = solution
         for _ in range(s.cold_restarts):
-            angles = best.pose.angles_rad.copy()
-            angles[joints] = rng.uniform(lower[joints], upper[joints])
-            start = dataclasses.replace(best.pose, angles_rad=angles)
-            trial = self.solver.solve(
+            coordinates = best.pose.coordinates.copy()
+            coordinates[joints] = rng.uniform(lower[joints], upper[joints])
+            start = dataclasses.replace(best.pose, coordinates=coordinates)
+            trial = self.cold_solver.solve(
                 targets, sqrt_w, start, max_iterations=s.first_frame_iterations
             )
             if trial.cost < best.cost:
@@ -137,7 +138,8 @@ class TrialTracker:
         s = self.problem.settings
         rms = float(np.sqrt(np.nanmean(errors**2)))
         if self.previous is not None:
-            jump = np.abs(solution.pose.angles_rad - self.previous.angles_rad).max()
+            step = np.abs(solution.pose.coordinates - self.previous.coordinates)
+            jump = step[self.problem.rotational].max(initial=0.0)
             if np.rad2deg(jump) > s.jump_deg:
                 return True
         if len(self._rms_history) >= 5:
@@ -164,7 +166,7 @@ class TrialTracker:
         if n_root >= s.min_root_markers and self.previous is not None:
             solution, errors, iterations, flags = self._warm(targets, sqrt_w, present, flags)
         elif n_root >= s.min_root_markers:
-            solution = self._cold(targets, sqrt_w, present)
+            solution = self.cold_solve(targets, sqrt_w, present)
             if solution is not None:
                 errors = _marker_errors(solution, targets, sqrt_w)
                 iterations = solution.iterations
@@ -194,7 +196,7 @@ class TrialTracker:
         if self._looks_like_local_minimum(solution, errors):
             self._frames_since_retry = 0
             flags |= FrameFlag.RESOLVED
-            retry = self._cold(targets, sqrt_w, present)
+            retry = self.cold_solve(targets, sqrt_w, present)
             if retry is not None:
                 iterations += retry.iterations
                 if retry.cost < solution.cost:
@@ -207,11 +209,11 @@ class TrialTracker:
     ) -> ChunkResult:
         """Frames of a chunk in order. targets_m (F, M, 3) m; sqrt_w, filled (F, M)."""
         F, M = sqrt_w.shape
-        n = self.problem.n_angles
+        n = self.problem.n_coordinates
         out = ChunkResult(
             p_lab_root_m=np.full((F, 3), np.nan),
             R_lab_root=np.full((F, 3, 3), np.nan),
-            angles_rad=np.full((F, n), np.nan),
+            coordinates=np.full((F, n), np.nan),
             marker_errors_m=np.full((F, M), np.nan),
             flags=np.zeros(F, dtype=np.uint16),
             iterations=np.zeros(F, dtype=np.int32),
@@ -222,7 +224,7 @@ class TrialTracker:
             if solution is not None:
                 out.p_lab_root_m[f] = solution.pose.p_lab_root_m
                 out.R_lab_root[f] = solution.pose.R_lab_root
-                out.angles_rad[f] = solution.pose.angles_rad
+                out.coordinates[f] = solution.pose.coordinates
             out.marker_errors_m[f] = errors
             out.flags[f] = int(flags)
             out.iterations[f] = iters

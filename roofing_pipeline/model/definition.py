@@ -1,17 +1,25 @@
-"""The model definition (models/*.toml): URDF, lab-to-model rotation, segments, keypoints."""
+"""The model definition (models/NAME.toml or a model folder's model.toml).
+
+It names the model file (a URDF, or an OpenSim .osim for a folder written by `import-osim`),
+the lab-to-model rotation, the segments one scale factor covers, the 14 dataset keypoints, and
+what the IK needs to know of the model (cold-start stages, coupled coordinates, coordinate
+tasks). The format is described in docs/models.md.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from roofing_pipeline import toml_compat as tomllib
 from roofing_pipeline.errors import ConfigError
-from roofing_pipeline.resources import resolve_named_file
+from roofing_pipeline.resources import data_dir
 
 ERD_PREFIX = "example-robot-data:"
+DEFINITION_FILE = "model.toml"
+KINDS = ("urdf", "osim")
 KEYPOINT_ORDER = (
     "pelvis", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle",
     "back", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist",
@@ -22,7 +30,7 @@ KEYPOINT_ORDER = (
 class KeypointDef:
     """One dataset keypoint.
 
-    joint: model joint whose centre is the 3D keypoint.
+    joint: model joint whose centre is the 3D keypoint (an OpenSim joint: its child frame).
     parent_body, child_body: the local rotation is R_parent_child ("world" = model world, Y up).
     hinge: the dataset stores one angle (flexion) for it.
     """
@@ -35,37 +43,100 @@ class KeypointDef:
 
 
 @dataclass(frozen=True)
-class ModelDefinition:
-    """Everything the pipeline needs to know about the generic model beyond its URDF.
+class CoordinateTask:
+    """A pull of one coordinate towards a value, as OpenSim's IKCoordinateTask.
 
+    weight: in cost units per (rad or m)^2; value None = the coordinate's default value.
+    """
+
+    coordinate: str
+    weight: float
+    value: float | None = None
+
+
+@dataclass(frozen=True)
+class ModelDefinition:
+    """Everything the pipeline needs to know about the generic model beyond its file.
+
+    kind: "urdf" or "osim". model_file: the URDF or .osim, relative to `source`'s folder (or
+        "example-robot-data:<path>").
     R_model_lab: (3, 3) rotation, v_model = R_model_lab @ v_lab (lab Z-up, model Y-up).
-    segments: segment name -> URDF links it covers (one scale factor per segment).
+    segments: segment name -> bodies it covers (one uniform factor per segment, URDF models;
+        for OpenSim models, the bodies that move as one: welded together).
+    cold_start_stages: segments solved first on a cold start (cumulative stages).
+    coupled: pairs of coordinates pulled towards equal values (sum determined, split not).
+    ik_tasks / placement_tasks: coordinate tasks of the trial IK and of marker placement.
+    scale: defaults of the `scale` step read from an OpenSim scale setup (mass_kg,
+        preserve_mass_distribution, manual factors).
     """
 
     name: str
-    urdf: str
+    kind: str
+    model_file: str
     root_body: str
     R_model_lab: np.ndarray
     segments: dict[str, tuple[str, ...]]
     keypoints: tuple[KeypointDef, ...]
     source: Path
+    cold_start_stages: tuple[tuple[str, ...], ...] = ()
+    coupled: tuple[tuple[str, str], ...] = ()
+    ik_tasks: tuple[CoordinateTask, ...] = ()
+    placement_tasks: tuple[CoordinateTask, ...] = ()
+    default_markerset: str | None = None
+    scale: dict = field(default_factory=dict)
 
     def segment_of_body(self, body: str) -> str:
-        """Segment covering a URDF link; ConfigError naming the link if none does."""
+        """Segment covering a body; ConfigError naming the body if none does."""
         for segment, bodies in self.segments.items():
             if body in bodies:
                 return segment
         raise ConfigError(f"{self.source}: body {body!r} belongs to no segment")
 
+    @property
+    def folder(self) -> Path:
+        return self.source.parent
+
     def urdf_path(self) -> Path:
         """The URDF file, resolved inside example-robot-data or relative to the definition."""
-        if self.urdf.startswith(ERD_PREFIX):
+        if self.model_file.startswith(ERD_PREFIX):
             from roofing_pipeline.model.urdf_location import find_human_urdf
 
             generic = find_human_urdf()
-            suffix = self.urdf[len(ERD_PREFIX) :]
+            suffix = self.model_file[len(ERD_PREFIX) :]
             return generic.parents[2] / suffix
-        return (self.source.parent / self.urdf).resolve()
+        return (self.folder / self.model_file).resolve()
+
+    def osim_path(self) -> Path:
+        """The .osim file of an imported OpenSim model."""
+        return (self.folder / self.model_file).resolve()
+
+    def markerset_path(self, name: str) -> Path | None:
+        """A marker set of this model folder (markersets/NAME.toml), or None."""
+        path = self.folder / "markersets" / f"{name}.toml"
+        return path if self.kind == "osim" and path.is_file() else None
+
+
+def resolve_model(name_or_path: str | Path) -> Path:
+    """The definition file of `--model`: a model folder, a .toml file, or a shipped name."""
+    candidate = Path(name_or_path)
+    if candidate.is_dir():
+        path = candidate / DEFINITION_FILE
+        if not path.is_file():
+            raise ConfigError(f"{candidate}: not a model folder (no {DEFINITION_FILE})")
+        return path
+    if candidate.suffix == ".toml" or candidate.parent != Path("."):
+        if not candidate.is_file():
+            raise ConfigError(f"{candidate}: model not found")
+        return candidate
+    models = data_dir("models")
+    for path in (models / f"{name_or_path}.toml", models / str(name_or_path) / DEFINITION_FILE):
+        if path.is_file():
+            return path
+    known = sorted(
+        {p.stem for p in models.glob("*.toml")}
+        | {p.parent.name for p in models.glob(f"*/{DEFINITION_FILE}")}
+    )
+    raise ConfigError(f"no model named {name_or_path!r} (known: {', '.join(known)})")
 
 
 def _rotation(value, source: Path) -> np.ndarray:
@@ -77,12 +148,34 @@ def _rotation(value, source: Path) -> np.ndarray:
     return R
 
 
+def _tasks(entries, path: Path, what: str) -> tuple[CoordinateTask, ...]:
+    tasks = []
+    for entry in entries:
+        try:
+            value = entry.get("value")
+            tasks.append(
+                CoordinateTask(
+                    str(entry["coordinate"]),
+                    float(entry["weight"]),
+                    None if value is None else float(value),
+                )
+            )
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise ConfigError(
+                f"{path}: {what} entries need coordinate (string), weight and optional value"
+            ) from None
+    return tuple(tasks)
+
+
 def load_model_definition(name_or_path: str | Path = "human36") -> ModelDefinition:
-    """Read a model definition by name (models/NAME.toml) or path."""
-    path = resolve_named_file(name_or_path, folder="models")
+    """Read a model definition by name (models/NAME.toml, models/NAME/), folder or path."""
+    path = resolve_model(name_or_path)
     raw = tomllib.read_toml(path, ConfigError)
     try:
         model = raw["model"]
+        kind = model.get("kind", "urdf")
+        if kind not in KINDS:
+            raise ConfigError(f"{path}: model.kind must be one of {', '.join(KINDS)}")
         keypoints = tuple(
             KeypointDef(
                 name=k["name"],
@@ -93,17 +186,29 @@ def load_model_definition(name_or_path: str | Path = "human36") -> ModelDefiniti
             )
             for k in raw["keypoints"]
         )
+        ik = raw.get("ik", {})
         definition = ModelDefinition(
             name=model["name"],
-            urdf=model["urdf"],
+            kind=kind,
+            model_file=model["osim"] if kind == "osim" else model["urdf"],
             root_body=model["root_body"],
             R_model_lab=_rotation(raw["lab_to_model"]["R_model_lab"], path),
             segments={k: tuple(v) for k, v in raw["segments"].items()},
             keypoints=keypoints,
             source=path,
+            cold_start_stages=tuple(tuple(s) for s in ik.get("cold_start_stages", ())),
+            coupled=tuple((str(a), str(b)) for a, b in ik.get("coupled", ())),
+            ik_tasks=_tasks(ik.get("coordinate_tasks", ()), path, "ik.coordinate_tasks"),
+            placement_tasks=_tasks(
+                ik.get("placement_coordinate_tasks", ()), path, "ik.placement_coordinate_tasks"
+            ),
+            default_markerset=model.get("markerset"),
+            scale=dict(raw.get("scale", {})),
         )
     except KeyError as exc:
         raise ConfigError(f"{path}: missing field {exc.args[0]!r}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: malformed field ({exc})") from None
     names = tuple(k.name for k in keypoints)
     if names != KEYPOINT_ORDER:
         raise ConfigError(f"{path}: keypoints must be {', '.join(KEYPOINT_ORDER)} in that order")

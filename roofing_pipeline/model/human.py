@@ -1,7 +1,8 @@
-"""The human model record: a Pinocchio model with a free-flyer root plus its definition."""
+"""The human model record: a Pinocchio tree on a free-flyer root, its coordinates and definition."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,7 +10,9 @@ import numpy as np
 import pinocchio as pin
 
 from roofing_pipeline.errors import ModelError
+from roofing_pipeline.model.coordinates import Coordinate, CoordinateMap, Drive
 from roofing_pipeline.model.definition import ModelDefinition, load_model_definition
+from roofing_pipeline.model.root import RootJoint, lab_zxy_root
 
 ROOT_JOINT = "root_joint"
 
@@ -18,19 +21,42 @@ ROOT_JOINT = "root_joint"
 class HumanModel:
     """A loaded (generic or scaled) human model.
 
-    model: Pinocchio model, free-flyer root; q = [p_lab_pelvis (3, m), quat_xyzw (4), 36 angles
-        (rad)]. Treat it as read-only: every function that changes it builds a new one.
+    model: Pinocchio model, free-flyer root; q = [p_lab_root (3, m), quat_xyzw (4), then one
+        value per 1-DoF joint (rad, or m for prismatic joints)]. Treat it as read-only: every
+        function that changes it builds a new one.
     definition: segments, keypoints and the lab-to-model rotation.
-    urdf_path: the URDF it was built from.
+    source_path: the URDF or .osim file it was built from.
+    coordinates: the model's coordinates after the six of the root (URDF: one per joint).
+    drives: per Pinocchio joint 2..njoints-1, the coordinate and function it follows.
+    root: how the six root coordinates follow from the free-flyer pose.
     """
 
     model: pin.Model
     definition: ModelDefinition
-    urdf_path: Path
+    source_path: Path
+    coordinates: tuple[Coordinate, ...]
+    drives: tuple[Drive, ...]
+    root: RootJoint
+
+    @property
+    def urdf_path(self) -> Path:
+        """The URDF of a URDF model (ModelError for an imported OpenSim model)."""
+        if self.definition.kind != "urdf":
+            raise ModelError(f"model {self.definition.name} is not a URDF model")
+        return self.source_path
+
+    @functools.cached_property
+    def coordinate_map(self) -> CoordinateMap:
+        return CoordinateMap(self.coordinates, self.drives)
+
+    @property
+    def free_coordinates(self) -> tuple[Coordinate, ...]:
+        """The IK unknowns after the root: coordinates neither locked nor coupled."""
+        return tuple(self.coordinates[i] for i in self.coordinate_map.free_indices)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
-        """The revolute joints in q order (after the 7 root coordinates)."""
+        """The 1-DoF Pinocchio joints in q order (after the 7 root coordinates)."""
         return tuple(self.model.names[j] for j in range(2, self.model.njoints))
 
     @property
@@ -38,7 +64,7 @@ class HumanModel:
         return self.model.njoints - 2
 
     def body_frame_id(self, body: str) -> int:
-        """Pinocchio frame id of a URDF link; ModelError naming it when absent."""
+        """Pinocchio frame id of a body (URDF link, OpenSim body); ModelError naming it."""
         if not self.model.existBodyName(body):
             raise ModelError(f"model {self.definition.name} has no body {body!r}")
         return self.model.getBodyId(body)
@@ -48,18 +74,39 @@ class HumanModel:
             raise ModelError(f"model {self.definition.name} has no joint {joint!r}")
         return self.model.getJointId(joint)
 
+    def joint_frame_id(self, joint: str) -> int:
+        """Frame of a joint centre: a URDF joint's frame, or an OpenSim joint's child frame."""
+        for kind in (pin.FrameType.JOINT, pin.FrameType.OP_FRAME):
+            if self.model.existFrame(joint, kind):
+                return self.model.getFrameId(joint, kind)
+        raise ModelError(f"model {self.definition.name} has no joint {joint!r}")
+
     def joint_limits_rad(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper limits of the revolute joints (rad), from the URDF."""
+        """Lower and upper limits of the revolute joints (rad), from the URDF (URDF models)."""
         return (self.model.lowerPositionLimit[7:].copy(), self.model.upperPositionLimit[7:].copy())
 
+    def ik_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the free coordinates: their range when clamped, else unbounded."""
+        free = self.free_coordinates
+        lower = np.array([c.range[0] if c.clamped else -np.inf for c in free])
+        upper = np.array([c.range[1] if c.clamped else np.inf for c in free])
+        return lower, upper
+
+    def free_defaults(self) -> np.ndarray:
+        """Default values of the free coordinates (the standing pose)."""
+        return np.array([c.default for c in self.free_coordinates])
+
+    def q_of(self, p_lab_root_m, R_lab_root, free_values) -> np.ndarray:
+        """Pinocchio q of one pose: root position (lab, m), rotation (3, 3), free values."""
+        quat = pin.Quaternion(np.asarray(R_lab_root, float)).normalized().coeffs()
+        cmap = self.coordinate_map
+        joints = cmap.joint_values(cmap.full(np.asarray(free_values, float)))
+        return np.concatenate([np.asarray(p_lab_root_m, float), quat, joints])
+
     def neutral_q(self, *, p_lab_pelvis_m: np.ndarray | None = None) -> np.ndarray:
-        """Standing pose: joint angles 0, pelvis upright (R_lab_pelvis = R_model_lab^T)."""
-        q = pin.neutral(self.model)
-        if p_lab_pelvis_m is not None:
-            q[:3] = p_lab_pelvis_m
-        quat = pin.Quaternion(self.definition.R_model_lab.T)
-        q[3:7] = quat.coeffs()  # Pinocchio stores x, y, z, w
-        return q
+        """Standing pose: default coordinates, root upright (R_lab_root = R_model_lab^T)."""
+        p = np.zeros(3) if p_lab_pelvis_m is None else p_lab_pelvis_m
+        return self.q_of(p, self.definition.R_model_lab.T, self.free_defaults())
 
 
 def build_human_model(
@@ -68,11 +115,16 @@ def build_human_model(
     urdf_path: str | Path | None = None,
     urdf_xml: str | None = None,
 ) -> HumanModel:
-    """Load a URDF on a free-flyer root: the definition's, `urdf_path`, or the text `urdf_xml`.
+    """Load a model: the definition's URDF (or `urdf_path`, or the text `urdf_xml`) on a
+    free-flyer root, or the definition's OpenSim model.
 
     With `urdf_xml`, `urdf_path` names where that text lives or will be written.
     """
     definition = definition or load_model_definition()
+    if definition.kind == "osim":
+        from roofing_pipeline.osim.build import build_osim_model
+
+        return build_osim_model(definition)
     path = Path(urdf_path) if urdf_path is not None else definition.urdf_path()
     if urdf_xml is None and not path.is_file():
         raise ModelError(f"{path}: URDF not found")
@@ -84,21 +136,34 @@ def build_human_model(
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"{path}: cannot be read as a URDF ({exc})") from None
     model.names[1] = ROOT_JOINT if model.names[1] != ROOT_JOINT else model.names[1]
-    human = HumanModel(model=model, definition=definition, urdf_path=path)
-    _check_definition(human)
+    coordinates = tuple(
+        Coordinate(
+            name=model.names[j],
+            rotational=True,
+            range=(
+                float(model.lowerPositionLimit[model.joints[j].idx_q]),
+                float(model.upperPositionLimit[model.joints[j].idx_q]),
+            ),
+        )
+        for j in range(2, model.njoints)
+    )
+    drives = tuple(Drive(joint_id=j, coordinate=j - 2) for j in range(2, model.njoints))
+    human = HumanModel(model, definition, path, coordinates, drives, lab_zxy_root())
+    check_definition(human)
     return human
 
 
-def _check_definition(human: HumanModel) -> None:
+def check_definition(human: HumanModel) -> None:
+    """ModelError when the definition names a body or joint the model lacks."""
     for segment, bodies in human.definition.segments.items():
         for body in bodies:
             if not human.model.existBodyName(body):
                 raise ModelError(
                     f"{human.definition.source}: segment {segment} names body {body!r}, "
-                    f"which {human.urdf_path.name} lacks"
+                    f"which {human.source_path.name} lacks"
                 )
     for kp in human.definition.keypoints:
-        human.joint_id(kp.joint)
+        human.joint_frame_id(kp.joint)
         for body in (kp.parent_body, kp.child_body):
             if body != "world":
                 human.body_frame_id(body)

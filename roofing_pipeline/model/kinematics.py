@@ -2,7 +2,8 @@
 
 The PyPI `pin` wheel ships no `pinocchio.casadi`, so the tree is rebuilt here from the model's
 parents, joint placements and joint axes. The root is a free flyer given by its lab position
-p_lab_root (m) and rotation R_lab_root; the revolute angles follow in Pinocchio's q order.
+p_lab_root (m) and rotation R_lab_root; every other joint has one degree of freedom, revolute
+(value in rad) or prismatic (m), and takes one value expression each, in Pinocchio's q order.
 """
 
 from __future__ import annotations
@@ -19,7 +20,11 @@ _AXES = {
     "JointModelRX": (1.0, 0.0, 0.0),
     "JointModelRY": (0.0, 1.0, 0.0),
     "JointModelRZ": (0.0, 0.0, 1.0),
+    "JointModelPX": (1.0, 0.0, 0.0),
+    "JointModelPY": (0.0, 1.0, 0.0),
+    "JointModelPZ": (0.0, 0.0, 1.0),
 }
+_PRISMATIC = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
 
 
 @dataclass(frozen=True)
@@ -31,14 +36,19 @@ class PointOnBody:
 
 
 def joint_axis(model: pin.Model, joint_id: int) -> np.ndarray:
-    """Unit rotation axis of a revolute joint, in the joint frame."""
+    """Unit axis of a 1-DoF joint (rotation or translation), in the joint frame."""
     joint = model.joints[joint_id]
     name = joint.shortname()
     if name in _AXES:
         return np.array(_AXES[name])
-    if name == "JointModelRevoluteUnaligned":
+    if name in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"):
         return np.asarray(joint.extract().axis, dtype=float)
     raise ModelError(f"joint {model.names[joint_id]!r}: type {name} is not supported")
+
+
+def is_prismatic(model: pin.Model, joint_id: int) -> bool:
+    """True for a translation joint, False for a rotation."""
+    return model.joints[joint_id].shortname() in _PRISMATIC
 
 
 def point_on_body(model: pin.Model, frame_id: int, offset_body_m: np.ndarray) -> PointOnBody:
@@ -68,12 +78,13 @@ def joint_placements_sx(
     model: pin.Model,
     p_lab_root: ca.SX,
     R_lab_root: ca.SX,
-    angles: ca.SX,
+    values,
     translations: ca.SX | None = None,
 ) -> list[tuple[ca.SX, ca.SX]]:
     """(R_lab_joint, p_lab_joint) of every joint as CasADi expressions, indexed by joint id.
 
-    angles: the revolute angles (rad) in q order (joint ids 2..njoints-1).
+    values: the joint values (rad or m) in q order (joint ids 2..njoints-1): an SX vector or
+        a list of SX scalars.
     translations: optional (3, njoints) symbolic joint-origin translations in the parent joint
         frame (m), replacing the model's, so one expression serves every scaled copy of a model.
     """
@@ -88,9 +99,12 @@ def joint_placements_sx(
         R_fixed = R_parent @ ca.DM(M.rotation)
         offset = ca.DM(M.translation) if translations is None else translations[:, j]
         p_joint = p_parent + R_parent @ offset
-        q_index = model.joints[j].idx_q - 7
-        R_joint = R_fixed @ _rotation_about(joint_axis(model, j), angles[q_index])
-        placements[j] = (R_joint, p_joint)
+        value = values[model.joints[j].idx_q - 7]
+        axis = joint_axis(model, j)
+        if is_prismatic(model, j):
+            placements[j] = (R_fixed, p_joint + R_fixed @ (ca.DM(axis) * value))
+        else:
+            placements[j] = (R_fixed @ _rotation_about(axis, value), p_joint)
     return placements
 
 

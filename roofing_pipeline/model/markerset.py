@@ -27,6 +27,8 @@ MIN_CLUSTER_SIZE = 3
 _MARKER_KEYS = frozenset({"name", "body", "offset_m", "weight", "anatomical"})
 _OPTIONAL_MARKER_KEYS = frozenset({"placement_weight"})
 _MEASUREMENT_KEYS = frozenset({"name", "segments", "pairs"})
+_OPTIONAL_MEASUREMENT_KEYS = frozenset({"axes"})
+AXES = "XYZ"
 _TOP_KEYS = frozenset({"markerset", "markers", "measurements", "clusters", "fallbacks"})
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _MEASUREMENTS_NOTE = (
@@ -63,12 +65,20 @@ class MarkerDef:
 class ScaleMeasurement:
     """One scale factor: mean over `pairs` of (measured distance / model distance).
 
-    segments: model segments (keys of [segments] in models/*.toml) that take the factor.
+    segments: what takes the factor: segments of the definition (URDF models, scaled
+        uniformly) or bodies (OpenSim models).
+    axes: per segment, the body axes it scales ("XYZ", "XY", "Z"...; OpenSim's BodyScale);
+        empty means "XYZ" for every segment.
     """
 
     name: str
     segments: tuple[str, ...]
     pairs: tuple[tuple[str, str], ...]
+    axes: tuple[str, ...] = ()
+
+    def axes_of(self, segment: str) -> str:
+        """The axes this measurement scales on `segment`."""
+        return self.axes[self.segments.index(segment)] if self.axes else AXES
 
 
 @dataclass(frozen=True)
@@ -127,7 +137,7 @@ class MarkerSet:
         for ms in self.measurements:
             pairs = tuple(p for p in ms.pairs if p[0] in wanted and p[1] in wanted)
             if pairs:
-                measurements.append(ScaleMeasurement(ms.name, ms.segments, pairs))
+                measurements.append(ScaleMeasurement(ms.name, ms.segments, pairs, ms.axes))
         clusters = {}
         for key, members in self.clusters.items():
             kept = tuple(m for m in members if m in wanted)
@@ -157,11 +167,16 @@ def _check_content(ms: MarkerSet) -> None:
             raise MarkerSetError(
                 f"{where}: marker {m.name!r}: placement_weight must be finite and >= 0"
             )
-    owner: dict[str, str] = {}
+    owner: dict[tuple[str, str], str] = {}
     for meas in ms.measurements:
         label = f"{where}: measurement {meas.name!r}"
         if not meas.pairs or not meas.segments:
             raise MarkerSetError(f"{label} needs at least one pair and one segment")
+        if meas.axes and len(meas.axes) != len(meas.segments):
+            raise MarkerSetError(f"{label}: axes must give one entry per segment")
+        for axes in meas.axes:
+            if not axes or any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
+                raise MarkerSetError(f"{label}: axes {axes!r} must be letters of XYZ")
         for a, b in meas.pairs:
             for marker in (a, b):
                 if marker not in known:
@@ -169,9 +184,11 @@ def _check_content(ms: MarkerSet) -> None:
             if a == b:
                 raise MarkerSetError(f"{label} pairs marker {a!r} with itself")
         for segment in meas.segments:
-            if segment in owner:
-                raise MarkerSetError(f"{label}: segment {segment!r} is also in {owner[segment]!r}")
-            owner[segment] = meas.name
+            for axis in meas.axes_of(segment):
+                if (segment, axis) in owner:
+                    other = owner[(segment, axis)]
+                    raise MarkerSetError(f"{label}: segment {segment!r} is also in {other!r}")
+                owner[(segment, axis)] = meas.name
     for key, members in ms.clusters.items():
         if len(set(members)) < MIN_CLUSTER_SIZE or len(set(members)) != len(members):
             raise MarkerSetError(f"{where}: cluster {key!r} needs >= 3 different markers")
@@ -203,13 +220,36 @@ def load_markerset(name_or_path: str | Path, *, model: HumanModel | None = None)
     return markerset
 
 
+def markerset_for(name_or_path: str | Path | None, model: HumanModel) -> MarkerSet:
+    """The marker set of `--markerset` for `model`: a path, a set of the model's folder
+    (markersets/NAME.toml), a shipped set, or (None) the model's own default set."""
+    definition = model.definition
+    if name_or_path is None:
+        if definition.default_markerset is None:
+            raise MarkerSetError(
+                f"model {definition.name} has no default marker set: give --markerset"
+            )
+        return load_markerset(definition.folder / definition.default_markerset, model=model)
+    own = definition.markerset_path(str(name_or_path))
+    return load_markerset(own if own is not None else name_or_path, model=model)
+
+
 def check_against_model(markerset: MarkerSet, model: HumanModel) -> None:
     """MarkerSetError when a marker's body or a measurement/fallback segment is not in `model`."""
     where, lacks = _where(markerset), f"which model {model.definition.name} lacks"
     for m in markerset.markers:
         if not model.model.existBodyName(m.body):
             raise MarkerSetError(f"{where}: marker {m.name!r} names body {m.body!r}, {lacks}")
+    if model.definition.kind == "osim":
+        _check_bodies(markerset, model, where, lacks)
+        return
     segments = model.definition.segments
+    for meas in markerset.measurements:
+        if any(a != AXES for a in meas.axes):
+            raise MarkerSetError(
+                f"{where}: measurement {meas.name!r}: model {model.definition.name} scales "
+                "segments uniformly (axes must be XYZ)"
+            )
     for meas in markerset.measurements:
         for segment in meas.segments:
             if segment not in segments:
@@ -220,6 +260,18 @@ def check_against_model(markerset: MarkerSet, model: HumanModel) -> None:
         for segment in pair:
             if segment not in segments:
                 raise MarkerSetError(f"{where}: fallbacks name segment {segment!r}, {lacks}")
+
+
+def _check_bodies(markerset: MarkerSet, model: HumanModel, where: str, lacks: str) -> None:
+    """Measurements of an OpenSim model scale bodies; fallbacks are not used there."""
+    for meas in markerset.measurements:
+        for body in meas.segments:
+            if not model.model.existBodyName(body):
+                raise MarkerSetError(
+                    f"{where}: measurement {meas.name!r} names body {body!r}, {lacks}"
+                )
+    if markerset.fallbacks:
+        raise MarkerSetError(f"{where}: [fallbacks] is for URDF models; OpenSim models keep 1.0")
 
 
 def _parse(raw: dict[str, Any], path: Path) -> MarkerSet:
@@ -288,7 +340,9 @@ def _marker(entry: Any, path: Path, index: int) -> MarkerDef:
 
 
 def _measurement(entry: Any, path: Path, index: int) -> ScaleMeasurement:
-    label = _fields(entry, _MEASUREMENT_KEYS, path, "measurement", index)
+    label = _fields(
+        entry, _MEASUREMENT_KEYS, path, "measurement", index, _OPTIONAL_MEASUREMENT_KEYS
+    )
     if not isinstance(entry["pairs"], list):
         raise MarkerSetError(f"{path}: {label}: pairs must be a list of [marker, marker]")
     pairs = []
@@ -301,6 +355,7 @@ def _measurement(entry: Any, path: Path, index: int) -> ScaleMeasurement:
         name=_string(entry["name"], path, f"measurements[{index}].name"),
         segments=tuple(_strings(entry["segments"], path, f"{label}: segments")),
         pairs=tuple(pairs),
+        axes=tuple(_strings(entry["axes"], path, f"{label}: axes")) if "axes" in entry else (),
     )
 
 
@@ -361,8 +416,10 @@ def to_toml(
             f"name = {_str(meas.name)}",
             f"segments = [{', '.join(_str(s) for s in meas.segments)}]",
             f"pairs = [{pairs}]",
-            "",
         ]
+        if meas.axes:
+            out.append(f"axes = [{', '.join(_str(a) for a in meas.axes)}]")
+        out.append("")
     out += ["# Rigid clusters (>= 3 markers each) for rigid-body gap filling.", "[clusters]"]
     out += [f"{_key(k)} = [{', '.join(_str(m) for m in v)}]" for k, v in markerset.clusters.items()]
     out += ["", "# segment = segment whose factor it takes without a usable measurement."]

@@ -1,8 +1,10 @@
-"""The subject folder: model.urdf, markerset.toml and scale_report.json."""
+"""The subject folder: the scaled model (model.urdf or model.osim) and its definition
+(model.toml), the placed marker set (markerset.toml) and scale_report.json."""
 
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,14 +12,19 @@ import numpy as np
 
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import InputFileError
-from roofing_pipeline.model.definition import ModelDefinition, load_model_definition
+from roofing_pipeline.model.definition import (
+    DEFINITION_FILE,
+    ModelDefinition,
+    load_model_definition,
+)
 from roofing_pipeline.model.human import HumanModel, build_human_model
 from roofing_pipeline.model.markerset import MarkerSet, load_markerset, write_markerset
 from roofing_pipeline.provenance import versions
-from roofing_pipeline.subject.scale import MODEL_FILE, ScaledSubject
+from roofing_pipeline.subject.scale import MODEL_FILES, ScaledSubject
 
 MARKERSET_FILE = "markerset.toml"
 REPORT_FILE = "scale_report.json"
+STATIC_POSE_FILE = "static_pose.mot"
 
 
 @dataclass(frozen=True)
@@ -32,6 +39,15 @@ class SubjectFolder:
 
 def _nan_to_none(value):
     return None if isinstance(value, float) and not np.isfinite(value) else value
+
+
+def subject_definition_text(definition: ModelDefinition) -> str:
+    """The definition, as the subject folder keeps it: its model file is the scaled one."""
+    text = definition.source.read_text(encoding="utf-8")
+    if definition.kind == "urdf":
+        line = f'urdf = "{MODEL_FILES["urdf"]}"  # this subject\'s scaled URDF'
+        text = re.sub(r"^urdf\s*=.*$", line, text, count=1, flags=re.MULTILINE)
+    return f"# Copied from {definition.source} by roofing-pipeline scale.\n{text}"
 
 
 def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str) -> dict:
@@ -73,36 +89,66 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
         "manual_factors": subject.options.manual_factors,
         "markerset": subject.markerset.name,
         "model": subject.human.definition.name,
+        "model_kind": subject.human.definition.kind,
+        "factor_convention": (
+            "per body: [sx, sy, sz] along its axes (OpenSim ScaleTool)"
+            if subject.human.definition.kind == "osim"
+            else "per segment, uniform"
+        ),
         "static_file": static_file,
         "static_sha256": static_sha256,
         "versions": versions(),
     }
 
 
+def static_pose_mot(subject: ScaledSubject) -> str:
+    """The static pose after marker placement as a one-row OpenSim .mot (degrees, metres)."""
+    from roofing_pipeline.ik import io as ik_io
+    from roofing_pipeline.ik.pose import coordinate_names, coordinate_rotational
+
+    human, pose = subject.human, subject.fit_after.pose
+    R_model_lab = human.definition.R_model_lab
+    root = human.root.coordinates(pose.p_lab_root_m, pose.R_lab_root, R_model_lab)
+    values = np.concatenate([root, human.coordinate_map.full(pose.coordinates)])[None]
+    names = coordinate_names(human)
+    rows = ik_io.mot_rows(np.zeros(1), coordinate_rotational(human), values)
+    body = "\n".join("\t".join(f"{v:.10g}" for v in row) for row in rows)
+    return ik_io.mot_header("static pose", 1, names) + body + "\n"
+
+
 def write_subject(subject: ScaledSubject, out_dir: str | Path, report: dict) -> Path:
     """Write the subject folder atomically (a failed write leaves no partial folder)."""
     out_dir = Path(out_dir)
+    definition = subject.human.definition
     with atomic_dir(out_dir) as tmp:
-        (tmp / MODEL_FILE).write_text(subject.urdf_xml)
+        (tmp / MODEL_FILES[definition.kind]).write_text(subject.model_text, encoding="utf-8")
+        (tmp / DEFINITION_FILE).write_text(subject_definition_text(definition), encoding="utf-8")
         write_markerset(
             subject.markerset,
             tmp / MARKERSET_FILE,
             header=f"Placed on {out_dir.name} by roofing-pipeline scale (body-frame offsets, m)",
         )
         (tmp / REPORT_FILE).write_text(json.dumps(report, indent=2) + "\n")
+        (tmp / STATIC_POSE_FILE).write_text(static_pose_mot(subject), encoding="utf-8")
     return out_dir
 
 
 def load_subject(path: str | Path, definition: ModelDefinition | None = None) -> SubjectFolder:
     """Read a subject folder written by `roofing-pipeline scale`."""
     path = Path(path)
-    for name in (MODEL_FILE, MARKERSET_FILE, REPORT_FILE):
+    if definition is None and (path / DEFINITION_FILE).is_file():
+        definition = load_model_definition(path)
+    definition = definition or load_model_definition()
+    model_file = MODEL_FILES[definition.kind]
+    for name in (model_file, MARKERSET_FILE, REPORT_FILE):
         if not (path / name).is_file():
             raise InputFileError(
                 path / name, "missing: not a subject folder (run roofing-pipeline scale)"
             )
-    definition = definition or load_model_definition()
-    human = build_human_model(definition, urdf_path=path / MODEL_FILE)
+    if definition.kind == "osim":
+        human = build_human_model(definition)
+    else:
+        human = build_human_model(definition, urdf_path=path / model_file)
     markerset = load_markerset(path / MARKERSET_FILE, model=human)
     try:
         report = json.loads((path / REPORT_FILE).read_text())

@@ -11,7 +11,7 @@ import pinocchio as pin
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.solver import FramePose, FrameSolver
-from roofing_pipeline.ik.track import cold_start
+from roofing_pipeline.ik.track import TrialTracker
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 
@@ -46,27 +46,35 @@ def targets_in_set_order(problem: IKProblem, labels, positions_m: np.ndarray) ->
     return out
 
 
-def fit_static_pose(problem: IKProblem, targets_m: np.ndarray, *, source: str = "") -> StaticFit:
-    """IK of one (time-averaged) frame from a cold start on the root markers."""
+def fit_static_pose(
+    problem: IKProblem,
+    targets_m: np.ndarray,
+    *,
+    source: str = "",
+    start: FramePose | None = None,
+) -> StaticFit:
+    """IK of one (time-averaged) frame: from `start`, or a staged cold start as the trial IK
+    does one (root markers first, proximal segments next, limb restarts if needed)."""
     present = np.all(np.isfinite(targets_m), axis=1)
-    start = cold_start(problem, targets_m, present)
-    if start is None:
-        raise MarkerError(
-            f"{source}: the static trial has fewer than {problem.settings.min_root_markers} "
-            "markers on the root segment (pelvis); cannot fit the static pose"
-        )
     sqrt_w = np.sqrt(problem.weights * present)
-    solution = FrameSolver(problem).solve(
-        targets_m, sqrt_w, start, max_iterations=problem.settings.first_frame_iterations
-    )
+    if start is not None:
+        solution = FrameSolver(problem).solve(
+            targets_m, sqrt_w, start, max_iterations=problem.settings.first_frame_iterations
+        )
+    else:
+        solution = TrialTracker(problem).cold_solve(targets_m, sqrt_w, present)
+    if solution is None:
+        raise MarkerError(
+            f"{source}: the static trial has fewer than 3 markers on the root segment "
+            "(pelvis); cannot fit the static pose"
+        )
     errors = np.linalg.norm(solution.model_points_m - targets_m, axis=1)
     return StaticFit(solution.pose, problem.marker_names, np.where(present, errors, np.nan))
 
 
-def q_of_pose(pose: FramePose) -> np.ndarray:
-    """Pinocchio q (root position, quaternion xyzw, angles) of a FramePose."""
-    quat = pin.Quaternion(pose.R_lab_root).normalized().coeffs()
-    return np.concatenate([pose.p_lab_root_m, quat, pose.angles_rad])
+def q_of_pose(human: HumanModel, pose: FramePose) -> np.ndarray:
+    """Pinocchio q (root position, quaternion xyzw, joint values) of a FramePose."""
+    return human.q_of(pose.p_lab_root_m, pose.R_lab_root, pose.coordinates)
 
 
 def place_markers(
@@ -74,7 +82,7 @@ def place_markers(
 ) -> MarkerSet:
     """Move every non-anatomical marker seen in the static trial onto its measured position."""
     data = human.model.createData()
-    pin.framesForwardKinematics(human.model, data, q_of_pose(fit.pose))
+    pin.framesForwardKinematics(human.model, data, q_of_pose(human, fit.pose))
     by_name = dict(zip(fit.marker_names, targets_m, strict=True))
     moved = []
     for marker in markerset.markers:

@@ -31,7 +31,7 @@ from roofing_pipeline.subject.static import (
     mean_pose,
 )
 
-MODEL_FILE = "model.urdf"
+MODEL_FILES = {"urdf": "model.urdf", "osim": "model.osim"}
 
 # Static fits keep uncertain coordinates near the standing pose (OpenSim's MarkerPlacer starts
 # from the default pose for the same reason): a firmer pull towards 0 than the trial IK's.
@@ -57,18 +57,22 @@ class ScaleOptions:
 class ScaledSubject:
     """A subject's scaled model and placed marker set, with what the scaling measured.
 
+    model_text: the scaled model file (URDF, or .osim with the placed markers), to be
+        written as MODEL_FILES[kind] in the subject folder.
+    factors: per segment (URDF models) or per body and axis (OpenSim models, BodyFactors).
     fit_before / fit_after: static fit errors before and after marker placement.
-    standing_height_m: top of the head to the soles in the standing pose, from the meshes.
+    standing_height_m: top of the head to the soles in the standing pose, from the meshes
+        (None for models without meshes).
     """
 
     human: HumanModel
-    urdf_xml: str
+    model_text: str
     markerset: MarkerSet
     factors: ScaleFactors
     window: StaticWindow
     fit_before: StaticFit
     fit_after: StaticFit
-    standing_height_m: float
+    standing_height_m: float | None
     options: ScaleOptions
 
 
@@ -99,6 +103,10 @@ def scale_subject(
     """Scale the generic model to the static trial and place the marker set on it."""
     options = options or ScaleOptions()
     definition = definition or load_model_definition()
+    if definition.kind == "osim":
+        from roofing_pipeline.osim.subject import scale_osim_subject
+
+        return scale_osim_subject(static, markerset, options, definition, cache_dir=cache_dir)
     generic = build_human_model(definition)
     window = find_static_window(static, time_range_s=options.time_range_s)
     check_still(static, window)
@@ -112,20 +120,48 @@ def scale_subject(
         iterations=options.refine_iterations,
     )
     xml = scale_urdf(generic.urdf_path, definition, factors.factors, mass_kg=options.mass_kg)
-    urdf_path = (subject_dir or Path(".")) / MODEL_FILE
+    urdf_path = (subject_dir or Path(".")) / MODEL_FILES["urdf"]
     human = build_human_model(definition, urdf_path=urdf_path, urdf_xml=xml)
     scaled_set = scale_markerset(markerset, definition, factors.factors)
-    settings = dataclasses.replace(
+    settings = static_settings(options, definition)
+    before, placed, after = fit_and_place(
+        human, scaled_set, static, window, settings, cache_dir=cache_dir
+    )
+    height = standing_height_m(human, urdf_xml=xml)
+    return ScaledSubject(human, xml, placed, factors, window, before, after, height, options)
+
+
+def static_settings(options: ScaleOptions, definition: ModelDefinition) -> IKSettings:
+    """The IK settings of the static fit: the trial's, with the static regularisation for URDF
+    models; OpenSim models keep the trial's, since their placement coordinate tasks do that
+    job and OpenSim's MarkerPlacer has no other pull."""
+    if definition.kind == "osim":
+        return options.ik
+    return dataclasses.replace(
         options.ik, regularization_m2_per_rad2=STATIC_REGULARIZATION_M2_PER_RAD2
     )
+
+
+def fit_and_place(
+    human: HumanModel,
+    markerset: MarkerSet,
+    static: MarkerTrajectories,
+    window: StaticWindow,
+    settings: IKSettings,
+    *,
+    cache_dir: Path | None = None,
+    place: bool = True,
+) -> tuple[StaticFit, MarkerSet, StaticFit]:
+    """Static fit on the window's mean pose, marker placement, and the fit after it."""
     problem = build_ik_problem(
-        human, scaled_set, settings, cache_dir=cache_dir, placement_weights=True
+        human, markerset, settings, cache_dir=cache_dir, placement_weights=True
     )
     targets = targets_in_set_order(problem, static.labels, mean_pose(static, window))
     source = static.metadata.source_file
     before = fit_static_pose(problem, targets, source=source)
-    placed = place_markers(human, scaled_set, before, targets)
+    if not place:
+        return before, markerset, before
+    placed = place_markers(human, markerset, before, targets)
     problem = build_ik_problem(human, placed, settings, cache_dir=cache_dir, placement_weights=True)
-    after = fit_static_pose(problem, targets, source=source)
-    height = standing_height_m(human, urdf_xml=xml)
-    return ScaledSubject(human, xml, placed, factors, window, before, after, height, options)
+    # From the placement pose: the placed markers fit it, a cold start could miss it.
+    return before, placed, fit_static_pose(problem, targets, source=source, start=before.pose)

@@ -15,7 +15,11 @@ from tqdm import tqdm
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik.flags import FrameFlag
-from roofing_pipeline.ik.pose import compute_pose_outputs, coordinate_names
+from roofing_pipeline.ik.pose import (
+    compute_pose_outputs,
+    coordinate_names,
+    coordinate_rotational,
+)
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.ik.trial import solve_chunks
@@ -39,6 +43,14 @@ IK_H5, MOT, STO, REPORT, CLEAN_REPORT = (
 )
 
 
+ROOT_CONVENTIONS = {
+    "lab_zxy": "pelvis_tx/ty/tz: root position in the lab (m); pelvis_rz/rx/ry: intrinsic ZXY "
+    "angles of the root in the model world (rad)",
+    "osim": "the OpenSim root joint's coordinates: translations (m) in its parent frame in "
+    "ground (the model world), rotations (rad) body-fixed about its axes, as OpenSim defines them",
+}
+
+
 @dataclass(frozen=True)
 class IKOptions:
     """Settings of the `ik` step: marker cleaning, the IK engine, and the subject to use."""
@@ -52,6 +64,7 @@ def _h5_writer(h5, subject: SubjectFolder, problem, attrs: dict) -> ik_io.IKH5Wr
     return ik_io.IKH5Writer(
         h5,
         coordinate_names=coordinate_names(subject.human),
+        coordinate_rotational=coordinate_rotational(subject.human),
         marker_names=problem.marker_names,
         keypoint_names=tuple(k.name for k in kps),
         hinge=np.array([k.hinge for k in kps]),
@@ -88,10 +101,14 @@ def run_ik(
     subject_name, input_sha256 = raw.metadata.subject, sha256_file(trial_path)
     del raw  # long trials: keep one copy of the positions, the cleaned one
     names = coordinate_names(subject.human)
+    rotational = coordinate_rotational(subject.human)
     attrs = {
         "units": "SI: metres, radians, seconds (rotations/zxy_deg in degrees)",
         "lab_frame": "lab frame of the C3D (Z up for VICON); model world = R_model_lab @ lab",
         "R_model_lab": subject.human.definition.R_model_lab.tolist(),
+        "model": subject.human.definition.name,
+        "model_kind": subject.human.definition.kind,
+        "root_coordinates": ROOT_CONVENTIONS[subject.human.root.kind],
         "rate_hz": markers.rate_hz,
         "first_frame": markers.first_frame,
         "input_file": str(trial_path),
@@ -121,7 +138,7 @@ def run_ik(
                 t = time_s[start : start + len(chunk.flags)]
                 pose = compute_pose_outputs(subject.human, chunk)
                 writer.append(t, pose, chunk)
-                ik_io.append_rows(mot, ik_io.mot_rows(t, names, pose.coordinates))
+                ik_io.append_rows(mot, ik_io.mot_rows(t, rotational, pose.coordinates))
                 ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
                 stats.add(chunk.marker_errors_m, chunk.flags, np.isfinite(pose.q[:, 0]))
             seconds = time.perf_counter() - t0

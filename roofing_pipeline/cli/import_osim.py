@@ -1,0 +1,44 @@
+"""`roofing-pipeline import-osim`: an OpenSim model, its markers and setups to a model folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "import-osim",
+        help="import an OpenSim model (.osim, versions 30000-40600) as a model folder",
+        description="Write a model folder that scale, ik, run, export-h5, synth and report "
+        "accept as --model DIR: the model with its markers, model.toml (keypoints, "
+        "lab-to-model rotation, IK coordinate tasks), markerset.toml (IK and placement "
+        "weights, scale measurements).",
+    )
+    p.add_argument("model", type=Path, help="OpenSim model file (.osim)")
+    p.add_argument("--markers", type=Path, help="MarkerSet file (default: the model's markers)")
+    p.add_argument("--scale-setup", type=Path, help="ScaleTool setup (measurements, placer)")
+    p.add_argument("--ik-setup", type=Path, help="InverseKinematicsTool setup (task weights)")
+    p.add_argument("--name", help="model name (default: the folder's name)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="model folder to write")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from roofing_pipeline.osim.importer import import_osim
+
+    result = import_osim(
+        args.model,
+        args.output,
+        markers=args.markers,
+        scale_setup=args.scale_setup,
+        ik_setup=args.ik_setup,
+        name=args.name,
+    )
+    print(
+        f"{result.n_bodies} bodies, {result.n_coordinates} coordinates ({result.n_free} free "
+        f"after the root's six), {result.n_markers} markers, {result.n_measurements} scale "
+        "measurements"
+    )
+    print(f"wrote {result.folder}/ (model.osim, model.toml, markerset.toml)")
+    return 0

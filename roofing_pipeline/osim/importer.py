@@ -1,0 +1,194 @@
+"""`import-osim`: turn an OpenSim model, its markers and setups into a model folder.
+
+The folder holds:
+- model.osim: the model, with the --markers MarkerSet merged in (OpenSim opens it as is);
+- model.toml: the definition (keypoints, segments, lab-to-model rotation, IK coordinate tasks,
+  the scale setup's defaults), commented, for a person to read and change;
+- markerset.toml: the markers with their IK weights (IK setup) and placement weights (scale
+  setup's MarkerPlacer), `anatomical` = OpenSim's `fixed`, and the scale measurements;
+- the setups as given (scale_setup.xml, ik_setup.xml) and the licence found beside the model.
+"""
+
+from __future__ import annotations
+
+import copy
+import shutil
+import warnings
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from roofing_pipeline.atomic import atomic_dir
+from roofing_pipeline.errors import ModelError
+from roofing_pipeline.model.definition import DEFINITION_FILE, load_model_definition
+from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement, to_toml
+from roofing_pipeline.osim.build import build_osim_model, weld_segments
+from roofing_pipeline.osim.document import (
+    MarkerRecord,
+    OsimDocument,
+    parse_document,
+    read_marker_file,
+    read_osim,
+)
+from roofing_pipeline.osim.keypoints import keypoints_toml, map_keypoints
+from roofing_pipeline.osim.model_toml import definition_toml
+from roofing_pipeline.osim.setups import ScaleSetup, TaskSet, read_ik_setup, read_scale_setup
+
+MODEL_OSIM, MARKERSET = "model.osim", "markerset.toml"
+LICENCE_NAMES = ("LICENSE", "LICENSE.txt", "LICENCE", "COPYING")
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """What `import_osim` wrote: the folder and a summary for the user."""
+
+    folder: Path
+    n_bodies: int
+    n_coordinates: int
+    n_free: int
+    n_markers: int
+    n_measurements: int
+    dropped: tuple[str, ...]
+
+
+def _measurements(
+    setup: ScaleSetup | None, doc: OsimDocument, names: set[str]
+) -> tuple[tuple[ScaleMeasurement, ...], list[str]]:
+    """The setup's measurements on this model; bodies the model lacks are dropped (OpenSim
+    ignores them too), markers it lacks are an error."""
+    if setup is None:
+        return (), []
+    bodies = {b.name for b in doc.bodies}
+    out, dropped = [], []
+    for meas in setup.measurements:
+        for a, b in meas.pairs:
+            for marker in (a, b):
+                if marker not in names:
+                    raise ModelError(
+                        f"{setup.path}: measurement {meas.name} names marker {marker!r}, "
+                        "which the marker set lacks"
+                    )
+        kept = [bs for bs in meas.bodies if bs.body in bodies]
+        dropped += [f"{meas.name}: body {bs.body}" for bs in meas.bodies if bs.body not in bodies]
+        if kept:
+            out.append(
+                ScaleMeasurement(
+                    meas.name,
+                    tuple(bs.body for bs in kept),
+                    meas.pairs,
+                    tuple(bs.axes for bs in kept),
+                )
+            )
+    return tuple(out), dropped
+
+
+def _markerset(
+    name: str,
+    markers: tuple[MarkerRecord, ...],
+    ik: TaskSet | None,
+    setup: ScaleSetup | None,
+    doc: OsimDocument,
+) -> tuple[MarkerSet, list[str]]:
+    defs = []
+    for m in markers:
+        weight = 1.0 if ik is None else ik.marker_weights.get(m.name, 0.0)
+        placement = None if setup is None else setup.placer.marker_weights.get(m.name, 0.0)
+        defs.append(
+            MarkerDef(
+                name=m.name,
+                body=m.body,
+                offset_m=tuple(float(v) for v in m.location_m),
+                weight=weight,
+                anatomical=m.fixed,
+                placement_weight=placement,
+            )
+        )
+    measurements, dropped = _measurements(setup, doc, {m.name for m in markers})
+    return MarkerSet(name, tuple(defs), measurements, {}, {}), dropped
+
+
+def _merged_osim(doc: OsimDocument, markers_path: Path | None) -> ET.ElementTree:
+    """The model document with the markers file's MarkerSet in place of its own."""
+    tree, version = parse_document(doc.path)
+    if markers_path is None:
+        return tree
+    marker_tree, marker_version = parse_document(markers_path)
+    if (version >= 40000) != (marker_version >= 40000):
+        raise ModelError(
+            f"{markers_path}: document version {marker_version} does not match the model's "
+            f"{version} (save both with the same OpenSim)"
+        )
+    model = tree.getroot().find("Model")
+    for old in model.findall("MarkerSet"):
+        model.remove(old)
+    model.append(copy.deepcopy(marker_tree.getroot().find("MarkerSet")))
+    return tree
+
+
+def import_osim(
+    model_path: str | Path,
+    out_dir: str | Path,
+    *,
+    markers: str | Path | None = None,
+    scale_setup: str | Path | None = None,
+    ik_setup: str | Path | None = None,
+    name: str | None = None,
+) -> ImportResult:
+    """Write the model folder `out_dir` (atomically) from an .osim and its files."""
+    out_dir = Path(out_dir)
+    doc = read_osim(model_path)
+    records = read_marker_file(markers, doc) if markers is not None else doc.markers
+    if not records:
+        raise ModelError(f"{model_path}: the model has no markers; give --markers FILE")
+    setup = read_scale_setup(scale_setup) if scale_setup is not None else None
+    ik = read_ik_setup(ik_setup) if ik_setup is not None else None
+    name = name or out_dir.name
+    markerset, dropped = _markerset(name, records, ik, setup, doc)
+    if dropped:
+        warnings.warn(
+            f"{scale_setup}: {len(dropped)} body scales name bodies the model lacks, ignored as "
+            f"OpenSim ignores them ({'; '.join(dropped)})",
+            stacklevel=2,
+        )
+    keypoints = map_keypoints(doc)
+    segments = weld_segments(doc)
+    text = definition_toml(
+        name=name,
+        doc=doc,
+        keypoints_text=keypoints_toml(keypoints),
+        keypoints=keypoints,
+        segments=segments,
+        ik=ik,
+        setup=setup,
+        sources={"model": model_path, "markers": markers, "scale": scale_setup, "ik": ik_setup},
+    )
+    with atomic_dir(out_dir) as tmp:
+        _merged_osim(doc, Path(markers) if markers else None).write(
+            tmp / MODEL_OSIM, encoding="UTF-8", xml_declaration=True
+        )
+        (tmp / DEFINITION_FILE).write_text(text, encoding="utf-8")
+        header = (
+            f"Markers of {Path(markers or model_path).name} on {Path(model_path).name}: "
+            "offsets in the body frames (m), weight = IK task weight, placement_weight = "
+            "MarkerPlacer task weight, anatomical = OpenSim's fixed."
+        )
+        (tmp / MARKERSET).write_text(to_toml(markerset, header=header), encoding="utf-8")
+        for source, target in ((scale_setup, "scale_setup.xml"), (ik_setup, "ik_setup.xml")):
+            if source is not None:
+                shutil.copyfile(source, tmp / target)
+        for licence in LICENCE_NAMES:
+            if (Path(model_path).parent / licence).is_file():
+                shutil.copyfile(Path(model_path).parent / licence, tmp / licence)
+                break
+        # The folder must load as it will be used: a model that fails here is never written.
+        build_osim_model(load_model_definition(tmp), document=read_osim(tmp / MODEL_OSIM))
+    free = [c for c in build_osim_model(load_model_definition(out_dir)).free_coordinates]
+    return ImportResult(
+        folder=out_dir,
+        n_bodies=len(doc.bodies),
+        n_coordinates=sum(len(j.coordinates) for j in doc.joints),
+        n_free=len(free),
+        n_markers=len(records),
+        n_measurements=len(markerset.measurements),
+        dropped=tuple(dropped),
+    )

@@ -1,0 +1,93 @@
+"""Map the 14 dataset keypoints onto an OpenSim model's joints (written to model.toml).
+
+Each keypoint is a joint centre (the joint's child frame) and the rotation of a child body
+relative to a parent body. The joints are found by name, as full-body OpenSim models name
+them (Rajagopal, Hamner/gait2392, Pose2Sim: hip_r, walker_knee_r or knee_r, ankle_r, back,
+acromial_r or shoulder_r, elbow_r, radius_hand_r or wrist_r); the user can edit the result.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from roofing_pipeline.errors import ModelError
+from roofing_pipeline.model.definition import KEYPOINT_ORDER, KeypointDef
+from roofing_pipeline.osim.document import GROUND, JointRecord, OsimDocument
+
+# (keypoint, joint name patterns, hinge); "{s}" is r or l. First match wins.
+_PATTERNS = {
+    "hip": ([r"hip_{s}$", r"^{s}_?hip$", r"^hip_{side}$"], False),
+    "knee": ([r"knee.*_{s}$", r"^{s}_?knee", r"knee_{side}$"], True),
+    "ankle": ([r"ankle.*_{s}$", r"^{s}_?ankle", r"ankle_{side}$"], False),
+    "shoulder": (
+        [r"acromial_{s}$", r"shoulder.*_{s}$", r"^{s}_?shoulder", r"glenohumeral_{s}$"],
+        False,
+    ),
+    "elbow": ([r"elbow.*_{s}$", r"^{s}_?elbow", r"elbow_{side}$"], True),
+    "wrist": ([r"radius_hand_{s}$", r"wrist.*_{s}$", r"^{s}_?wrist", r"hand_{s}$"], False),
+}
+_BACK = [r"^back$", r"lumbar", r"L5_S1", r"^spine", r"pelvis_torso"]
+# Ankle rotations are those of the foot: the calcaneus, below the subtalar joint.
+_FOOT_BODY = r"^calcn_{s}$"
+
+
+@dataclass(frozen=True)
+class _Found:
+    joint: JointRecord
+    child_body: str
+
+
+def _find(doc: OsimDocument, patterns: list[str], side: str | None) -> JointRecord | None:
+    words = {"s": side or "", "side": {"r": "right", "l": "left"}.get(side or "", "")}
+    for pattern in patterns:
+        regex = re.compile(pattern.format(**words), re.IGNORECASE)
+        for joint in doc.joints:
+            if regex.search(joint.name):
+                return joint
+    return None
+
+
+def _foot(doc: OsimDocument, ankle: JointRecord, side: str) -> str:
+    regex = re.compile(_FOOT_BODY.format(s=side), re.IGNORECASE)
+    for body in doc.bodies:
+        if regex.search(body.name):
+            return body.name
+    return ankle.child.body
+
+
+def map_keypoints(doc: OsimDocument) -> tuple[KeypointDef, ...]:
+    """The 14 keypoints on `doc`'s joints; ModelError naming a keypoint no joint matches."""
+    root = next(j for j in doc.joints if j.parent.body == GROUND)
+    found: dict[str, KeypointDef] = {
+        "pelvis": KeypointDef("pelvis", root.name, "world", root.child.body)
+    }
+    back = _find(doc, _BACK, None)
+    if back is None:
+        raise ModelError(f"{doc.path}: no joint looks like the back (lumbar); pass --keypoints")
+    found["back"] = KeypointDef("back", back.name, back.parent.body, back.child.body)
+    for side in ("r", "l"):
+        for part, (patterns, hinge) in _PATTERNS.items():
+            name = f"{side}_{part}"
+            joint = _find(doc, patterns, side)
+            if joint is None:
+                raise ModelError(f"{doc.path}: no joint looks like the {name}; pass --keypoints")
+            child = _foot(doc, joint, side) if part == "ankle" else joint.child.body
+            found[name] = KeypointDef(name, joint.name, joint.parent.body, child, hinge)
+    return tuple(found[name] for name in KEYPOINT_ORDER)
+
+
+def keypoints_toml(keypoints: tuple[KeypointDef, ...]) -> str:
+    """The [[keypoints]] tables of model.toml."""
+    out = []
+    for kp in keypoints:
+        out += [
+            "[[keypoints]]",
+            f'name = "{kp.name}"',
+            f'joint = "{kp.joint}"',
+            f'parent_body = "{kp.parent_body}"',
+            f'child_body = "{kp.child_body}"',
+        ]
+        out += ["hinge = true"] if kp.hinge else []
+        out.append("")
+    return "\n".join(out)

@@ -1,0 +1,145 @@
+"""The commented model.toml that `import-osim` writes into a model folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from roofing_pipeline.model.definition import CoordinateTask, KeypointDef
+from roofing_pipeline.osim.document import OsimDocument
+from roofing_pipeline.osim.setups import ScaleSetup, TaskSet
+
+VICON_R_MODEL_LAB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
+
+
+def _s(value: str) -> str:
+    return json.dumps(str(value))
+
+
+def _list(values) -> str:
+    return "[" + ", ".join(_s(v) for v in values) + "]"
+
+
+def _tasks(tasks: tuple[CoordinateTask, ...]) -> str:
+    items = []
+    for t in tasks:
+        value = "" if t.value is None else f", value = {t.value!r}"
+        items.append(f"{{coordinate = {_s(t.coordinate)}, weight = {t.weight!r}{value}}}")
+    return "[" + ", ".join(items) + "]"
+
+
+def cold_start_stages(
+    doc: OsimDocument, keypoints: tuple[KeypointDef, ...], segments: dict[str, tuple[str, ...]]
+) -> list[list[str]]:
+    """Proximal segments first (pelvis, trunk and what hangs on it, thighs, upper arms), then
+    shanks and forearms; the rest comes last."""
+    seg = {body: name for name, bodies in segments.items() for body in bodies}
+    kp = {k.name: k for k in keypoints}
+    joints = {j.name: j for j in doc.joints}
+    trunk = seg[joints[kp["back"].joint].child.body]
+    shoulders = {kp["r_shoulder"].joint, kp["l_shoulder"].joint}
+    first = {seg[joints[kp["pelvis"].joint].child.body], trunk}
+    for name in ("r_hip", "l_hip", "r_shoulder", "l_shoulder"):
+        first.add(seg[joints[kp[name].joint].child.body])
+    for j in doc.joints:
+        if seg.get(j.parent.body) == trunk and j.name not in shoulders:
+            first.add(seg[j.child.body])
+    second = set()
+    for name in ("r_knee", "l_knee", "r_elbow", "l_elbow"):
+        second.add(seg[joints[kp[name].joint].child.body])
+    forearms = {seg[joints[kp[n].joint].child.body] for n in ("r_elbow", "l_elbow")}
+    for j in doc.joints:
+        if seg.get(j.parent.body) in forearms and j.name not in (
+            kp["r_wrist"].joint,
+            kp["l_wrist"].joint,
+        ):
+            second.add(seg[j.child.body])
+    order = list(segments)
+    return [
+        [s for s in order if s in first],
+        [s for s in order if s in second - first],
+    ]
+
+
+def _scale_section(setup: ScaleSetup | None) -> list[str]:
+    out = ["[scale]"]
+    if setup is None:
+        return [*out, "# No scale setup was given: scale with a marker set's measurements.", ""]
+    out.append(f"# From {setup.path.name} (OpenSim ScaleTool); `scale` flags override these.")
+    if setup.mass_kg is not None:
+        out.append(f"mass_kg = {setup.mass_kg!r}")
+    out.append(
+        f"preserve_mass_distribution = {'true' if setup.preserve_mass_distribution else 'false'}"
+    )
+    out.append(f"scaling_order = {_list(setup.scaling_order)}")
+    if setup.time_range_s is not None:
+        a, b = setup.time_range_s
+        out.append(f"# The setup's time range ({a!r}-{b!r} s) is its own trial's: `scale` finds")
+        out.append("# the stillest second of each static trial instead (--time-range A B).")
+    note = "" if setup.placer_apply else " (the setup's MarkerPlacer had apply = false)"
+    out.append(f"# Marker placement moves the unfixed markers onto the static pose{note}.")
+    out.append("marker_placement = true")
+    if setup.manual_scales:
+        out.append("[scale.manual]")
+        out.append("# body = [sx, sy, sz] (OpenSim ScaleSet, applied per scaling_order)")
+        for body, factors in setup.manual_scales.items():
+            out.append(f"{_s(body)} = [{', '.join(repr(float(v)) for v in factors)}]")
+    return [*out, ""]
+
+
+def definition_toml(
+    *,
+    name: str,
+    doc: OsimDocument,
+    keypoints_text: str,
+    keypoints: tuple[KeypointDef, ...],
+    segments: dict[str, tuple[str, ...]],
+    ik: TaskSet | None,
+    setup: ScaleSetup | None,
+    sources: dict,
+) -> str:
+    """model.toml text of an imported model (see docs/models.md)."""
+    given = ", ".join(f"{k} {Path(v).name}" for k, v in sources.items() if v is not None)
+    root = next(j for j in doc.joints if j.parent.body == "ground")
+    R = ", ".join("[" + ", ".join(repr(v) for v in row) + "]" for row in VICON_R_MODEL_LAB)
+    stages = cold_start_stages(doc, keypoints, segments)
+    lines = [
+        f"# Model {name}, imported by roofing-pipeline import-osim ({given}).",
+        f"# OpenSim document version {doc.version}, model {doc.name!r}: {len(doc.bodies)} "
+        f"bodies, {len(doc.joints)} joints. Edit freely: this file is read, never rewritten.",
+        "",
+        "[model]",
+        f"name = {_s(name)}",
+        'kind = "osim"',
+        'osim = "model.osim"',
+        f"root_body = {_s(root.child.body)}",
+        'markerset = "markerset.toml"',
+        "",
+        "[lab_to_model]",
+        "# v_model = R_model_lab @ v_lab. OpenSim's ground is Y-up; VICON labs are Z-up (lab X",
+        "# forward, Y left, Z up: model X = lab X, Y = lab Z, Z = -lab Y). For Y-up marker files",
+        "# (written for OpenSim), use the identity.",
+        f"R_model_lab = [{R}]",
+        "",
+        "[segments]",
+        "# Bodies that move as one (welded to each other), named after the top one: markers",
+        "# on them share a segment (rigid-body fits, cold-start stages).",
+        *(f"{_s(k)} = {_list(v)}" for k, v in segments.items()),
+        "",
+        "[ik]",
+        "# Cold starts solve the markers of these segments first, then the next, then all.",
+        f"cold_start_stages = [{_list(stages[0])}, {_list(stages[1])}]",
+        "# Pairs of coordinates pulled towards equal values (none for OpenSim models).",
+        "coupled = []",
+        "# The IK setup's IKCoordinateTasks: weight per rad^2 (or m^2), as OpenSim's IK tool",
+        "# weighs them against w * m^2 of marker error; no value = the coordinate's default.",
+        f"coordinate_tasks = {_tasks(ik.coordinate_tasks if ik else ())}",
+        "# The scale setup's MarkerPlacer coordinate tasks (the static fit of marker placement).",
+        f"placement_coordinate_tasks = {_tasks(setup.placer.coordinate_tasks if setup else ())}",
+        "",
+        *_scale_section(setup),
+        "# The 14 dataset keypoints: the centre of `joint` (its child frame) and the rotation of",
+        "# child_body relative to parent_body, stored as intrinsic ZXY degrees (z, x, y).",
+        keypoints_text,
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,202 @@
+"""Read OpenSim tool setups: the IK tool's task weights and the Scale tool's measurements.
+
+IK setup (InverseKinematicsTool): IKMarkerTask weights (a marker without an applied task
+weighs 0, as OpenSim ignores it) and IKCoordinateTasks. Scale setup (ScaleTool): the subject
+mass, the ModelScaler's MeasurementSet (marker pairs and the bodies and axes each scales), its
+manual ScaleSet and scaling order, preserve_mass_distribution, and the MarkerPlacer's task
+weights and time range.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from roofing_pipeline.errors import ModelError
+from roofing_pipeline.model.definition import CoordinateTask
+from roofing_pipeline.osim.document import parse_document
+
+AXES = "XYZ"
+
+
+@dataclass(frozen=True)
+class TaskSet:
+    """Marker weights (applied tasks only) and coordinate tasks of one IKTaskSet."""
+
+    marker_weights: dict[str, float]
+    coordinate_tasks: tuple[CoordinateTask, ...]
+
+
+@dataclass(frozen=True)
+class BodyScale:
+    """A body a measurement scales, along `axes` (a subset of "XYZ")."""
+
+    body: str
+    axes: str
+
+
+@dataclass(frozen=True)
+class Measurement:
+    name: str
+    pairs: tuple[tuple[str, str], ...]
+    bodies: tuple[BodyScale, ...]
+
+
+@dataclass(frozen=True)
+class ScaleSetup:
+    """What a ScaleTool setup says (lengths in m, mass in kg, times in s).
+
+    manual_scales: body -> (sx, sy, sz) of the ScaleSet; scaling_order: "measurements"
+    and/or "manualScale", in order. placer_apply: the setup's MarkerPlacer <apply>.
+    """
+
+    path: Path
+    mass_kg: float | None
+    measurements: tuple[Measurement, ...]
+    manual_scales: dict[str, tuple[float, float, float]]
+    scaling_order: tuple[str, ...]
+    preserve_mass_distribution: bool
+    time_range_s: tuple[float, float] | None
+    placer_apply: bool
+    placer: TaskSet
+    placer_time_range_s: tuple[float, float] | None
+
+
+def _text(element: ET.Element | None) -> str:
+    return "" if element is None or element.text is None else element.text.strip()
+
+
+def _on(element: ET.Element, *, where: str) -> bool:
+    text = _text(element.find("apply")).lower() or "true"
+    if text not in ("true", "false"):
+        raise ModelError(f"{where}: <apply> must be true or false, got {text!r}")
+    return text == "true"
+
+
+def _number(element: ET.Element, tag: str, default: float, *, where: str) -> float:
+    text = _text(element.find(tag))
+    try:
+        return float(text) if text else default
+    except ValueError:
+        raise ModelError(f"{where}: <{tag}> must be a number, got {text!r}") from None
+
+
+def _range(element: ET.Element | None, *, where: str) -> tuple[float, float] | None:
+    text = _text(None if element is None else element.find("time_range"))
+    if not text:
+        return None
+    try:
+        a, b = (float(v) for v in text.split())
+    except ValueError:
+        raise ModelError(f"{where}: <time_range> must be two numbers, got {text!r}") from None
+    return (a, b)
+
+
+def _task_set(holder: ET.Element | None, *, where: str) -> TaskSet:
+    weights: dict[str, float] = {}
+    tasks = []
+    if holder is None:
+        return TaskSet(weights, ())
+    for task in holder.findall("IKTaskSet/objects/*"):
+        name = task.get("name", "")
+        label = f"{where}: task {name}"
+        weight = _number(task, "weight", 0.0, where=label)
+        if task.tag == "IKMarkerTask":
+            if _on(task, where=label):
+                weights[name] = weight
+        elif task.tag == "IKCoordinateTask":
+            if not _on(task, where=label) or weight <= 0:
+                continue
+            kind = _text(task.find("value_type")) or "default_value"
+            if kind not in ("default_value", "manual_value"):
+                raise ModelError(
+                    f"{label}: value_type {kind} is not supported (no coordinate file)"
+                )
+            value = _number(task, "value", 0.0, where=label) if kind == "manual_value" else None
+            tasks.append(CoordinateTask(name, weight, value))
+        else:
+            raise ModelError(f"{label}: task type {task.tag} is not supported")
+    return TaskSet(weights, tuple(tasks))
+
+
+def read_ik_setup(path: str | Path) -> TaskSet:
+    """The IK task set of an InverseKinematicsTool setup file."""
+    path = Path(path)
+    tree, _ = parse_document(path)
+    tool = tree.getroot().find("InverseKinematicsTool")
+    if tool is None:
+        raise ModelError(f"{path}: no <InverseKinematicsTool> element")
+    return _task_set(tool, where=str(path))
+
+
+def _measurement(element: ET.Element, *, where: str) -> Measurement:
+    name = element.get("name", "")
+    label = f"{where}: measurement {name}"
+    pairs = []
+    for pair in element.findall("MarkerPairSet/objects/MarkerPair"):
+        markers = _text(pair.find("markers")).split()
+        if len(markers) != 2:
+            raise ModelError(f"{label}: a marker pair must name two markers, got {markers}")
+        pairs.append((markers[0], markers[1]))
+    bodies = []
+    for scale in element.findall("BodyScaleSet/objects/BodyScale"):
+        axes = "".join(_text(scale.find("axes")).upper().split()) or AXES
+        if any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
+            raise ModelError(f"{label}: body {scale.get('name')}: axes {axes!r} not in X Y Z")
+        bodies.append(BodyScale(scale.get("name", ""), "".join(a for a in AXES if a in axes)))
+    if not pairs or not bodies:
+        raise ModelError(f"{label}: needs at least one marker pair and one body")
+    return Measurement(name, tuple(pairs), tuple(bodies))
+
+
+def _manual(scaler: ET.Element, *, where: str) -> dict[str, tuple[float, float, float]]:
+    out = {}
+    for scale in scaler.findall("ScaleSet/objects/Scale"):
+        body = _text(scale.find("segment")) or scale.get("name", "")
+        label = f"{where}: manual scale {body}"
+        if not _on(scale, where=label):
+            continue
+        try:
+            sx, sy, sz = (float(v) for v in _text(scale.find("scales")).split())
+        except ValueError:
+            raise ModelError(f"{label}: <scales> must be three numbers") from None
+        out[body] = (sx, sy, sz)
+    return out
+
+
+def read_scale_setup(path: str | Path) -> ScaleSetup:
+    """The ScaleTool setup file's measurements, manual scales and marker placer settings."""
+    path = Path(path)
+    tree, _ = parse_document(path)
+    tool = tree.getroot().find("ScaleTool")
+    if tool is None:
+        raise ModelError(f"{path}: no <ScaleTool> element")
+    where = str(path)
+    scaler = tool.find("ModelScaler")
+    placer = tool.find("MarkerPlacer")
+    measurements, manual, order = (), {}, ("measurements",)
+    preserve, window = True, None
+    if scaler is not None and _on(scaler, where=f"{where}: ModelScaler"):
+        measurements = tuple(
+            _measurement(m, where=where)
+            for m in scaler.findall("MeasurementSet/objects/Measurement")
+            if _on(m, where=f"{where}: measurement {m.get('name')}")
+        )
+        manual = _manual(scaler, where=where)
+        order = tuple(_text(scaler.find("scaling_order")).split()) or order
+        preserve = _text(scaler.find("preserve_mass_distribution")).lower() != "false"
+        window = _range(scaler, where=where)
+    mass = _number(tool, "mass", -1.0, where=where)
+    return ScaleSetup(
+        path=path,
+        mass_kg=mass if mass > 0 else None,
+        measurements=measurements,
+        manual_scales=manual,
+        scaling_order=order,
+        preserve_mass_distribution=preserve,
+        time_range_s=window,
+        placer_apply=placer is not None and _on(placer, where=f"{where}: MarkerPlacer"),
+        placer=_task_set(placer, where=where),
+        placer_time_range_s=_range(placer, where=where),
+    )

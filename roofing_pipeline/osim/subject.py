@@ -1,0 +1,119 @@
+"""Scale an imported OpenSim model to a subject: ScaleTool factors, then MarkerPlacer.
+
+The static window's frames give per-body, per-axis factors (osim.scale); the model document
+is scaled and read back, so the written .osim and the model the IK uses are the same; the
+static pose is solved with the marker set's placement weights and the definition's placement
+coordinate tasks, unfixed markers are moved onto it, and the placed markers are written into
+the scaled document's MarkerSet.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.model.definition import ModelDefinition
+from roofing_pipeline.model.markerset import MarkerSet
+from roofing_pipeline.osim.build import build_osim_model
+from roofing_pipeline.osim.document import document_from_tree, parse_document
+from roofing_pipeline.osim.scale import measure_body_factors, scale_osim_tree
+from roofing_pipeline.subject.scale import (
+    ScaledSubject,
+    ScaleOptions,
+    fit_and_place,
+    static_settings,
+)
+from roofing_pipeline.subject.static import check_still, find_static_window
+
+
+def scaled_markerset(markerset: MarkerSet, factors: dict) -> MarkerSet:
+    """Marker offsets multiplied element-wise by their body's factors (a new set)."""
+    markers = tuple(
+        dataclasses.replace(
+            m,
+            offset_m=tuple(
+                float(v) for v in np.asarray(m.offset_m) * np.asarray(factors.get(m.body, 1.0))
+            ),
+        )
+        for m in markerset.markers
+    )
+    return markerset.with_markers(markers)
+
+
+def write_markers(tree: ET.ElementTree, version: int, markerset: MarkerSet) -> ET.ElementTree:
+    """The tree with its MarkerSet replaced by `markerset` (OpenSim's layout of `version`)."""
+    model = tree.getroot().find("Model")
+    for old in model.findall("MarkerSet"):
+        model.remove(old)
+    holder = ET.SubElement(model, "MarkerSet", {"name": "markerset"})
+    objects = ET.SubElement(holder, "objects")
+    for m in markerset.markers:
+        marker = ET.SubElement(objects, "Marker", {"name": m.name})
+        if version < 40000:
+            ET.SubElement(marker, "body").text = m.body
+        else:
+            ET.SubElement(marker, "socket_parent_frame").text = f"/bodyset/{m.body}"
+        ET.SubElement(marker, "location").text = " ".join(repr(float(v)) for v in m.offset_m)
+        ET.SubElement(marker, "fixed").text = "true" if m.anatomical else "false"
+    ET.SubElement(holder, "groups")
+    return tree
+
+
+def _text(tree: ET.ElementTree) -> str:
+    ET.indent(tree, space="\t")
+    buffer = io.BytesIO()
+    tree.write(buffer, encoding="UTF-8", xml_declaration=True)
+    return buffer.getvalue().decode("utf-8")
+
+
+def scale_osim_subject(
+    static: MarkerTrajectories,
+    markerset: MarkerSet,
+    options: ScaleOptions,
+    definition: ModelDefinition,
+    *,
+    cache_dir: Path | None = None,
+) -> ScaledSubject:
+    """Scale the definition's OpenSim model to the static trial and place its markers."""
+    path = definition.osim_path()
+    tree, version = parse_document(path)
+    generic = build_osim_model(definition, document=document_from_tree(tree, version, path))
+    window = find_static_window(static, time_range_s=options.time_range_s)
+    check_still(static, window)
+    in_window = static.slice_frames(window.start, window.stop)
+    scale = definition.scale
+    manual = {k: tuple(v) for k, v in scale.get("manual", {}).items()}
+    factors = measure_body_factors(
+        in_window,
+        generic,
+        markerset,
+        manual=manual,
+        scaling_order=tuple(scale.get("scaling_order", ("measurements",))),
+    )
+    mass = options.mass_kg if options.mass_kg is not None else scale.get("mass_kg")
+    options = dataclasses.replace(options, mass_kg=mass)
+    scaled_tree = scale_osim_tree(
+        tree,
+        version,
+        factors.factors,
+        mass_kg=mass,
+        preserve_mass_distribution=bool(scale.get("preserve_mass_distribution", True)),
+    )
+    human = build_osim_model(definition, document=document_from_tree(scaled_tree, version, path))
+    settings = static_settings(options, definition)
+    before, placed, after = fit_and_place(
+        human,
+        scaled_markerset(markerset, factors.factors),
+        static,
+        window,
+        settings,
+        cache_dir=cache_dir,
+        place=bool(scale.get("marker_placement", True)),
+    )
+    text = _text(write_markers(scaled_tree, version, placed))
+    return ScaledSubject(human, text, placed, factors, window, before, after, None, options)

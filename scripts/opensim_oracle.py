@@ -1,0 +1,174 @@
+"""OpenSim as the reference, run in a process of its own: forward kinematics, ScaleTool, IK tool.
+
+The opensim wheel bundles its own libcasadi, which clashes with the casadi package (whichever
+loads second fails), so tests and benchmarks never import opensim: they call this script.
+    python scripts/opensim_oracle.py REQUESTS.json RESULTS.json
+REQUESTS is a list of operations; RESULTS the list of their results, in order:
+- {"op": "info", "model": PATH}: coordinates (name, motion type, default, range, locked,
+  clamped), bodies (mass, mass centre, inertia xx yy zz xy xz yz), markers (body, location).
+- {"op": "fk", "model": PATH, "coordinates": {name: [F values]}, "markers": true,
+  "joints": true, "bodies": false}: positions in ground (m) per frame: markers {name: (F, 3)},
+  joints {name: {"parent": (F, 3), "child": (F, 3)}}, bodies {name: {"p": (F, 3),
+  "R": (F, 3, 3)}}. Coordinates not given keep their default; the state is assembled (couplers).
+- {"op": "scale", "setup": PATH}: runs ScaleTool(PATH); returns {"seconds", "ok"}.
+- {"op": "ik", "setup": PATH}: runs InverseKinematicsTool(PATH); returns {"seconds", "frames"}.
+- {"op": "mot_markers", "model": PATH, "mot": PATH, "markers": [names]}: marker positions in
+  ground at every row of a .mot (degrees as its header says), {name: (F, 3)}.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def call(requests: list[dict], *, python: str = sys.executable, timeout_s: float = 1800) -> list:
+    """Run `requests` through this script in a child process; their results, in order."""
+    with tempfile.TemporaryDirectory() as tmp:
+        req, res = Path(tmp, "requests.json"), Path(tmp, "results.json")
+        req.write_text(json.dumps(requests))
+        done = subprocess.run(
+            [python, __file__, str(req), str(res)],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=timeout_s,
+        )
+        if done.returncode != 0:
+            tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+            raise RuntimeError("OpenSim oracle failed: " + " | ".join(tail))
+        return json.loads(res.read_text())
+
+
+def _vec(v) -> list[float]:
+    return [v.get(i) for i in range(3)]
+
+
+def _info(osim, request: dict) -> dict:
+    model = osim.Model(request["model"])
+    state = model.initSystem()
+    coords = []
+    for c in model.getCoordinateSet():
+        coords.append(
+            {
+                "name": c.getName(),
+                "motion_type": int(c.getMotionType()),
+                "default": c.getDefaultValue(),
+                "range": [c.getRangeMin(), c.getRangeMax()],
+                "locked": bool(c.get_locked()),
+                "clamped": bool(c.get_clamped()),
+            }
+        )
+    bodies = {}
+    for b in model.getBodySet():
+        inertia = b.getInertia()
+        moments, products = inertia.getMoments(), inertia.getProducts()
+        bodies[b.getName()] = {
+            "mass": b.getMass(),
+            "mass_center": _vec(b.getMassCenter()),
+            "inertia": _vec(moments) + _vec(products),
+        }
+    markers = {}
+    for m in model.getMarkerSet():
+        base = m.getParentFrame().findBaseFrame()
+        markers[m.getName()] = {
+            "body": base.getName(),
+            "location": _vec(m.findLocationInFrame(state, base)),
+        }
+    return {"coordinates": coords, "bodies": bodies, "markers": markers,
+            "total_mass": model.getTotalMass(state)}  # fmt: skip
+
+
+def _fk(osim, request: dict) -> dict:
+    model = osim.Model(request["model"])
+    state = model.initSystem()
+    values = request.get("coordinates", {})
+    frames = len(next(iter(values.values()))) if values else 1
+    coords = model.getCoordinateSet()
+    out = {"markers": {}, "joints": {}, "bodies": {}}
+    for f in range(frames):
+        for name, series in values.items():
+            coords.get(name).setValue(state, float(series[f]), False)
+        model.assemble(state)
+        model.realizePosition(state)
+        if request.get("markers", True):
+            for m in model.getMarkerSet():
+                out["markers"].setdefault(m.getName(), []).append(
+                    _vec(m.getLocationInGround(state))
+                )
+        if request.get("joints", True):
+            for j in model.getJointSet():
+                entry = out["joints"].setdefault(j.getName(), {"parent": [], "child": []})
+                entry["parent"].append(_vec(j.getParentFrame().getPositionInGround(state)))
+                entry["child"].append(_vec(j.getChildFrame().getPositionInGround(state)))
+        if request.get("bodies", False):
+            for b in model.getBodySet():
+                X = b.getTransformInGround(state)
+                entry = out["bodies"].setdefault(b.getName(), {"p": [], "R": []})
+                entry["p"].append(_vec(X.p()))
+                R = X.R()
+                entry["R"].append([[R.get(i, k) for k in range(3)] for i in range(3)])
+    if request.get("coordinates_out", False):
+        out["coordinates"] = {c.getName(): c.getValue(state) for c in coords}
+    return out
+
+
+def _scale(osim, request: dict) -> dict:
+    t0 = time.perf_counter()
+    # run() also reports false when the MarkerPlacer is off: callers check the files written.
+    ok = osim.ScaleTool(request["setup"]).run()
+    return {"seconds": time.perf_counter() - t0, "ok": bool(ok)}
+
+
+def _ik(osim, request: dict) -> dict:
+    tool = osim.InverseKinematicsTool(request["setup"])
+    t0 = time.perf_counter()
+    ok = tool.run()
+    seconds = time.perf_counter() - t0
+    if not ok:
+        raise RuntimeError(f"InverseKinematicsTool failed on {request['setup']}")
+    table = osim.TimeSeriesTable(tool.getOutputMotionFileName())
+    return {"seconds": seconds, "frames": table.getNumRows()}
+
+
+def _mot_markers(osim, request: dict) -> dict:
+    model = osim.Model(request["model"])
+    state = model.initSystem()
+    storage = osim.Storage(request["mot"])
+    if storage.isInDegrees():
+        model.getSimbodyEngine().convertDegreesToRadians(storage)
+    labels = [storage.getColumnLabels().get(i) for i in range(storage.getColumnLabels().size())]
+    coords = model.getCoordinateSet()
+    wanted = request.get("markers") or [m.getName() for m in model.getMarkerSet()]
+    out = {name: [] for name in wanted}
+    for row in range(storage.getSize()):
+        data = storage.getStateVector(row).getData()
+        for k, label in enumerate(labels[1:]):
+            if coords.contains(label):
+                coords.get(label).setValue(state, data.get(k), False)
+        model.assemble(state)
+        model.realizePosition(state)
+        for name in wanted:
+            out[name].append(_vec(model.getMarkerSet().get(name).getLocationInGround(state)))
+    return out
+
+
+OPERATIONS = {"info": _info, "fk": _fk, "scale": _scale, "ik": _ik, "mot_markers": _mot_markers}
+
+
+def main(requests_path: str, results_path: str) -> None:
+    import opensim as osim
+
+    osim.Logger.setLevelString("error")  # models are read without their meshes
+    osim.Logger.removeFileSink()  # no opensim.log in the caller's folder
+    requests = json.loads(Path(requests_path).read_text())
+    results = [OPERATIONS[r["op"]](osim, r) for r in requests]
+    Path(results_path).write_text(json.dumps(results))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:3])
