@@ -11,6 +11,7 @@ OpenSim's ground frame (Y up, what OpenSim's tools read). OpenSim runs in a chil
 from __future__ import annotations
 
 import os
+import subprocess
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -298,3 +299,113 @@ def with_defaults(model: Path, values: dict[str, float], out: Path) -> Path:
             element.text = repr(float(values[name]))
     tree.write(out, encoding="UTF-8", xml_declaration=True)
     return out
+
+
+def realistic_motion(
+    work: Path, real_data: Path, *, frames: int | None = None, cli: str = "roofing-pipeline"
+) -> tuple[dict[str, np.ndarray], float]:
+    """A motion of the pose2sim model's coordinates (rad, m) from a real recording: the pycgm
+    Plug-in Gait movement trial (120 Hz, 323 frames) solved by our `scale` + `ik`, low-passed
+    at 6 Hz. With `frames`, played forth and back until that many frames (continuous)."""
+    from scipy.signal import butter, filtfilt
+
+    model = Path(__file__).resolve().parents[1] / "models" / "pose2sim"
+    pycgm = Path(real_data) / "pycgm"
+    subject, trial = work / "motion_subject", work / "motion_trial"
+    if not (trial / "ik.mot").is_file():
+        run = [cli, "scale", str(pycgm / "Static_trial.c3d"), "--model", str(model)]
+        subprocess.run([*run, "--markerset", "plug_in_gait", "--mass", "85", "-o", str(subject)],
+                       check=True, capture_output=True)  # fmt: skip
+        trial_run = [cli, "ik", str(pycgm / "Movement_trial.c3d"), "--subject", str(subject)]
+        subprocess.run([*trial_run, "-o", str(trial), "--no-progress"], check=True,
+                       capture_output=True)  # fmt: skip
+    text = (trial / "ik.mot").read_text().splitlines()
+    end = next(i for i, line in enumerate(text) if line.strip().lower() == "endheader")
+    names = text[end + 1].split("\t")
+    data = np.loadtxt(text[end + 2 :], ndmin=2)
+    rate = 1.0 / float(np.median(np.diff(data[:, 0])))
+    b, a = butter(2, 6.0 / (rate / 2))
+    translational = {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
+    motion = {}
+    for k, name in enumerate(names[1:], start=1):
+        if name in translational:
+            motion[name] = filtfilt(b, a, data[:, k])
+        else:  # continuous first: a turn past 180 deg must not be filtered into a spin
+            motion[name] = filtfilt(b, a, np.unwrap(np.deg2rad(data[:, k])))
+    if frames is not None:
+        length = len(data)
+        index = np.arange(frames) % (2 * length - 2)
+        index = np.where(index < length, index, 2 * length - 2 - index)
+        motion = {k: v[index] for k, v in motion.items()}
+    return motion, rate
+
+
+def model_with_markers(folder: Path, markerset_toml: Path, out: Path) -> Path:
+    """A copy of a model folder's .osim whose MarkerSet is one of our marker sets."""
+    from roofing_pipeline.model.definition import load_model_definition
+    from roofing_pipeline.model.human import build_human_model
+    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.osim.document import parse_document
+    from roofing_pipeline.osim.subject import write_markers
+
+    definition = load_model_definition(folder)
+    markerset = load_markerset(markerset_toml, model=build_human_model(definition))
+    tree, version = parse_document(definition.osim_path())
+    write_markers(tree, version, markerset).write(out, encoding="UTF-8", xml_declaration=True)
+    return out
+
+
+def ik_setup_from_markerset(
+    markerset_toml: Path,
+    out_mot: Path,
+    *,
+    model: Path,
+    trc: Path,
+    time_range_s: tuple[float, float],
+    accuracy: float = 1e-5,
+) -> Path:
+    """An InverseKinematicsTool setup whose task set is one of our marker sets' (marker
+    weights and coordinate tasks): OpenSim solving with our weights."""
+    import tomllib
+
+    raw = tomllib.loads(Path(markerset_toml).read_text())
+    doc = ET.Element("OpenSimDocument", Version="40000")
+    tool = _sub(doc, "InverseKinematicsTool", name="ik")
+    _sub(tool, "results_directory", str(out_mot.parent.resolve()))
+    _sub(tool, "model_file", str(model.resolve()))
+    _sub(tool, "constraint_weight", "Inf")
+    _sub(tool, "accuracy", repr(accuracy))
+    objects = _sub(_sub(tool, "IKTaskSet"), "objects")
+    for marker in raw["markers"]:
+        task = _sub(objects, "IKMarkerTask", name=marker["name"])
+        _sub(task, "apply", "true" if marker["weight"] > 0 else "false")
+        _sub(task, "weight", repr(float(marker["weight"])))
+    for entry in raw.get("coordinate_tasks", []):
+        task = _sub(objects, "IKCoordinateTask", name=entry["coordinate"])
+        _sub(task, "apply", "true")
+        _sub(task, "weight", repr(float(entry["weight"])))
+        manual = "value" in entry
+        _sub(task, "value_type", "manual_value" if manual else "default_value")
+        _sub(task, "value", repr(float(entry.get("value", 0.0))))
+    _sub(tool, "marker_file", str(trc.resolve()))
+    _sub(tool, "coordinate_file", "Unassigned")
+    _sub(tool, "time_range", f"{time_range_s[0]!r} {time_range_s[1]!r}")
+    _sub(tool, "output_motion_file", str(out_mot.resolve()))
+    _sub(tool, "report_errors", "false")
+    path = out_mot.with_suffix(".ik_setup.xml")
+    ET.ElementTree(doc).write(path, encoding="UTF-8", xml_declaration=True)
+    return path
+
+
+def lab_to_ground_trc(source: Path, out: Path) -> tuple[tuple[str, ...], float, int]:
+    """A C3D/TRC of ours (lab frame, Z up) as a TRC in OpenSim's ground frame (Y up)."""
+    from roofing_pipeline.markers.io import read_markers
+
+    markers = read_markers(source)
+    ground = markers.positions_m @ R_MODEL_LAB.T
+    trajectories = MarkerTrajectories(
+        labels=markers.labels, positions_m=ground, rate_hz=markers.rate_hz,
+        metadata=TrajectoryMetadata(source_file=str(out)),
+    )  # fmt: skip
+    write_trc(trajectories, out, units="mm")
+    return markers.labels, markers.rate_hz, markers.n_frames

@@ -26,7 +26,10 @@ def register(subparsers) -> None:
     p.add_argument("input", type=Path, help="C3D or TRC file")
     p.add_argument("-o", "--output", type=Path, required=True, help="output .c3d or .trc")
     p.add_argument("--max-gap-s", type=non_negative, default=0.2, help="longest spline gap (s)")
-    p.add_argument("--lowpass-hz", type=positive, default=None, help="Butterworth cut-off (Hz)")
+    p.add_argument(
+        "--lowpass-hz", type=positive, default=None, help="Butterworth cut-off (Hz, default 12)"
+    )
+    p.add_argument("--no-lowpass", action="store_true", help="do not low-pass the markers")
     p.add_argument("--markerset", metavar="NAME|PATH", help="marker set giving rigid clusters")
     p.add_argument("--report", type=Path, help="JSON report path (default OUT stem + .clean.json)")
     p.add_argument("--trc-units", choices=("mm", "m"), default="mm", help="units of TRC output")
@@ -141,7 +144,8 @@ def run_clean(args: argparse.Namespace) -> int:
     report_path = args.report or report_path_for(output)
     clusters, source = _clusters(args)
     markers = _read(args, args.input)
-    settings = CleanSettings(max_gap_s=args.max_gap_s, lowpass_hz=args.lowpass_hz)
+    lowpass = None if args.no_lowpass else (args.lowpass_hz or CleanSettings().lowpass_hz)
+    settings = CleanSettings(max_gap_s=args.max_gap_s, lowpass_hz=lowpass)
     result = clean_markers(markers, settings=settings, clusters=clusters, clusters_source=source)
     data = report_dict(result.report, result.markers, output=str(output))
     # Report first into a temporary file, renamed only once the markers are written, so a

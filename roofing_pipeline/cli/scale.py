@@ -40,9 +40,10 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--model",
-        default="human36",
+        default=None,
         metavar="NAME|DIR",
-        help="model: a shipped name (models/) or a folder from import-osim (default human36)",
+        help="model: a shipped name (models/) or a folder from import-osim (default: "
+        "the default model, see README)",
     )
     p.add_argument("--subject", help="subject prefix to keep when the file has several")
     p.add_argument("-o", "--output", type=Path, required=True, help="subject folder to write")
@@ -74,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.mass is not None and not args.mass > 0:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
-    definition = load_model_definition(args.model)
+    definition = load_model_definition(args.model) if args.model else load_model_definition()
     markerset = markerset_for(args.markerset, build_human_model(definition))
     static = read_markers(args.static, subject=args.subject)
     options = ScaleOptions(

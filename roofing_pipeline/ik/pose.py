@@ -117,6 +117,31 @@ def pose_outputs_from_q(human: HumanModel, q: np.ndarray) -> PoseOutputs:
     return pose_outputs(human, chunk_from_q(human, q))
 
 
+def root_angle_columns(human: HumanModel) -> np.ndarray:
+    """Columns of PoseOutputs.coordinates holding the root's three angles."""
+    return np.array([k for k, (kind, _) in enumerate(human.root.order) if kind == "r"])
+
+
+def unwrap_columns(
+    coordinates: np.ndarray, columns: np.ndarray, previous: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Angles of `columns` made continuous over frames (each within pi of the last finite
+    value before it, starting from `previous`, the last row of the chunk before): root
+    angles are read off rotation matrices in (-pi, pi], while OpenSim reports them as they
+    move (a subject turning round goes past 180 deg). Returns (new array, last finite row)."""
+    out = coordinates.copy()
+    last = None if previous is None else previous.copy()
+    for f in range(out.shape[0]):
+        row = out[f, columns]
+        if not np.all(np.isfinite(row)):
+            continue
+        if last is not None:
+            row = row - 2 * np.pi * np.round((row - last) / (2 * np.pi))
+            out[f, columns] = row
+        last = row
+    return out, last
+
+
 def compute_pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
     """Pose outputs of a solved chunk (see pose_outputs)."""
     return pose_outputs(human, chunk)

@@ -228,8 +228,8 @@ def build_ik_problem(
 
     The compiled residual depends only on the model's structure and which joint carries each
     marker, so every subject scaled from the same model and marker set shares one library.
-    placement_weights: use the markers' placement weights and the definition's placement
-        coordinate tasks (the static fit of marker placement).
+    placement_weights: use the markers' placement weights and the set's placement coordinate
+        tasks (the static fit of marker placement).
     """
     settings = settings or IKSettings()
     names = markerset.names
@@ -244,7 +244,7 @@ def build_ik_problem(
     root_segment = human.definition.segment_of_body(human.definition.root_body)
     lower, upper = human.ik_bounds()
     free = human.free_coordinates
-    tasks = human.definition.placement_tasks if placement_weights else human.definition.ik_tasks
+    tasks = markerset.placement_tasks if placement_weights else markerset.ik_tasks
     task_w, task_t, root_w, root_t = _tasks(human, tasks)
     n_coupled = len(_coupled_pairs(human))
     return IKProblem(

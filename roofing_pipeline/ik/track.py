@@ -54,8 +54,11 @@ def _marker_errors(solution: FrameSolution, targets, sqrt_w) -> np.ndarray:
 
 
 def _segments_missing(problem: IKProblem, present: np.ndarray) -> bool:
+    """True when a segment that carries weighted markers has none this frame (a marker of
+    weight 0, such as a video keypoint kept in the set, determines nothing)."""
     segs = np.array(problem.marker_segments)
-    return bool(set(segs) - set(segs[present]))
+    weighted = problem.weights > 0
+    return bool(set(segs[weighted]) - set(segs[present & weighted]))
 
 
 class TrialTracker:

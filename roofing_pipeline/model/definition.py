@@ -2,8 +2,8 @@
 
 It names the model file (a URDF, or an OpenSim .osim for a folder written by `import-osim`),
 the lab-to-model rotation, the segments one scale factor covers, the 14 dataset keypoints, and
-what the IK needs to know of the model (cold-start stages, coupled coordinates, coordinate
-tasks). The format is described in docs/models.md.
+what the IK needs to know of the model (cold-start stages, coupled coordinates). The format is
+described in docs/models.md.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.resources import data_dir
 
 ERD_PREFIX = "example-robot-data:"
+# The model that sessions and commands naming none use (README: chosen by measurement).
+DEFAULT_MODEL = "human36"
 DEFINITION_FILE = "model.toml"
 KINDS = ("urdf", "osim")
 KEYPOINT_ORDER = (
@@ -43,18 +45,6 @@ class KeypointDef:
 
 
 @dataclass(frozen=True)
-class CoordinateTask:
-    """A pull of one coordinate towards a value, as OpenSim's IKCoordinateTask.
-
-    weight: in cost units per (rad or m)^2; value None = the coordinate's default value.
-    """
-
-    coordinate: str
-    weight: float
-    value: float | None = None
-
-
-@dataclass(frozen=True)
 class ModelDefinition:
     """Everything the pipeline needs to know about the generic model beyond its file.
 
@@ -65,7 +55,6 @@ class ModelDefinition:
         for OpenSim models, the bodies that move as one: welded together).
     cold_start_stages: segments solved first on a cold start (cumulative stages).
     coupled: pairs of coordinates pulled towards equal values (sum determined, split not).
-    ik_tasks / placement_tasks: coordinate tasks of the trial IK and of marker placement.
     scale: defaults of the `scale` step read from an OpenSim scale setup (mass_kg,
         preserve_mass_distribution, manual factors).
     """
@@ -80,8 +69,6 @@ class ModelDefinition:
     source: Path
     cold_start_stages: tuple[tuple[str, ...], ...] = ()
     coupled: tuple[tuple[str, str], ...] = ()
-    ik_tasks: tuple[CoordinateTask, ...] = ()
-    placement_tasks: tuple[CoordinateTask, ...] = ()
     default_markerset: str | None = None
     scale: dict = field(default_factory=dict)
 
@@ -148,26 +135,7 @@ def _rotation(value, source: Path) -> np.ndarray:
     return R
 
 
-def _tasks(entries, path: Path, what: str) -> tuple[CoordinateTask, ...]:
-    tasks = []
-    for entry in entries:
-        try:
-            value = entry.get("value")
-            tasks.append(
-                CoordinateTask(
-                    str(entry["coordinate"]),
-                    float(entry["weight"]),
-                    None if value is None else float(value),
-                )
-            )
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise ConfigError(
-                f"{path}: {what} entries need coordinate (string), weight and optional value"
-            ) from None
-    return tuple(tasks)
-
-
-def load_model_definition(name_or_path: str | Path = "human36") -> ModelDefinition:
+def load_model_definition(name_or_path: str | Path = DEFAULT_MODEL) -> ModelDefinition:
     """Read a model definition by name (models/NAME.toml, models/NAME/), folder or path."""
     path = resolve_model(name_or_path)
     raw = tomllib.read_toml(path, ConfigError)
@@ -198,10 +166,6 @@ def load_model_definition(name_or_path: str | Path = "human36") -> ModelDefiniti
             source=path,
             cold_start_stages=tuple(tuple(s) for s in ik.get("cold_start_stages", ())),
             coupled=tuple((str(a), str(b)) for a, b in ik.get("coupled", ())),
-            ik_tasks=_tasks(ik.get("coordinate_tasks", ()), path, "ik.coordinate_tasks"),
-            placement_tasks=_tasks(
-                ik.get("placement_coordinate_tasks", ()), path, "ik.placement_coordinate_tasks"
-            ),
             default_markerset=model.get("markerset"),
             scale=dict(raw.get("scale", {})),
         )

@@ -29,7 +29,18 @@ _OPTIONAL_MARKER_KEYS = frozenset({"placement_weight"})
 _MEASUREMENT_KEYS = frozenset({"name", "segments", "pairs"})
 _OPTIONAL_MEASUREMENT_KEYS = frozenset({"axes"})
 AXES = "XYZ"
-_TOP_KEYS = frozenset({"markerset", "markers", "measurements", "clusters", "fallbacks"})
+_TOP_KEYS = frozenset(
+    {
+        "markerset",
+        "markers",
+        "measurements",
+        "clusters",
+        "fallbacks",
+        "coordinate_tasks",
+        "placement_coordinate_tasks",
+    }
+)
+_TASK_KEYS = frozenset({"coordinate", "weight"})
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _MEASUREMENTS_NOTE = (
     "# Scale measurements: each factor is the mean over its pairs of (static-trial distance /\n"
@@ -82,11 +93,27 @@ class ScaleMeasurement:
 
 
 @dataclass(frozen=True)
+class CoordinateTask:
+    """A pull of one coordinate towards a value, as OpenSim's IKCoordinateTask.
+
+    weight: per rad^2 (or m^2) against the frame's mean weighted marker error in m^2 (OpenSim
+        normalises its marker goal by the total marker weight); value None = the
+        coordinate's default value.
+    """
+
+    coordinate: str
+    weight: float
+    value: float | None = None
+
+
+@dataclass(frozen=True)
 class MarkerSet:
     """Markers, scale measurements, rigid clusters and segment fallbacks.
 
     clusters: name -> >= 3 markers that move as one rigid body (for rigid-body gap filling).
     fallbacks: segment -> segment whose factor it takes when it has no usable measurement.
+    ik_tasks / placement_tasks: coordinate tasks of the trial IK and of marker placement's
+        static fit (the rest of OpenSim's IKTaskSets: the weights are the markers').
     source: the file it was read from (not compared: two sets with equal content are equal).
     Construction checks the content (MarkerSetError): unique names, finite offsets, weights
     >= 0, pairs and clusters naming known markers, no segment in two measurements, no loop in
@@ -99,6 +126,8 @@ class MarkerSet:
     clusters: dict[str, tuple[str, ...]]
     fallbacks: dict[str, str]
     source: Path | None = field(default=None, compare=False)
+    ik_tasks: tuple[CoordinateTask, ...] = ()
+    placement_tasks: tuple[CoordinateTask, ...] = ()
 
     def __post_init__(self) -> None:
         _check_content(self)
@@ -121,7 +150,7 @@ class MarkerSet:
         """A new set with these markers (e.g. scaled or placed offsets), same measurements."""
         return MarkerSet(
             self.name, tuple(markers), self.measurements, dict(self.clusters),
-            dict(self.fallbacks), self.source,
+            dict(self.fallbacks), self.source, self.ik_tasks, self.placement_tasks,
         )  # fmt: skip
 
     def subset(self, names: Iterable[str]) -> MarkerSet:
@@ -145,8 +174,9 @@ class MarkerSet:
                 clusters[key] = kept
         markers = tuple(m for m in self.markers if m.name in wanted)
         return MarkerSet(
-            self.name, markers, tuple(measurements), clusters, dict(self.fallbacks), self.source
-        )
+            self.name, markers, tuple(measurements), clusters, dict(self.fallbacks), self.source,
+            self.ik_tasks, self.placement_tasks,
+        )  # fmt: skip
 
 
 def _where(ms: MarkerSet) -> str:
@@ -220,18 +250,28 @@ def load_markerset(name_or_path: str | Path, *, model: HumanModel | None = None)
     return markerset
 
 
-def markerset_for(name_or_path: str | Path | None, model: HumanModel) -> MarkerSet:
-    """The marker set of `--markerset` for `model`: a path, a set of the model's folder
-    (markersets/NAME.toml), a shipped set, or (None) the model's own default set."""
-    definition = model.definition
+def markerset_path(name_or_path: str | Path | None, definition) -> Path:
+    """The file of `--markerset` for a model definition: a path, a set of the model's folder
+    (markersets/NAME.toml), a shipped set (markersets/NAME.toml), or (None) the model's own
+    default set."""
     if name_or_path is None:
         if definition.default_markerset is None:
             raise MarkerSetError(
                 f"model {definition.name} has no default marker set: give --markerset"
             )
-        return load_markerset(definition.folder / definition.default_markerset, model=model)
+        return definition.folder / definition.default_markerset
     own = definition.markerset_path(str(name_or_path))
-    return load_markerset(own if own is not None else name_or_path, model=model)
+    if own is not None:
+        return own
+    try:
+        return resolve_named_file(name_or_path, folder="markersets")
+    except ConfigError as exc:
+        raise MarkerSetError(str(exc)) from None
+
+
+def markerset_for(name_or_path: str | Path | None, model: HumanModel) -> MarkerSet:
+    """The marker set of `--markerset` for `model` (see markerset_path), checked against it."""
+    return load_markerset(markerset_path(name_or_path, model.definition), model=model)
 
 
 def check_against_model(markerset: MarkerSet, model: HumanModel) -> None:
@@ -292,6 +332,10 @@ def _parse(raw: dict[str, Any], path: Path) -> MarkerSet:
         for key, target in _get(raw, "fallbacks", dict, path).items()
     }
     return MarkerSet(
+        ik_tasks=_tasks(_get(raw, "coordinate_tasks", list, path), path, "coordinate_tasks"),
+        placement_tasks=_tasks(
+            _get(raw, "placement_coordinate_tasks", list, path), path, "placement_coordinate_tasks"
+        ),
         name=_string(head["name"], path, "markerset.name"),
         markers=tuple(_marker(e, path, i) for i, e in enumerate(entries)),
         measurements=tuple(
@@ -337,6 +381,22 @@ def _marker(entry: Any, path: Path, index: int) -> MarkerDef:
             else None
         ),
     )
+
+
+def _tasks(entries: list, path: Path, what: str) -> tuple[CoordinateTask, ...]:
+    out = []
+    for index, entry in enumerate(entries):
+        label = _fields(entry, _TASK_KEYS, path, what.rstrip("s"), index, frozenset({"value"}))
+        out.append(
+            CoordinateTask(
+                coordinate=_string(entry["coordinate"], path, f"{label}: coordinate"),
+                weight=_number(entry["weight"], path, f"{label}: weight"),
+                value=_number(entry["value"], path, f"{label}: value")
+                if "value" in entry
+                else None,
+            )
+        )
+    return tuple(out)
 
 
 def _measurement(entry: Any, path: Path, index: int) -> ScaleMeasurement:
@@ -420,6 +480,19 @@ def to_toml(
         if meas.axes:
             out.append(f"axes = [{', '.join(_str(a) for a in meas.axes)}]")
         out.append("")
+    for table, tasks in (
+        ("coordinate_tasks", markerset.ik_tasks),
+        ("placement_coordinate_tasks", markerset.placement_tasks),
+    ):
+        if tasks:
+            out.append(
+                f"# {table}: OpenSim IKCoordinateTasks (weight per rad^2; no value = default)."
+            )
+        for task in tasks:
+            out += [f"[[{table}]]", f"coordinate = {_str(task.coordinate)}"]
+            out.append(f"weight = {_float(task.weight)}")
+            out += [f"value = {_float(task.value)}"] if task.value is not None else []
+            out.append("")
     out += ["# Rigid clusters (>= 3 markers each) for rigid-body gap filling.", "[clusters]"]
     out += [f"{_key(k)} = [{', '.join(_str(m) for m in v)}]" for k, v in markerset.clusters.items()]
     out += ["", "# segment = segment whose factor it takes without a usable measurement."]

@@ -23,7 +23,7 @@ from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.human import ROOT_JOINT, HumanModel, check_definition
 from roofing_pipeline.model.root import RootJoint, axis_rotation, osim_root
 from roofing_pipeline.osim.document import GROUND, JointRecord, OsimDocument, read_osim
-from roofing_pipeline.osim.functions import linear, split_multiplier
+from roofing_pipeline.osim.functions import PiecewisePolynomial, linear, split_multiplier
 
 _IDENTITY = linear(1.0, 0.0).key()
 
@@ -32,16 +32,25 @@ def _se3(R: np.ndarray, p: np.ndarray) -> pin.SE3:
     return pin.SE3(np.asarray(R, float), np.asarray(p, float))
 
 
+def _pure(function) -> bool:
+    """A line of slope +-1: OpenSim's test (a LinearFunction) for a pure axis displacement.
+    A degree-1 PolynomialFunction of slope +-1 reads alike and passes here, not in OpenSim."""
+    if not isinstance(function, PiecewisePolynomial) or function.breakpoints:
+        return False
+    piece = function.pieces[0]
+    return len(piece) == 2 and abs(piece[1]) == 1.0
+
+
 def _rotational(joint: JointRecord, name: str) -> bool:
-    """A coordinate is an angle when the first axis it drives is a rotation (OpenSim's rule
-    for the Rotational motion type; a v3 file's motion_type wins)."""
-    record = next(c for c in joint.coordinates if c.name == name)
-    if record.motion_type in ("rotational", "translational"):
-        return record.motion_type == "rotational"
+    """True when OpenSim 4.6 makes the coordinate Rotational, the only motion type its .mot
+    files hold in degrees: the last axis it drives through a slope of +-1 is a rotation. One
+    driving axes only through other functions is Coupled, kept as is like a translation.
+    OpenSim 4.6 ignores a version 3 file's motion_type (tests/test_osim_fk.py)."""
+    rotational = False
     for axis in joint.axes:
-        if axis.coordinate == name:
-            return axis.rotation
-    return True
+        if axis.coordinate == name and _pure(axis.function):
+            rotational = axis.rotation
+    return rotational
 
 
 def _tree(doc: OsimDocument) -> tuple[JointRecord, list[JointRecord]]:
@@ -142,7 +151,7 @@ class _TreeBuilder:
     def add_body(self, name: str, joint_id: int, X_joint_body: pin.SE3) -> None:
         record = self.doc.body(name)
         inertia = pin.Inertia(record.mass_kg, record.mass_center_m, _inertia_matrix(record.inertia))
-        self.model.appendBodyToJoint(joint_id, X_joint_body.act(inertia), X_joint_body)
+        self.model.appendBodyToJoint(joint_id, inertia, X_joint_body)  # it applies X itself
         previous = self.model.getFrameId(self.model.names[joint_id], pin.FrameType.JOINT)
         frame = pin.Frame(name, joint_id, previous, X_joint_body, pin.FrameType.BODY)
         self.model.addFrame(frame)

@@ -330,6 +330,8 @@ class _V4Reader:
     def __init__(self, path: Path, model: ET.Element) -> None:
         self.path, self.model = path, model
         self.frames = {f.get("name"): f for f in model.iter("PhysicalOffsetFrame")}
+        self.paths = _component_paths(model)
+        self.by_path = {v: k for k, v in self.paths.items() if k.tag == "PhysicalOffsetFrame"}
 
     def bodies(self) -> tuple[BodyRecord, ...]:
         where = f"{self.path}: body"
@@ -339,15 +341,26 @@ class _V4Reader:
             if b.tag == "Body"
         )
 
-    def placement(self, socket: str | None, local: dict, *, where: str) -> Placement:
-        """Resolve a frame path (a body, ground or an offset frame) to a body placement."""
-        name = (socket or "").rstrip("/").split("/")[-1]
-        if not name:
+    def placement(
+        self, socket: str | None, local: dict, *, where: str, base: str = ""
+    ) -> Placement:
+        """Resolve a frame path (a body, ground or an offset frame) to a body placement.
+
+        A path is absolute or relative to `base`, the path of the component naming it; frame
+        names repeat across joints (each joint's pelvis_offset), so paths decide first."""
+        if not (socket or "").strip("/"):
             raise ModelError(f"{where}: empty frame path")
-        frame = local.get(name, self.frames.get(name))
+        path = _resolve(base, socket)
+        name = path.split("/")[-1]
+        frame = self.by_path.get(path)
+        names_a_body = path == f"/{GROUND}" or path == f"/bodyset/{name}"
+        if frame is None and not names_a_body:  # a path that resolves to nothing: by name
+            frame = local.get(name, self.frames.get(name))
         if frame is None:
             return Placement(name, np.eye(3), np.zeros(3))
-        parent = self.placement(_text(frame.find("socket_parent")), local, where=where)
+        parent = self.placement(
+            _text(frame.find("socket_parent")), local, where=where, base=self.paths[frame]
+        )
         R = xyz_body_fixed(_floats(frame, "orientation", 3, [0, 0, 0], where=where))
         p = _floats(frame, "translation", 3, [0, 0, 0], where=where)
         return Placement(parent.body, parent.R @ R, parent.p + parent.R @ p)
@@ -359,13 +372,18 @@ class _V4Reader:
             if j.tag not in JOINT_TYPES:
                 raise ModelError(f"{where}: joint type {j.tag} is not supported")
             local = {f.get("name"): f for f in j.findall("frames/PhysicalOffsetFrame")}
+            base = self.paths.get(j, "")
             coords = tuple(_coordinate(c, where=where) for c in j.findall("coordinates/Coordinate"))
             out.append(
                 JointRecord(
                     name=j.get("name", ""),
                     type=j.tag,
-                    parent=self.placement(_text(j.find("socket_parent_frame")), local, where=where),
-                    child=self.placement(_text(j.find("socket_child_frame")), local, where=where),
+                    parent=self.placement(
+                        _text(j.find("socket_parent_frame")), local, where=where, base=base
+                    ),
+                    child=self.placement(
+                        _text(j.find("socket_child_frame")), local, where=where, base=base
+                    ),
                     coordinates=coords,
                     axes=_axes(j, tuple(c.name for c in coords), where=where),
                 )
@@ -379,9 +397,41 @@ class _V4Reader:
         out = []
         for m in _objects(self.model, "MarkerSet"):
             where = f"{self.path}: marker {m.get('name')}"
-            frame = self.placement(_text(m.find("socket_parent_frame")), {}, where=where)
+            socket = _text(m.find("socket_parent_frame"))
+            frame = self.placement(socket, {}, where=where, base=self.paths.get(m, ""))
             out.append(_marker(m, frame, bodies, where=where))
         return tuple(out)
+
+
+def _component_paths(model: ET.Element) -> dict[ET.Element, str]:
+    """OpenSim's absolute path of every named element below <Model> (/jointset/hip_r,
+    /bodyset/femur_r/knee_frame): the names above it; property holders (objects, frames,
+    components) add nothing, an unnamed set its lower-case type (bodyset)."""
+    out: dict[ET.Element, str] = {}
+
+    def walk(element: ET.Element, path: str) -> None:
+        for child in element:
+            if not isinstance(child.tag, str):
+                continue
+            name = child.get("name") or (child.tag.lower() if child.tag.endswith("Set") else "")
+            below = f"{path}/{name}" if name else path
+            if name:
+                out[child] = below
+            walk(child, below)
+
+    walk(model, "")
+    return out
+
+
+def _resolve(base: str, socket: str) -> str:
+    """An absolute path from a socket path, absolute or relative to the component at `base`."""
+    parts = [] if socket.startswith("/") else base.split("/")
+    for part in socket.split("/"):
+        if part == "..":
+            parts = parts[:-1]
+        elif part not in ("", "."):
+            parts.append(part)
+    return "/" + "/".join(p for p in parts if p)
 
 
 class _V3Reader:
@@ -494,7 +544,7 @@ def read_marker_file(path: str | Path, doc: OsimDocument) -> tuple[MarkerRecord,
     if holder is None:
         raise ModelError(f"{path}: no <MarkerSet> element")
     bodies = {b.name for b in doc.bodies} | {GROUND}
-    model = parse_document(doc.path)[0].getroot().find("Model")
+    reader = _V4Reader(doc.path, parse_document(doc.path)[0].getroot().find("Model"))
     out = []
     for m in holder.findall("objects/Marker"):
         where = f"{path}: marker {m.get('name')}"
@@ -502,7 +552,8 @@ def read_marker_file(path: str | Path, doc: OsimDocument) -> tuple[MarkerRecord,
             frame = Placement(_text(m.find("body")) or "", np.eye(3), np.zeros(3))
         else:
             socket = _text(m.find("socket_parent_frame"))
-            frame = _V4Reader(doc.path, model).placement(socket, {}, where=where)
+            base = f"/markerset/{m.get('name')}"  # where OpenSim adds it to the model
+            frame = reader.placement(socket, {}, where=where, base=base)
         out.append(_marker(m, frame, bodies, where=where))
     if not out:
         raise ModelError(f"{path}: the MarkerSet holds no marker")

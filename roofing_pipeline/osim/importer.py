@@ -104,7 +104,10 @@ def _markerset(
             )
         )
     measurements, dropped = _measurements(setup, doc, {m.name for m in markers})
-    return MarkerSet(name, tuple(defs), measurements, {}, {}), dropped
+    ik_tasks = () if ik is None else ik.coordinate_tasks
+    placement_tasks = () if setup is None else setup.placer.coordinate_tasks
+    markerset = MarkerSet(name, tuple(defs), measurements, {}, {}, None, ik_tasks, placement_tasks)
+    return markerset, dropped
 
 
 def _merged_osim(doc: OsimDocument, markers_path: Path | None) -> ET.ElementTree:
@@ -158,7 +161,6 @@ def import_osim(
         keypoints_text=keypoints_toml(keypoints),
         keypoints=keypoints,
         segments=segments,
-        ik=ik,
         setup=setup,
         sources={"model": model_path, "markers": markers, "scale": scale_setup, "ik": ik_setup},
     )
@@ -181,7 +183,10 @@ def import_osim(
                 shutil.copyfile(Path(model_path).parent / licence, tmp / licence)
                 break
         # The folder must load as it will be used: a model that fails here is never written.
-        build_osim_model(load_model_definition(tmp), document=read_osim(tmp / MODEL_OSIM))
+        # The source document first, so that an error names the user's file, not the copy.
+        definition = load_model_definition(tmp)
+        build_osim_model(definition, document=doc)
+        build_osim_model(definition, document=read_osim(tmp / MODEL_OSIM))
     free = [c for c in build_osim_model(load_model_definition(out_dir)).free_coordinates]
     return ImportResult(
         folder=out_dir,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from roofing_pipeline.model.definition import CoordinateTask, KeypointDef
+from roofing_pipeline.model.definition import KeypointDef
 from roofing_pipeline.osim.document import OsimDocument
-from roofing_pipeline.osim.setups import ScaleSetup, TaskSet
+from roofing_pipeline.osim.setups import ScaleSetup
 
 VICON_R_MODEL_LAB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 
@@ -18,14 +18,6 @@ def _s(value: str) -> str:
 
 def _list(values) -> str:
     return "[" + ", ".join(_s(v) for v in values) + "]"
-
-
-def _tasks(tasks: tuple[CoordinateTask, ...]) -> str:
-    items = []
-    for t in tasks:
-        value = "" if t.value is None else f", value = {t.value!r}"
-        items.append(f"{{coordinate = {_s(t.coordinate)}, weight = {t.weight!r}{value}}}")
-    return "[" + ", ".join(items) + "]"
 
 
 def cold_start_stages(
@@ -94,7 +86,6 @@ def definition_toml(
     keypoints_text: str,
     keypoints: tuple[KeypointDef, ...],
     segments: dict[str, tuple[str, ...]],
-    ik: TaskSet | None,
     setup: ScaleSetup | None,
     sources: dict,
 ) -> str:
@@ -131,11 +122,8 @@ def definition_toml(
         f"cold_start_stages = [{_list(stages[0])}, {_list(stages[1])}]",
         "# Pairs of coordinates pulled towards equal values (none for OpenSim models).",
         "coupled = []",
-        "# The IK setup's IKCoordinateTasks: weight per rad^2 (or m^2), as OpenSim's IK tool",
-        "# weighs them against w * m^2 of marker error; no value = the coordinate's default.",
-        f"coordinate_tasks = {_tasks(ik.coordinate_tasks if ik else ())}",
-        "# The scale setup's MarkerPlacer coordinate tasks (the static fit of marker placement).",
-        f"placement_coordinate_tasks = {_tasks(setup.placer.coordinate_tasks if setup else ())}",
+        "# The IK and placement coordinate tasks of the setups are in the marker set (they",
+        "# belong to its IK task set, and suit its markers only).",
         "",
         *_scale_section(setup),
         "# The 14 dataset keypoints: the centre of `joint` (its child frame) and the rotation of",

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.errors import ModelError
-from roofing_pipeline.model.definition import CoordinateTask
+from roofing_pipeline.model.markerset import CoordinateTask
 from roofing_pipeline.osim.document import parse_document
 
 AXES = "XYZ"

@@ -19,6 +19,7 @@ from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings
+from roofing_pipeline.model.definition import DEFAULT_MODEL
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class SessionConfig:
     name: str
     path: Path
     model: str
-    markerset: str
+    markerset: str | None
     subjects: tuple[SubjectConfig, ...]
     split: dict[str, tuple[str, ...]]
     settings: PipelineSettings
@@ -103,6 +104,26 @@ def _settings(raw: dict[str, Any], path: Path) -> PipelineSettings:
     return PipelineSettings(
         **{k: _override(cls, raw.get(k, {}), f"settings.{k}", path) for k, cls in owners.items()}
     )
+
+
+def _model(value: Any, path: Path) -> str:
+    """A model name, or a model folder / definition file relative to the session file."""
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{path}: session.model must be a model name or folder")
+    candidate = path.parent / value
+    looks_like_path = "/" in value or value.endswith(".toml") or candidate.is_dir()
+    return str(candidate.resolve()) if looks_like_path else value
+
+
+def _markerset(value: Any, path: Path) -> str | None:
+    """None (the model's own set), a marker set name, or a file relative to the session."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{path}: session.markerset must be a marker set name or file")
+    if "/" in value or value.endswith(".toml"):
+        return str((path.parent / value).resolve())
+    return value
 
 
 def _need(table: dict, key: str, where: str, path: Path):
@@ -216,8 +237,8 @@ def load_session(path: str | Path) -> SessionConfig:
     return SessionConfig(
         name=str(session.get("name", path.stem)),
         path=path,
-        model=str(session.get("model", "human36")),
-        markerset=str(_need(session, "markerset", "[session]", path)),
+        model=_model(session.get("model", DEFAULT_MODEL), path),
+        markerset=_markerset(session.get("markerset"), path),
         subjects=subjects,
         split=split,
         settings=_settings(raw.get("settings", {}), path),

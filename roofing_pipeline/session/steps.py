@@ -55,7 +55,7 @@ class StepResult:
 class ScaleJob:
     subject: str
     static: Path
-    markerset: str
+    markerset: str | None
     model: str
     mass_kg: float | None
     time_range_s: tuple[float, float] | None
@@ -66,12 +66,18 @@ class ScaleJob:
 
     def input_hash(self) -> str:
         from roofing_pipeline.model.definition import load_model_definition
-        from roofing_pipeline.resources import resolve_named_file
+        from roofing_pipeline.model.markerset import markerset_path
 
-        markerset_file = resolve_named_file(self.markerset, folder="markersets")
-        model_file = load_model_definition(self.model).source
-        fields = {k: v for k, v in dataclasses.asdict(self).items() if k != "folder"}
-        return content_hash("scale", fields, self.static, markerset_file, model_file)
+        definition = load_model_definition(self.model)
+        markerset_file = markerset_path(self.markerset, definition)
+        model_files = [definition.source]
+        if definition.kind == "osim":
+            model_files.append(definition.osim_path())
+        # Files count by their bytes only: a moved session folder (or marker set) with the
+        # same contents reuses its subjects. The output folder is where, not what.
+        by_content = ("folder", "static", "markerset", "model")
+        fields = {k: v for k, v in dataclasses.asdict(self).items() if k not in by_content}
+        return content_hash("scale", fields, self.static, markerset_file, *model_files)
 
 
 @dataclass(frozen=True)
@@ -111,13 +117,13 @@ def run_scale_job(job: ScaleJob) -> StepResult:
     from roofing_pipeline.markers.io import read_markers
     from roofing_pipeline.model.definition import load_model_definition
     from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset import markerset_for
     from roofing_pipeline.subject.folder import scale_report, write_subject
     from roofing_pipeline.subject.scale import ScaleOptions, scale_subject
 
     t0 = time.perf_counter()
     definition = load_model_definition(job.model)
-    markerset = load_markerset(job.markerset, model=build_human_model(definition))
+    markerset = markerset_for(job.markerset, build_human_model(definition))
     options = ScaleOptions(
         mass_kg=job.mass_kg,
         time_range_s=job.time_range_s,

@@ -140,7 +140,12 @@ def load_subject(path: str | Path, definition: ModelDefinition | None = None) ->
         definition = load_model_definition(path)
     definition = definition or load_model_definition()
     model_file = MODEL_FILES[definition.kind]
-    for name in (model_file, MARKERSET_FILE, REPORT_FILE):
+    # A model folder from import-osim is a subject as it is: an already scaled OpenSim model.
+    imported = definition.kind == "osim" and not (path / REPORT_FILE).is_file()
+    required = (
+        (model_file, MARKERSET_FILE) if imported else (model_file, MARKERSET_FILE, REPORT_FILE)
+    )
+    for name in required:
         if not (path / name).is_file():
             raise InputFileError(
                 path / name, "missing: not a subject folder (run roofing-pipeline scale)"
@@ -150,6 +155,8 @@ def load_subject(path: str | Path, definition: ModelDefinition | None = None) ->
     else:
         human = build_human_model(definition, urdf_path=path / model_file)
     markerset = load_markerset(path / MARKERSET_FILE, model=human)
+    if imported:
+        return SubjectFolder(path, human, markerset, {"imported": True})
     try:
         report = json.loads((path / REPORT_FILE).read_text())
     except json.JSONDecodeError as exc:

@@ -19,6 +19,8 @@ from roofing_pipeline.ik.pose import (
     compute_pose_outputs,
     coordinate_names,
     coordinate_rotational,
+    root_angle_columns,
+    unwrap_columns,
 )
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.settings import IKSettings
@@ -134,9 +136,12 @@ def run_ik(
             writer = _h5_writer(h5, subject, problem, attrs)
             mot.write(ik_io.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_io.marker_errors_header(trial_path.stem, markers.n_frames))
+            angles, last = root_angle_columns(subject.human), None
             for start, chunk in solve_chunks(problem, markers, on_frames=bar.update):
                 t = time_s[start : start + len(chunk.flags)]
                 pose = compute_pose_outputs(subject.human, chunk)
+                coordinates, last = unwrap_columns(pose.coordinates, angles, last)
+                pose = dataclasses.replace(pose, coordinates=coordinates)
                 writer.append(t, pose, chunk)
                 ik_io.append_rows(mot, ik_io.mot_rows(t, rotational, pose.coordinates))
                 ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
