@@ -10,6 +10,9 @@ REQUESTS is a list of operations; RESULTS the list of their results, in order:
   "joints": true, "bodies": false}: positions in ground (m) per frame: markers {name: (F, 3)},
   joints {name: {"parent": (F, 3), "child": (F, 3)}}, bodies {name: {"p": (F, 3),
   "R": (F, 3, 3)}}. Coordinates not given keep their default; the state is assembled (couplers).
+  With "exact": true, the given values are restored after assembly and the constraints met
+  by the dependent coordinates alone; adds "dependents" {name: (F,)} and "constraint_error"
+  (F,), OpenSim's largest position-constraint error (QErr) per frame.
 - {"op": "scale", "setup": PATH}: runs ScaleTool(PATH); returns {"seconds", "ok"}.
 - {"op": "ik", "setup": PATH}: runs InverseKinematicsTool(PATH); returns {"seconds", "frames"}.
 - {"op": "mot_markers", "model": PATH, "mot": PATH, "markers": [names]}: marker positions in
@@ -24,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def call(requests: list[dict], *, python: str = sys.executable, timeout_s: float = 1800) -> list:
@@ -83,17 +88,56 @@ def _info(osim, request: dict) -> dict:
             "total_mass": model.getTotalMass(state)}  # fmt: skip
 
 
+def _constraint_errors(model, state) -> np.ndarray:
+    model.realizePosition(state)
+    errors = state.getQErr()
+    return np.array([errors.get(i) for i in range(state.getNQErr())])
+
+
+def _solve_dependents(model, state, dependents: list) -> float:
+    """Zero OpenSim's own position-constraint errors by moving the dependent coordinates
+    alone (Newton steps, finite-difference Jacobian); the largest |error| left."""
+    errors = _constraint_errors(model, state)
+    for _ in range(5):
+        if errors.size == 0 or np.abs(errors).max() < 1e-14:
+            break
+        J = np.empty((errors.size, len(dependents)))
+        for k, c in enumerate(dependents):
+            x = c.getValue(state)
+            c.setValue(state, x + 1e-6, False)
+            J[:, k] = (_constraint_errors(model, state) - errors) / 1e-6
+            c.setValue(state, x, False)
+        step = np.linalg.lstsq(J, -errors, rcond=None)[0]
+        for c, dx in zip(dependents, step, strict=True):
+            c.setValue(state, c.getValue(state) + float(dx), False)
+        errors = _constraint_errors(model, state)
+    return float(np.abs(errors).max(initial=0.0))
+
+
 def _fk(osim, request: dict) -> dict:
     model = osim.Model(request["model"])
     state = model.initSystem()
     values = request.get("coordinates", {})
     frames = len(next(iter(values.values()))) if values else 1
     coords = model.getCoordinateSet()
+    exact = request.get("exact", False)
+    dependents = [c for c in coords if c.isDependent(state)]
     out = {"markers": {}, "joints": {}, "bodies": {}}
+    if exact:
+        out.update(dependents={c.getName(): [] for c in dependents}, constraint_error=[])
     for f in range(frames):
         for name, series in values.items():
             coords.get(name).setValue(state, float(series[f]), False)
         model.assemble(state)
+        if exact:
+            # assemble() moves every coordinate a little (3e-7 measured on a coupled model)
+            # to meet the constraints approximately: restore the values given, then meet the
+            # constraints with the dependent coordinates alone.
+            for name, series in values.items():
+                coords.get(name).setValue(state, float(series[f]), False)
+            out["constraint_error"].append(_solve_dependents(model, state, dependents))
+            for c in dependents:
+                out["dependents"][c.getName()].append(c.getValue(state))
         model.realizePosition(state)
         if request.get("markers", True):
             for m in model.getMarkerSet():
