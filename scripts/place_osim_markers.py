@@ -62,17 +62,17 @@ R.Shank.Rear L.Shank.Rear tibia_r 0.05,-0.18,0.0 10 T shank (Hamner's Rear: ante
 R.Shank.Front L.Shank.Front tibia_r 0.02,-0.35,0.05 10 T shank, lateral, lower
 R.Ankle.Lat L.Ankle.Lat tibia_r r_ankle_study 25 A lateral malleolus
 R.Ankle.Med L.Ankle.Med tibia_r r_mankle_study 25 A medial malleolus
-R.Heel L.Heel calcn_r r_calc_study 50 A posterior calcaneus
-R.Toe.Tip L.Toe.Tip calcn_r r_toe_study 50 A tip of the toes (shoe tip)
+R.Heel L.Heel calcn_r r_calc_study 50 T posterior calcaneus
+R.Toe.Tip L.Toe.Tip calcn_r r_toe_study 50 T tip of the toes (shoe tip)
 R.Midfoot.Lat L.Midfoot.Lat calcn_r 0.12,0.02,0.05 10 T base of the 5th metatarsal
 R.Midfoot.Sup L.Midfoot.Sup calcn_r 0.12,0.04,0.05 10 T dorsum of the midfoot
-R.Toe.Lat L.Toe.Lat calcn_r r_5meta_study 10 A 5th metatarsal head
+R.Toe.Lat L.Toe.Lat calcn_r r_5meta_study 10 T 5th metatarsal head
 R.Toe.Med L.Toe.Med calcn_r 0.14,0.02,0.02 10 T 1st metatarsal head
 Sternum - torso 0.10,0.24,0.0 10 T sternum
 Clavicle - torso 0.04,0.38,0.0 10 T jugular notch
 C7 - torso C7_study 10 T spinous process of C7
 T10 - torso -0.10,0.22,0.0 10 T spinous process of T10
-R.Acromium L.Acromium torso r_shoulder_study 10 A acromion
+R.Acromium L.Acromium torso r_shoulder_study 10 T acromion
 R.Bicep L.Bicep humerus_r -0.04,-0.15,0.0 10 T biceps belly (L.Bicep off in Hamner's IK)
 RUA1 LUA1 humerus_r 0.0,-0.05,0.02 10 T upper arm cluster
 RUA2 LUA2 humerus_r 0.0,-0.20,0.02 10 T upper arm cluster

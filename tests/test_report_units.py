@@ -47,6 +47,7 @@ def make_trial(errors_m: np.ndarray, *, flags=None, clean=None, present=None, fi
         keypoints_lab_m=rng.normal(size=(F, 3, 3)),
         coordinate_names=COORDS,
         coordinates=rng.normal(size=(F, 3)) * 0.1,
+        coordinate_units=tuple("m" if c.startswith("pelvis_t") else "rad" for c in COORDS),
         attrs={},
         report={"flag_counts": {}},
         clean=clean or {"first_frame": 1, "gaps": []},

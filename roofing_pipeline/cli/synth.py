@@ -32,6 +32,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("--no-soft-tissue", action="store_true", help="no soft-tissue artefact")
     p.add_argument("--no-gaps", action="store_true", help="no occlusion gaps while crouching")
+    p.add_argument(
+        "--model",
+        default="human36",
+        metavar="NAME|DIR",
+        help="model the session solves with (default human36, the generator's own: the "
+        "truth always comes from human36)",
+    )
     p.set_defaults(run=run)
 
 
@@ -55,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         soft_tissue=not args.no_soft_tissue,
         gaps=not args.no_gaps,
         progress=True,
+        solve_model=str(args.model),
     )
     for path in session.files():
         print(f"wrote {path} ({_size(path)})")

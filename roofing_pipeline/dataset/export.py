@@ -115,6 +115,12 @@ def export_session_dataset(
     jobs = trial_jobs(session, trial_dirs)
     if not jobs and not append:
         raise ConfigError(f"{session.path}: no trial to export")
+    for job in jobs:
+        if not job.trial.videos:
+            raise ConfigError(
+                f"{session.path}: subject {job.subject} trial {job.trial.name} has no videos: "
+                "a training set pairs the IK with video frames"
+            )
     if append:
         _check_existing(out_path)
     trials, present = [], []

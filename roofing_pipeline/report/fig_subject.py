@@ -12,12 +12,28 @@ STATIC_GUIDES = ((0.01, "1 cm static RMS guideline"), (0.02, "2 cm static max gu
 _SOURCE_COLOURS = {"measured": "tab:blue", "manual": "tab:green"}
 
 
+def _per_axis(report: dict) -> tuple[dict, dict]:
+    """OpenSim models' factors are (sx, sy, sz) per body: one bar per body and axis, for the
+    bodies a measurement or a manual scale touched."""
+    factors, sources = {}, {}
+    for body, values in (report.get("scale_factors") or {}).items():
+        kinds = (report.get("factor_sources") or {}).get(body, ("measured",) * 3)
+        if all(str(k) == "unscaled" for k in kinds):
+            continue
+        for axis, value, kind in zip("XYZ", values, kinds, strict=True):
+            factors[f"{body} {axis}"], sources[f"{body} {axis}"] = value, kind
+    return factors, sources
+
+
 def scale_factor_figure(report: dict) -> FigureImage | None:
-    """Bars of the scale factor of each segment (dimensionless), coloured by their source."""
+    """Bars of the scale factor of each segment (dimensionless; OpenSim models: of each body
+    along each axis), coloured by their source."""
     factors: dict = report.get("scale_factors") or {}
     if not factors:
         return None
     sources: dict = report.get("factor_sources") or {}
+    if any(isinstance(v, list | tuple) for v in factors.values()):
+        factors, sources = _per_axis(report)
     names = list(factors)
     fig = new_figure(width_in=7, height_in=1.2 + 0.22 * len(names))
     ax = fig.subplots()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.report.figures import COLOURS, FigureImage, new_figure, render
-from roofing_pipeline.report.references import MotData, TruthData, is_translation
+from roofing_pipeline.report.references import MotData, TruthData
 from roofing_pipeline.report.trial_data import TrialData
 
 ZXY_AXES = ("Z", "X", "Y")  # order of rotations/zxy_deg
@@ -102,8 +102,8 @@ def keypoint_angle_panels(trial: TrialData, truth: TruthData | None = None) -> l
     return rows
 
 
-def _display(name: str, values: np.ndarray) -> tuple[np.ndarray, str]:
-    if is_translation(name):
+def _display(unit: str, values: np.ndarray) -> tuple[np.ndarray, str]:
+    if unit == "m":
         return values, "position (m)"
     return np.rad2deg(values), "angle (deg)"
 
@@ -119,12 +119,14 @@ def coordinate_panels(
     names = [n for n in trial.coordinate_names if reference is None or n in reference.columns]
     panels = []
     for name in names:
-        values, ylabel = _display(name, trial.coordinates[:, trial.coordinate_names.index(name)])
+        k = trial.coordinate_names.index(name)
+        unit = trial.coordinate_units[k]
+        values, ylabel = _display(unit, trial.coordinates[:, k])
         series = [Series("IK", trial.time_s, values)]
         if name in truth_cols:
-            series.append(Series("truth", truth.time_s, _display(name, truth_cols[name])[0]))
+            series.append(Series("truth", truth.time_s, _display(unit, truth_cols[name])[0]))
         if reference is not None:
-            ref = _display(name, reference.columns[name])[0]
+            ref = _display(unit, reference.columns[name])[0]
             series.append(Series("reference", reference.time_s, ref))
         panels.append(Panel(name, ylabel, tuple(series)))
     return panels

@@ -107,8 +107,12 @@ def _mot_header(lines: list[str], path: Path) -> tuple[int, bool]:
     raise InputFileError(path, "no 'endheader' line: not an OpenSim .mot/.sto file")
 
 
-def read_mot(path: str | Path) -> MotData:
-    """Read an OpenSim .mot/.sto; angles become radians when the header says inDegrees=yes."""
+def read_mot(path: str | Path, *, translational: frozenset[str] | None = None) -> MotData:
+    """Read an OpenSim .mot/.sto; angles become radians when the header says inDegrees=yes.
+
+    translational: the columns in metres (those of the ik.h5 it is shown with); None keeps
+        OpenSim's naming convention (*_tx, *_ty, *_tz in metres).
+    """
     path = Path(path)
     if not path.is_file():
         raise InputFileError(path, "reference motion file not found")
@@ -127,5 +131,6 @@ def read_mot(path: str | Path) -> MotData:
     columns = {}
     for k, name in enumerate(names[1:], start=1):
         values = table[:, k]
-        columns[name] = values if is_translation(name) or not in_degrees else np.deg2rad(values)
+        metres = is_translation(name) if translational is None else name in translational
+        columns[name] = values if metres or not in_degrees else np.deg2rad(values)
     return MotData(path, table[:, 0], columns)

@@ -133,11 +133,13 @@ def subject_section(report: dict | None, where: Path | None, figures: dict) -> s
         text = "Subject folder not found; pass --subject." if where is None else f"{where}"
         return section("Subject scaling", paragraph(text, css="note"), element_id="subject")
     worst = f"{mm(report.get('static_marker_max_m'))} ({report.get('worst_marker')})"
+    height = report.get("standing_height_m")
     rows = [
         ("subject folder", str(where)),
         ("static marker RMS (mm)", mm(report.get("static_marker_rms_m"))),
         ("static largest error (mm)", worst),
-        ("standing height (m)", f"{report.get('standing_height_m', float('nan')):.3f}"),
+        ("model", f"{report.get('model', '')} ({report.get('model_kind', 'urdf')})"),
+        ("standing height (m)", "n/a (no meshes)" if height is None else f"{height:.3f}"),
         ("mass (kg)", report.get("mass_kg") or "generic"),
         ("static file", report.get("static_file", "")),
     ]

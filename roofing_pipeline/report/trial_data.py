@@ -12,6 +12,7 @@ import numpy as np
 
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.ik.flags import FrameFlag
+from roofing_pipeline.report.references import is_translation
 from roofing_pipeline.trial.run_ik import CLEAN_REPORT, IK_H5, REPORT
 
 
@@ -24,7 +25,8 @@ class TrialData:
     present, filled: (F, M) marker in the file before cleaning / sample made by gap filling.
     flags: (F,) FrameFlag bits; flag_bits: {name: bit} as stored.
     zxy_deg: (F, K, 3) intrinsic ZXY angles stored (z, x, y); hinges hold [flexion, 0, 0].
-    coordinates: (F, C) pelvis_t* in m, the others in rad. report, clean: the two JSON reports.
+    coordinates: (F, C) in coordinate_units ("rad" or "m", as ik.h5 states them; files written
+        before the units attribute: by name, *_tx/ty/tz in m). report, clean: the JSON reports.
     """
 
     folder: Path
@@ -45,6 +47,7 @@ class TrialData:
     keypoints_lab_m: np.ndarray
     coordinate_names: tuple[str, ...]
     coordinates: np.ndarray
+    coordinate_units: tuple[str, ...]
     attrs: dict
     report: dict
     clean: dict
@@ -130,9 +133,17 @@ def _read_h5(path: Path) -> dict:
                 "keypoints_lab_m": h5["keypoints_lab_m"][()].astype(np.float64),
                 "coordinate_names": _strings(h5["coordinates"].attrs["names"]),
                 "coordinates": h5["coordinates"][()],
+                "coordinate_units": _units(h5["coordinates"]),
             }
     except (OSError, KeyError) as exc:
         raise InputFileError(path, f"not a readable ik.h5 ({exc})") from None
+
+
+def _units(dataset) -> tuple[str, ...]:
+    names = _strings(dataset.attrs["names"])
+    if "units" in dataset.attrs and not isinstance(dataset.attrs["units"], str):
+        return _strings(dataset.attrs["units"])
+    return tuple("m" if is_translation(n) else "rad" for n in names)
 
 
 def _flag_bits(attrs: dict) -> dict:

@@ -169,6 +169,12 @@ def write_page(page_: TrialPage, out_dir: Path) -> Path:
     return out_dir / PAGE_FILE
 
 
+def _metres(trial) -> frozenset[str]:
+    return frozenset(
+        n for n, u in zip(trial.coordinate_names, trial.coordinate_units, strict=True) if u == "m"
+    )
+
+
 def write_trial_report(
     trial_dir: str | Path,
     *,
@@ -189,7 +195,9 @@ def write_trial_report(
         trial,
         thresholds=thresholds,
         truth=read_truth(truth_h5) if truth_h5 is not None else None,
-        reference=read_mot(reference_mot) if reference_mot is not None else None,
+        reference=read_mot(reference_mot, translational=_metres(trial))
+        if reference_mot is not None
+        else None,
         subject_dir=find_subject_dir(trial, Path(subject_dir) if subject_dir else None),
         video=video,
         index_href=index_href,

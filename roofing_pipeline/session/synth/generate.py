@@ -42,6 +42,7 @@ from roofing_pipeline.session.synth.roof import Roof, make_roof
 from roofing_pipeline.session.synth.seeds import derive_seed
 from roofing_pipeline.session.synth.session_file import (
     MARKERSET,
+    MODEL,
     SubjectEntry,
     TrialEntry,
     write_session_toml,
@@ -258,11 +259,13 @@ def generate_session(
     gaps: bool = True,
     rate_hz: float = 100.0,
     progress: bool = False,
+    solve_model: str = MODEL,
 ) -> SyntheticSession:
     """Generate a synthetic roofing session into `out_dir` (layout in the module docstring).
 
     duration_s: task trial length (s); noise_m: marker noise SD per coordinate (m);
     soft_tissue, gaps, video: switch those parts on; progress: tqdm bars for the videos.
+    solve_model: the model session.toml solves with (the truth is generated with human36).
     The same arguments always give the same files.
     """
     _check(n_subjects, trials_per_subject, duration_s, rate_hz, noise_m)
@@ -290,7 +293,9 @@ def generate_session(
     )
     session_json = out_dir / TRUTH_DIR / "session.json"
     _write_session_json(options, session_json, n_subjects, trials_per_subject)
-    session_toml = write_session_toml(out_dir / "session.toml", _session_entries(options, subjects))
+    session_toml = write_session_toml(
+        out_dir / "session.toml", _session_entries(options, subjects), solve_model=solve_model
+    )
     return SyntheticSession(
         out_dir=out_dir,
         session_toml=session_toml,

@@ -73,15 +73,24 @@ def _trial_lines(trial: TrialEntry) -> list[str]:
     return lines
 
 
-def session_toml(subjects: Sequence[SubjectEntry]) -> str:
-    """The text of session.toml (see the module docstring)."""
+def session_toml(subjects: Sequence[SubjectEntry], *, solve_model: str = MODEL) -> str:
+    """The text of session.toml (see the module docstring); `solve_model` is the model the
+    session solves with (the truth always comes from the generator's model, human36)."""
     split = split_subjects([s.name for s in subjects])
+    if solve_model == MODEL:
+        note = "# The truth was generated with this same model: an optimistic figure."
+    else:
+        note = (
+            f"# The truth was generated with {MODEL}; this session solves with another model:\n"
+            "# its keypoints are other joints' centres: its figures include the models' difference."
+        )
     lines = [
         "# roofing-pipeline session: subjects, their static and task trials, cameras and split.",
+        note,
         "[session]",
         f"name = {_string(SESSION_NAME)}",
-        f"model = {_string(MODEL)}          # models/<name>.toml",
-        f"markerset = {_string(MARKERSET)}   # markersets/<name>.toml or a path",
+        f"model = {_string(solve_model)}          # a models/ name or a model folder",
+        f"markerset = {_string(MARKERSET)}   # the model's own set, markersets/ or a path",
         "",
         "[split]",
         f"train = {_names(split['train'])}",
@@ -105,8 +114,10 @@ def session_toml(subjects: Sequence[SubjectEntry]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_session_toml(path: Path, subjects: Sequence[SubjectEntry]) -> Path:
+def write_session_toml(
+    path: Path, subjects: Sequence[SubjectEntry], *, solve_model: str = MODEL
+) -> Path:
     """Write session.toml atomically; returns the path."""
     with atomic_path(path) as tmp:
-        tmp.write_text(session_toml(subjects), encoding="utf-8")
+        tmp.write_text(session_toml(subjects, solve_model=solve_model), encoding="utf-8")
     return path
