@@ -10,6 +10,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+ASIDE_SUFFIX = ".aside.tmp"  # a replaced folder while its successor is renamed in
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -34,20 +36,63 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
+def aside_path(path: str | Path) -> Path:
+    """Where atomic_dir keeps the folder it replaces until the new one is in place."""
+    path = Path(path)
+    return path.with_name(f".{path.name}{ASIDE_SUFFIX}")
+
+
+def recover_dir(path: str | Path) -> None:
+    """Undo what a killed atomic_dir left at `path`: the target is then the old folder or
+    the complete new one, never neither.
+
+    A kill between the two renames leaves no `path` and the old folder aside: it is moved
+    back. With `path` present, the new folder made it in and the aside is deleted.
+    """
+    path = Path(path)
+    aside = aside_path(path)
+    if not (aside.exists() or aside.is_symlink()):
+        return
+    if path.exists() or path.is_symlink():
+        _remove(aside)
+    else:
+        os.replace(aside, path)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary directory beside `path`; move it onto `path` only on success."""
+    """Yield a temporary directory beside `path`; move it onto `path` only on success.
+
+    A folder already at `path` is renamed aside, the new one renamed in, then the old one
+    deleted: a kill at any moment leaves the old folder or the new one (after recover_dir,
+    which the next atomic_dir on `path` runs first), never a mix nor nothing. A symlink swap
+    would make `path` a link, which copies, archives and `rm -r` treat differently.
+    One writer per `path` at a time.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    recover_dir(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         yield tmp
         _default_mode(tmp, directory=True)
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(tmp, path)
+        if path.exists() or path.is_symlink():
+            aside = aside_path(path)
+            os.replace(path, aside)
+            os.replace(tmp, path)
+            _remove(aside)
+        else:
+            os.replace(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        recover_dir(path)  # failed between the renames: the old folder back in place
         raise
 
 
@@ -68,12 +113,14 @@ def _default_mode(path: Path, *, directory: bool) -> None:
 def remove_stale_temporaries(folder: Path) -> list[Path]:
     """Delete the temporaries that killed atomic writes left below `folder`; returns them.
 
-    Only for a folder no other process is writing to (a session run owns its run folder).
+    Folders a killed atomic_dir had set aside are first moved back where their successor
+    is missing (recover_dir). Only for a folder no other process is writing to (a session
+    run owns its run folder).
     """
-    stale = [p for p in Path(folder).rglob(".*.tmp*") if p.exists()]
+    folder = Path(folder)
+    for aside in sorted(folder.rglob(f".*{ASIDE_SUFFIX}")):
+        recover_dir(aside.with_name(aside.name[1 : -len(ASIDE_SUFFIX)]))
+    stale = [p for p in folder.rglob(".*.tmp*") if p.exists()]
     for path in stale:
-        if path.is_dir():
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            path.unlink(missing_ok=True)
+        _remove(path)
     return stale

@@ -1,4 +1,5 @@
-"""Shared fixtures: the real recordings in ../shared/data/real, read in place."""
+"""Shared fixtures: the real recordings in ../shared/data/real (read in place), and one
+synthetic session with its run, generated once for every session-level test."""
 
 from __future__ import annotations
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from ik_outputs import check_mot_against_coordinates
 
 from roofing_pipeline.cli import main
 from roofing_pipeline.markers.io import read_markers, write_markers
@@ -44,10 +45,14 @@ def pycgm_trial(real_data, pycgm_subject, tmp_path_factory) -> Path:
 
 def test_real_static_scaling_meets_opensim_best_practice(pycgm_subject):
     report = json.loads((pycgm_subject / "scale_report.json").read_text())
-    assert report["static_marker_rms_m"] <= 0.010
-    assert report["static_marker_max_m"] <= 0.020
-    # The file's PROCESSING group records a standing height of 1679 mm.
-    assert abs(report["standing_height_m"] - 1.679) / 1.679 <= 0.03
+    # Measured: static marker RMS 5.49 mm, max 17.1-17.2 mm (OpenSim's best practice:
+    # below 10 and 20 mm); limits are those figures plus about 10 %.
+    assert report["static_marker_rms_m"] <= 0.0060
+    assert report["static_marker_max_m"] <= 0.0185
+    # The file's PROCESSING group records a standing height of 1679 mm; measured 1654 mm
+    # (-1.49 %). A 1 % scale error anywhere (units, factors) leaves [-2.0, -1.0] %.
+    error_pct = 100 * (report["standing_height_m"] - 1.679) / 1.679
+    assert -2.0 <= error_pct <= -1.0
     assert set(report["scale_factors"]) >= {"pelvis", "r_thigh", "l_forearm", "head"}
     assert report["factor_sources"]["head"] == "fallback:torso"
     assert (pycgm_subject / "model.urdf").read_text().count("<joint") == 36
@@ -56,8 +61,9 @@ def test_real_static_scaling_meets_opensim_best_practice(pycgm_subject):
 def test_real_movement_ik_meets_the_marker_error_targets(pycgm_trial):
     report = json.loads((pycgm_trial / "ik_report.json").read_text())
     assert report["frames"] == report["frames_solved"] == 323
-    assert report["marker_rms_mean_m"] <= 0.015
-    assert report["marker_max_m"] <= 0.040
+    # Measured: mean per-frame RMS 14.60 mm, max 36.6-36.9 mm (LHEE).
+    assert report["marker_rms_mean_m"] <= 0.0150
+    assert report["marker_max_m"] <= 0.0385
     assert report["worst_marker"] in report["per_marker_rms_m"]
 
 
@@ -80,14 +86,8 @@ def test_ik_outputs_state_units_and_conventions(pycgm_trial):
         assert "settings" in h5.attrs and "versions" in h5.attrs
         names = list(h5["coordinates"].attrs["names"])
         coords = h5["coordinates"][()]
-    mot = (pycgm_trial / "ik.mot").read_text().splitlines()
-    assert "inDegrees=yes" in mot
-    header = mot.index("endheader") + 1
-    columns = mot[header].split("\t")
-    assert columns[0] == "time" and columns[1:] == names
-    row = np.array(mot[header + 1].split("\t"), float)
-    knee = names.index("right_knee_Z")
-    assert row[1 + knee] == pytest.approx(np.rad2deg(coords[0, knee]), abs=1e-4)
+        time_s = h5["time_s"][()]
+    check_mot_against_coordinates(pycgm_trial / "ik.mot", names, time_s, coords)
     sto = (pycgm_trial / "marker_errors.sto").read_text().splitlines()
     cols = sto[sto.index("endheader") + 1].split("\t")
     assert cols == ["time", "total_squared_error", "marker_error_RMS", "marker_error_max"]

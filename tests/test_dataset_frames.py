@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -51,7 +56,27 @@ def test_frames_past_the_end_or_backwards_are_errors(videos):
         list(frames_at(videos[0].with_name("missing.avi"), [0]))
 
 
+def _open_videos(videos) -> list[str]:
+    """The videos this process holds open (Linux: its file descriptors' targets)."""
+    names = {str(v) for v in videos}
+    targets = []
+    for fd in Path("/proc/self/fd").iterdir():
+        with contextlib.suppress(OSError):  # the descriptor listing the folder itself
+            targets.append(os.readlink(fd))
+    return sorted(t for t in targets if t in names)
+
+
 def test_stopping_early_releases_the_readers(videos):
+    threads = set(threading.enumerate())
     stream = synced_frames(videos, list(range(30)), threads=True)
     assert next(stream)[0] == 0
-    stream.close()  # must not hang nor raise while the next frames are being decoded
+    assert _open_videos(videos) == sorted(map(str, videos))  # both being decoded ahead
+    # Closed while the next frames are being decoded: it must neither hang nor raise (an
+    # exception in the thread fails the test as a warning). Measured: 1.3 ms; 10 s means a
+    # deadlock.
+    closer = threading.Thread(target=stream.close, daemon=True)
+    closer.start()
+    closer.join(timeout=10)
+    assert not closer.is_alive(), "closing the frame stream hung"
+    assert _open_videos(videos) == []  # every capture released
+    assert set(threading.enumerate()) - threads == set()  # the decoding threads ended

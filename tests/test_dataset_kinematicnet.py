@@ -6,6 +6,7 @@ import cv2
 import h5py
 import numpy as np
 import pytest
+from rotations_by_hand import wrapped_deg, zxy_deg
 
 from roofing_pipeline.cameras.io import read_rig, write_rig
 from roofing_pipeline.cameras.synthetic import ring_rig
@@ -75,7 +76,11 @@ def test_table_is_in_millimetres_and_degrees(converted):
         np.testing.assert_allclose(
             table["translations"], s["keypoints_lab_m"][:, 0] * 1000, rtol=1e-6
         )
-        np.testing.assert_array_equal(table["rotations"], s["rotations/zxy_deg"][()])
+        # ZXY of the stored matrices, by hand (not the file's own zxy_deg); hinges keep
+        # their flexion only. Measured within 1e-5 deg (float32).
+        zxy = zxy_deg(s["rotations/matrix"][()])
+        zxy[:, h5["hinge"][()], 1:] = 0.0
+        assert np.abs(wrapped_deg(table["rotations"] - zxy)).max() <= 1e-4
         np.testing.assert_array_equal(table["bbox_by_camera_tlbr"], s["bbox_tlbr_px"][()])
         np.testing.assert_array_equal(table["frame_idx"], s["frame_idx"][()])
         np.testing.assert_array_equal(table["subject_idx"], s["subject_idx"][()])

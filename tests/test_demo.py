@@ -1,10 +1,25 @@
-"""The README's main command, `roofing-pipeline demo`, on a short session."""
+"""The README's main command, `roofing-pipeline demo`, on a short session, and the accuracy
+comparison it prints (same frames required; unsolved frames reported)."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
 
 from roofing_pipeline.cli import main
+from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.session.accuracy import accuracy_table, trial_accuracy
+
+# Measured on this configuration (2 subjects, 2 s, seed 0): table-joint MPJAE 0.60-0.65
+# deg, MPJPE 2.91-3.00 mm per trial (with and without the cleaning's low-pass filter).
+# Estimates lagging the truth by one frame (10 ms) measure 1.04-1.07 deg and 7.2-7.9 mm:
+# the limits below (about +0.1 deg, +0.5 mm) fail them.
+MPJAE_MAX_DEG = 0.75
+MPJPE_MAX_MM = 3.5
 
 
 def test_demo_prints_the_accuracy_table_and_writes_the_report(tmp_path, capsys):
@@ -12,12 +27,73 @@ def test_demo_prints_the_accuracy_table_and_writes_the_report(tmp_path, capsys):
     args = ["demo", "-o", str(out), "--subjects", "2", "--duration-s", "2", "--no-progress"]
     assert main(args) == 0
     text = capsys.readouterr().out
-    for piece in ("MPJAE", "r_hip", "l_elbow", "MPJPE mm", "scale factors", "quality verdicts"):
+    for piece in ("MPJAE", "r_hip", "l_elbow", "MPJPE mm", "unsolved", "scale factors"):
         assert piece in text
+    assert "quality verdicts" in text
     accuracy = json.loads((out / "accuracy.json").read_text())
     assert len(accuracy["trials"]) == 2
     for trial in accuracy["trials"]:
-        assert trial["table_mean_mpjae_deg"] < 2.0
-        assert trial["mpjpe_mm"] < 10.0
+        assert trial["frames"] == 200 and trial["frames_not_solved"] == 0
+        assert trial["table_mean_mpjae_deg"] < MPJAE_MAX_DEG
+        assert trial["mpjpe_mm"] < MPJPE_MAX_MM
     assert (out / "run" / "report" / "index.html").is_file()
     assert (out / "run" / "dataset.h5").is_file()
+
+
+def _rewrite(source: Path, target: Path, edit) -> Path:
+    """A copy of an HDF5 file with edit(name, array) -> array applied to every dataset."""
+    with h5py.File(source, "r") as src, h5py.File(target, "w") as dst:
+
+        def copy(name, obj) -> None:  # visititems stops at the first non-None return
+            if isinstance(obj, h5py.Dataset):
+                dst.create_dataset(name, data=edit(name, obj[()]))
+
+        src.visititems(copy)
+    return target
+
+
+@pytest.fixture
+def trial_files(synthetic_session, synthetic_run):
+    """(ik.h5, truth .h5) of the shared run's first trial."""
+    run = synthetic_run.ik[0]
+    truth = synthetic_session.out_dir / "truth" / f"{run.key[0]}_{run.key[1]}.h5"
+    return run.folder / "ik.h5", truth
+
+
+def test_accuracy_refuses_files_that_do_not_hold_the_same_frames(trial_files, tmp_path):
+    ik_h5, truth = trial_files
+    assert trial_accuracy(ik_h5, truth, subject="S1", trial="t").frames == 150
+    frame_axis = ("time_s", "rotations/zxy_deg", "keypoints_lab_m")
+    short = _rewrite(ik_h5, tmp_path / "short.h5", lambda n, a: a[:-1] if n in frame_axis else a)
+    with pytest.raises(InputFileError, match=r"short\.h5: 149 frames, but the truth .* has 150"):
+        trial_accuracy(short, truth, subject="S1", trial="t")
+    late = _rewrite(ik_h5, tmp_path / "late.h5", lambda n, a: a + 0.01 if n == "time_s" else a)
+    with pytest.raises(InputFileError, match=r"late\.h5: time_s differs .* by up to 0\.01 s") as e:
+        trial_accuracy(late, truth, subject="S1", trial="t")
+    assert "\n" not in str(e.value)
+
+
+def test_accuracy_reports_unsolved_frames_and_scores_the_others(trial_files, tmp_path):
+    ik_h5, truth = trial_files
+    unsolved = slice(20, 32)
+
+    def blank(name, a):
+        if name in ("rotations/zxy_deg", "keypoints_lab_m"):
+            a = a.copy()
+            a[unsolved] = np.nan
+        return a
+
+    holes = _rewrite(ik_h5, tmp_path / "holes.h5", blank)
+    full = trial_accuracy(ik_h5, truth, subject="S1", trial="t")
+    part = trial_accuracy(holes, truth, subject="S1", trial="t")
+    assert (full.frames, full.frames_not_solved) == (150, 0)
+    assert (part.frames, part.frames_not_solved) == (138, 12)
+    # The remaining frames are scored as before: the same errors, averaged over fewer frames.
+    with h5py.File(ik_h5, "r") as est, h5py.File(truth, "r") as true:
+        keep = np.ones(150, bool)
+        keep[unsolved] = False
+        err = est["keypoints_lab_m"][()][keep] - true["keypoints_lab_m"][()][keep]
+    assert part.mpjpe_mm == pytest.approx(np.linalg.norm(err, axis=2).mean() * 1000, rel=1e-12)
+    table = accuracy_table([full, part], {"S1": {"pelvis": 0.0}})
+    rows = [line.split() for line in table.splitlines() if line.startswith(("S1/t", "all"))]
+    assert [r[-1] for r in rows] == ["0", "12", "12"]

@@ -1,13 +1,14 @@
-"""Report pages of a real run: a synthetic session (truth, videos) plus a trial with two
-markers swapped for one second; the pages are opened in headless Chromium."""
+"""Report pages of a real run: a trial of the shared synthetic session (truth, videos) plus
+the same trial with two markers swapped for one second; the pages are opened in headless
+Chromium."""
 
 from __future__ import annotations
 
 import html
 import json
 import re
+import shutil
 import subprocess
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,13 +23,11 @@ from roofing_pipeline.report.session import find_session_file, write_run_report
 from roofing_pipeline.report.trial_data import read_trial
 from roofing_pipeline.report.trial_page import build_trial_page, find_subject_dir
 from roofing_pipeline.session.config import load_session
-from roofing_pipeline.session.runner import run_session
-from roofing_pipeline.session.synth.generate import generate_session
 from roofing_pipeline.trial.run_ik import IKOptions, run_ik
 
 CHROMIUM = Path("/usr/bin/chromium")
 SWAPPED = ("R.Knee.Lat", "L.Knee.Lat")
-SWAP_FRAMES = (50, 150)  # sample indices [start, stop): one second at 100 Hz
+SWAP_FRAMES = (50, 150)  # sample indices [start, stop): one second at 100 Hz, to the end
 
 
 @dataclass(frozen=True)
@@ -50,25 +49,21 @@ def _swap(c3d: Path, out: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Run:
+def run(synthetic_session, synthetic_run, tmp_path_factory) -> Run:
+    """A run folder holding subject S1 and its first trial, copied from the shared run, and
+    that trial again with two markers swapped for one second."""
     root = tmp_path_factory.mktemp("report")
-    synth = generate_session(
-        root / "session", n_subjects=1, trials_per_subject=1, duration_s=2.0, seed=3
-    )
+    shared, trial = synthetic_run.dataset.parent, synthetic_session.trials[0]
     run_dir = root / "run"
-    with warnings.catch_warnings():
-        # The synthetic static trial sways a little; scaling says so. Not what is tested here.
-        warnings.filterwarnings("ignore", message=".*the static trial moves", category=UserWarning)
-        run_session(
-            load_session(synth.session_toml), run_dir, workers=1, export=False, progress=False
-        )
-    trial_dir = run_dir / "trials" / "S1" / synth.trials[0].name
+    trial_dir = run_dir / "trials" / "S1" / trial.name
+    shutil.copytree(shared / "subjects" / "S1", run_dir / "subjects" / "S1")
+    shutil.copytree(shared / "trials" / "S1" / trial.name, trial_dir)
     swapped_dir = run_dir / "trials" / "S1" / "swapped"
-    bad = _swap(synth.trials[0].c3d, root / "swapped.c3d")
+    bad = _swap(trial.c3d, root / "swapped.c3d")
     options = IKOptions(ik=IKSettings(workers=1))
     run_ik(bad, run_dir / "subjects" / "S1", swapped_dir, options, progress=False)
     index = write_run_report(run_dir)  # the session is found from the trials' input files
-    return Run(synth.session_toml, run_dir, trial_dir, swapped_dir, index)
+    return Run(synthetic_session.session_toml, run_dir, trial_dir, swapped_dir, index)
 
 
 def _verdict(run: Run, trial: str) -> dict:

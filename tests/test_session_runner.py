@@ -1,14 +1,16 @@
-"""The session runner: resumable by content hash, killed midway, and on a Dask cluster."""
+"""The session runner: every step written, reused, killed midway, warnings from its worker
+processes, and the same dataset from a Dask cluster. On the shared synthetic session."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import h5py
@@ -17,106 +19,129 @@ import pytest
 
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.session.config import load_session
-from roofing_pipeline.session.runner import run_session, summary_table
-from roofing_pipeline.session.synth import generate_session
+from roofing_pipeline.session.runner import _map, run_session, summary_table
 
 
-@pytest.fixture(scope="module")
-def session_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("synthetic")
-    generate_session(out, n_subjects=2, trials_per_subject=2, duration_s=1.5, seed=3)
-    return out
-
-
-@pytest.fixture(scope="module")
-def local_run(session_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("local")
-    summary = run_session(load_session(session_dir / "session.toml"), out, progress=False)
-    return out, summary
-
-
-def _numeric_content(path: Path) -> dict[str, np.ndarray]:
-    content = {}
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "fiub":
-            content[name] = obj[()]
-
-    with h5py.File(path, "r") as h5:
-        h5.visititems(visit)
-    return content
-
-
-def test_run_writes_every_step_and_a_valid_dataset(local_run):
-    out, summary = local_run
-    assert len(summary.scale) == 2 and len(summary.ik) == 4
-    assert not any(r.skipped for r in summary.ik)
-    assert validate_h5(summary.dataset) == ()
+def test_run_writes_every_step_and_a_valid_dataset(synthetic_run):
+    out = synthetic_run.dataset.parent
+    assert len(synthetic_run.scale) == 2 and len(synthetic_run.ik) == 4
+    assert not any(r.skipped for r in synthetic_run.scale + synthetic_run.ik)
+    assert validate_h5(synthetic_run.dataset) == ()
     assert json.loads((out / "session.json").read_text())["session_file"].endswith("session.toml")
-    table = summary_table(summary)
+    table = summary_table(synthetic_run)
     assert "S2" in table and "shingles_02" in table
 
 
-def test_second_run_reuses_every_step(session_dir, local_run):
-    out, first = local_run
-    again = run_session(load_session(session_dir / "session.toml"), out, progress=False)
+def test_second_run_reuses_every_step(synthetic_session, synthetic_run):
+    out = synthetic_run.dataset.parent
+    session = load_session(synthetic_session.session_toml)
+    again = run_session(session, out, workers=1, progress=False)
     assert all(r.skipped for r in again.scale + again.ik)
     assert again.export is None  # the dataset was up to date
-    assert [r.hash for r in again.ik] == [r.hash for r in first.ik]
+    assert [r.hash for r in again.ik] == [r.hash for r in synthetic_run.ik]
 
 
-def test_changed_input_reruns_only_its_steps(session_dir, tmp_path):
-    """A cleaning setting shapes the IK steps only: the subjects are reused."""
+def test_killed_run_resumes_without_redoing_finished_trials(
+    synthetic_session, synthetic_run, tmp_path
+):
+    """`run` killed once its first trial is done; the subjects are given (scaling is not
+    what is tested) and nothing is exported (killed exports: test_atomic.py)."""
     out = tmp_path / "run"
-    session = load_session(session_dir / "session.toml")
-    run_session(session, out, export=False, progress=False)
-    clean = dataclasses.replace(session.settings.clean, max_gap_s=0.1)
-    changed = dataclasses.replace(
-        session, settings=dataclasses.replace(session.settings, clean=clean)
-    )
-    again = run_session(changed, out, export=False, progress=False)
-    assert all(r.skipped for r in again.scale)
-    assert not any(r.skipped for r in again.ik)
-
-
-def test_killed_run_resumes_without_redoing_finished_trials(session_dir, tmp_path):
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "roofing_pipeline.cli", "run", str(session_dir / "session.toml")]
-    cmd += ["-o", str(out), "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and not list(out.glob("trials/*/*/.step.json")):
-        time.sleep(0.05)
+    shutil.copytree(synthetic_run.dataset.parent / "subjects", out / "subjects")
+    session_toml = synthetic_session.session_toml
+    cmd = [sys.executable, "-m", "roofing_pipeline.cli", "run", str(session_toml), "-o", str(out)]
+    cmd += ["--workers", "1", "--no-progress", "--no-export"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120  # measured: the first trial is done after about 3 s
+    while proc.poll() is None and time.monotonic() < deadline:
+        if list(out.glob("trials/*/*/.step.json")):
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.stderr.read()  # still running: killed mid-run
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
+    proc.stderr.close()
     finished = {p.parent: p.read_text() for p in out.glob("trials/*/*/.step.json")}
     assert 1 <= len(finished) < 4
-    summary = run_session(load_session(session_dir / "session.toml"), out, progress=False)
+    summary = run_session(load_session(session_toml), out, export=False, progress=False)
     assert not list(out.rglob(".*.tmp*"))  # the killed step's temporaries are gone
+    assert all(r.skipped for r in summary.scale)
     reused = {r.folder for r in summary.ik if r.skipped}
     assert reused == set(finished)
     for folder, record in finished.items():
         assert (folder / ".step.json").read_text() == record
-    assert validate_h5(summary.dataset) == ()
+    assert [r.hash for r in summary.ik] == [r.hash for r in synthetic_run.ik]
 
 
-@pytest.mark.filterwarnings("ignore::DeprecationWarning")
-@pytest.mark.filterwarnings("ignore::ResourceWarning")
-@pytest.mark.filterwarnings("ignore::UserWarning")
-def test_dask_cluster_gives_the_same_dataset(session_dir, local_run, tmp_path):
-    from distributed import LocalCluster
+def test_warnings_in_worker_processes_reach_the_caller():
+    """warnings.warn itself is the job: each worker process warns with its job's text."""
+    jobs = ["worker job 0 warns", "worker job 1 warns"]
+    with pytest.warns(UserWarning) as caught:
+        _map(warnings.warn, jobs, workers=2, scheduler=None, desc="w", progress=False)
+    assert [str(w.message) for w in caught] == jobs
+    with pytest.raises(UserWarning, match="worker job 0 warns"):  # -W error, as pytest runs
+        _map(warnings.warn, jobs, workers=2, scheduler=None, desc="w", progress=False)
 
-    _, local = local_run
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+
+# Provenance entries that differ between two runs of the same inputs into two folders, and
+# why: the export's clock, the run folder, and that ik.h5 records its subject folder's path.
+RUN_SPECIFIC = {"exported_utc", "ik_h5", "ik_h5_sha256"}
+
+
+def _h5_items(path: Path) -> dict[str, object]:
+    """Every dataset (values as bytes for strings and JPEG crops) and every attribute."""
+    items: dict[str, object] = {}
+
+    def visit(name, obj):
+        items.update({f"{name}@{k}": v for k, v in obj.attrs.items()})
+        if isinstance(obj, h5py.Dataset):
+            value = obj[()]
+            if value.dtype.kind == "O":
+                value = [bytes(v) if isinstance(v, bytes) else v.tobytes() for v in value.flat]
+            items[name] = value
+
+    with h5py.File(path, "r") as h5:
+        items.update({f"@{k}": v for k, v in h5.attrs.items()})
+        h5.visititems(visit)
+    return items
+
+
+def test_dask_cluster_gives_the_same_dataset(synthetic_session, synthetic_run, tmp_path):
+    from distributed import Client, LocalCluster
+
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         remote = run_session(
-            load_session(session_dir / "session.toml"),
+            load_session(synthetic_session.session_toml),
             tmp_path / "dask",
             scheduler=cluster.scheduler_address,
             progress=False,
         )
-    a, b = _numeric_content(local.dataset), _numeric_content(remote.dataset)
-    assert a.keys() == b.keys() and len(a) > 10
-    for name in a:
-        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        pids = client.run(os.getpid)
+        done = client.run(
+            lambda dask_worker: [e[0] for e in dask_worker.state.log if e[2:3] == ("memory",)]
+        )
+        with pytest.raises(UserWarning, match="dask job warns"):
+            _map(warnings.warn, ["dask job warns"], workers=1, scheduler=cluster.scheduler_address,
+                 desc="w", progress=False)  # fmt: skip
+    # The steps ran in the two worker processes, none in this one.
+    assert len(pids) == 2 and os.getpid() not in pids.values()
+    keys = sorted(k.rsplit("-", 1)[0] for keys in done.values() for k in keys)
+    assert keys == ["ik-0", "ik-1", "ik-2", "ik-3", "scale-0", "scale-1"]
+    assert not any(r.skipped for r in remote.scale + remote.ik)
+
+    local, dask = _h5_items(synthetic_run.dataset), _h5_items(remote.dataset)
+    assert local.keys() == dask.keys() and len(local) > 100
+    for name, value in local.items():
+        if name == "recordings/provenance_json":
+            for a, b in zip(value, dask[name], strict=True):
+                a, b = json.loads(a), json.loads(b)
+                assert {k for k in a.keys() | b.keys() if a.get(k) != b.get(k)} == RUN_SPECIFIC
+        elif isinstance(value, list):
+            assert value == dask[name], name
+        else:
+            np.testing.assert_array_equal(value, dask[name], err_msg=name)

@@ -106,6 +106,7 @@ def write_ik_h5(
         marker_errors_m=errors,
         flags=flags,
         iterations=np.ones(F, np.int32),
+        restarts=np.zeros(F, np.int32),
     )
     rate_hz = 1.0 / (time_s[1] - time_s[0])
     attrs = {
@@ -119,6 +120,7 @@ def write_ik_h5(
         writer = IKH5Writer(
             h5,
             coordinate_names=tuple(f"c{i}" for i in range(7)),
+            coordinate_rotational=np.array([False] * 3 + [True] * 4),
             marker_names=MARKERS,
             keypoint_names=KEYPOINT_ORDER,
             hinge=HINGE,

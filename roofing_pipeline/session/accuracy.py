@@ -13,6 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.rotations import wrap_deg
 
 TABLE_JOINTS = (
@@ -29,13 +30,15 @@ TABLE_JOINTS = (
 
 @dataclass(frozen=True)
 class TrialAccuracy:
-    """Errors of one trial: per keypoint MPJAE (deg), MPJPE (mm) over solved frames."""
+    """Errors of one trial: per keypoint MPJAE (deg), MPJPE (mm) over the `frames` solved
+    frames; frames_not_solved were left out (NaN in ik.h5)."""
 
     subject: str
     trial: str
     mpjae_deg: dict[str, float]
     mpjpe_mm: float
     frames: int
+    frames_not_solved: int
 
     @property
     def table_mean_deg(self) -> float:
@@ -47,24 +50,42 @@ def _read(path: Path) -> dict[str, np.ndarray]:
         names = [n.decode() if isinstance(n, bytes) else str(n) for n in h5["keypoint_names"][()]]
         return {
             "names": names,
+            "time_s": h5["time_s"][()],
             "zxy": h5["rotations/zxy_deg"][()].astype(float),
             "keypoints": h5["keypoints_lab_m"][()].astype(float),
             "hinge": h5["hinge"][()] if "hinge" in h5 else np.zeros(len(names), bool),
         }
 
 
+def _check_same_frames(est: dict, true: dict, ik_h5: Path, truth_h5: Path) -> None:
+    """InputFileError unless both files hold the same keypoints at the same instants: a
+    truncated or shifted file must not pass for a shorter comparison."""
+    if est["names"] != true["names"]:
+        raise InputFileError(ik_h5, f"keypoints {est['names']} differ from {truth_h5}'s")
+    n_est, n_true = len(est["time_s"]), len(true["time_s"])
+    if n_est != n_true:
+        raise InputFileError(ik_h5, f"{n_est} frames, but the truth {truth_h5} has {n_true}")
+    shift = np.abs(est["time_s"] - true["time_s"]).max(initial=0.0)
+    if not shift <= 1e-9:
+        raise InputFileError(ik_h5, f"time_s differs from {truth_h5}'s by up to {shift:.6g} s")
+
+
 def trial_accuracy(ik_h5: Path, truth_h5: Path, *, subject: str, trial: str) -> TrialAccuracy:
-    """Compare an ik.h5 with the truth file of the same trial (same frames)."""
+    """Compare an ik.h5 with the truth file of the same trial, frame by frame (the same
+    frames: InputFileError otherwise). Unsolved frames are counted, not scored."""
     est, true = _read(ik_h5), _read(truth_h5)
-    n = min(len(est["zxy"]), len(true["zxy"]))
-    solved = np.isfinite(est["zxy"][:n, 0, 0])
-    diff = np.abs(wrap_deg(est["zxy"][:n][solved] - true["zxy"][:n][solved]))
+    _check_same_frames(est, true, Path(ik_h5), Path(truth_h5))
+    solved = np.isfinite(est["zxy"]).all(axis=(1, 2))
+    solved &= np.isfinite(est["keypoints"]).all(axis=(1, 2))
+    n_solved = int(solved.sum())
+    diff = np.abs(wrap_deg(est["zxy"][solved] - true["zxy"][solved]))
+    err = np.linalg.norm(est["keypoints"][solved] - true["keypoints"][solved], axis=2)
     mpjae = {}
     for k, name in enumerate(est["names"]):
         per_angle = diff[:, k, :1] if est["hinge"][k] else diff[:, k, :]
-        mpjae[name] = float(per_angle.mean())
-    err = np.linalg.norm(est["keypoints"][:n][solved] - true["keypoints"][:n][solved], axis=2)
-    return TrialAccuracy(subject, trial, mpjae, float(err.mean() * 1000), int(solved.sum()))
+        mpjae[name] = float(per_angle.mean()) if n_solved else float("nan")
+    mpjpe = float(err.mean() * 1000) if n_solved else float("nan")
+    return TrialAccuracy(subject, trial, mpjae, mpjpe, n_solved, len(solved) - n_solved)
 
 
 def accuracy_table(
@@ -74,20 +95,22 @@ def accuracy_table(
     head = (
         f"{'trial':<22}"
         + "".join(f"{j:>11}" for j in TABLE_JOINTS)
-        + f"{'mean':>8}{'MPJPE mm':>10}"
+        + f"{'mean':>8}{'MPJPE mm':>10}{'unsolved':>10}"
     )
-    lines = ["MPJAE (deg, ZXY wrapped, hinges on flexion)", head, "-" * len(head)]
+    lines = ["MPJAE (deg, ZXY wrapped, hinges on flexion; unsolved frames not scored)"]
+    lines += [head, "-" * len(head)]
     for t in trials:
         row = f"{t.subject + '/' + t.trial:<22}" + "".join(
             f"{t.mpjae_deg[j]:>11.2f}" for j in TABLE_JOINTS
         )
-        lines.append(row + f"{t.table_mean_deg:>8.2f}{t.mpjpe_mm:>10.1f}")
+        lines.append(row + f"{t.table_mean_deg:>8.2f}{t.mpjpe_mm:>10.1f}{t.frames_not_solved:>10}")
     if trials:
         mean = {j: np.mean([t.mpjae_deg[j] for t in trials]) for j in TABLE_JOINTS}
         row = f"{'all':<22}" + "".join(f"{mean[j]:>11.2f}" for j in TABLE_JOINTS)
         total = float(np.mean(list(mean.values())))
         mpjpe = float(np.mean([t.mpjpe_mm for t in trials]))
-        lines.append(row + f"{total:>8.2f}{mpjpe:>10.1f}")
+        unsolved = sum(t.frames_not_solved for t in trials)
+        lines.append(row + f"{total:>8.2f}{mpjpe:>10.1f}{unsolved:>10}")
     lines.append("")
     lines.append("scale factors: estimated vs true (% error)")
     for subject, errors in factor_errors_pct.items():

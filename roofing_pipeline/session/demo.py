@@ -98,12 +98,14 @@ def _write_json(path: Path, scores, factor_errors, seconds: float) -> None:
 
     data = {
         "units": {"mpjae": "deg", "mpjpe": "mm", "factor_error": "percent"},
-        "convention": "MPJAE: |wrapped ZXY difference| averaged over 3 angles, hinges flexion",
+        "convention": "MPJAE: |wrapped ZXY difference| averaged over 3 angles, hinges flexion; "
+        "over the solved frames (frames), frames_not_solved left out",
         "trials": [
             {
                 "subject": s.subject,
                 "trial": s.trial,
                 "frames": s.frames,
+                "frames_not_solved": s.frames_not_solved,
                 "mpjae_deg": s.mpjae_deg,
                 "table_mean_mpjae_deg": s.table_mean_deg,
                 "mpjpe_mm": s.mpjpe_mm,

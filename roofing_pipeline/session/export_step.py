@@ -51,6 +51,9 @@ def run_export_step(
     (None when the file was up to date). append: add trials to an existing dataset."""
     from roofing_pipeline.dataset.export import export_session_dataset
 
+    # A killed export left its temporary beside the dataset (atomic_path names it so).
+    for stale in dataset.parent.glob(f".{dataset.stem}.*.tmp{dataset.suffix}"):
+        stale.unlink(missing_ok=True)
     expected = export_hash(session, solved)
     if dataset.is_file() and _stored_hash(dataset) == expected:
         return None

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import multiprocessing
 import time
+import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +22,7 @@ from tqdm import tqdm
 from roofing_pipeline.atomic import remove_stale_temporaries
 from roofing_pipeline.session.config import SessionConfig
 from roofing_pipeline.session.steps import IKJob, ScaleJob, StepResult, run_ik_job, run_scale_job
+from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
 
 @dataclass(frozen=True)
@@ -80,17 +83,16 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
 
 
 def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str, progress):
-    """Run fn over jobs: serially, in spawned processes, or on a Dask scheduler; keep order."""
+    """Run fn over jobs: serially, in spawned processes, or on a Dask scheduler; keep order.
+
+    Warnings raised in worker processes are raised again here, in job order, once the jobs
+    are done: without that they would only reach the worker's stderr (or be lost).
+    """
     bar = tqdm(total=len(jobs), desc=desc, unit="step", disable=not progress)
+    remote = functools.partial(recording_warnings, fn)
     try:
         if scheduler is not None:
-            from distributed import Client, as_completed
-
-            with Client(scheduler) as client:
-                futures = client.map(fn, jobs, pure=False)
-                for _ in as_completed(futures):
-                    bar.update(1)
-                return client.gather(futures)
+            return [reraise(o) for o in _on_dask(remote, jobs, scheduler, desc, bar)]
         if workers <= 1 or len(jobs) <= 1:
             out = []
             for job in jobs:
@@ -99,12 +101,27 @@ def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, d
             return out
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-            futures = [pool.submit(fn, job) for job in jobs]
+            futures = [pool.submit(remote, job) for job in jobs]
             for _ in cf.as_completed(futures):
                 bar.update(1)
-            return [f.result() for f in futures]
+            outcomes = [f.result() for f in futures]
+        return [reraise(o) for o in outcomes]
     finally:
         bar.close()
+
+
+def _on_dask(remote: Callable, jobs: Sequence, scheduler: str, desc: str, bar) -> list:
+    """remote over jobs on the Dask scheduler at `scheduler`; the outcomes in job order."""
+    from distributed import Client, as_completed
+
+    # Keys named after the step ("scale-0-<uuid>") make the workers' logs readable.
+    token = uuid.uuid4().hex
+    with Client(scheduler) as client:
+        keys = [f"{desc}-{k}-{token}" for k in range(len(jobs))]
+        futures = client.map(remote, jobs, key=keys)
+        for _ in as_completed(futures):
+            bar.update(1)
+        return client.gather(futures)
 
 
 def run_session(
@@ -133,7 +150,10 @@ def run_session(
     trials = ik_jobs(session, out_dir, hashes, ik_workers=workers if single else 1)
     solved = _map(run_ik_job, trials, desc="ik", **kw)
     dataset, summary = None, None
-    if export:
+    has_video = any(t.videos for sub in session.subjects for t in sub.trials)
+    if export and not has_video:
+        print(f"{session.path}: no trial has videos: no training set exported (scale and IK done)")
+    if export and has_video:
         from roofing_pipeline.session.export_step import run_export_step
 
         dataset = dataset_path or out_dir / "dataset.h5"

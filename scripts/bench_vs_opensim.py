@@ -1,0 +1,200 @@
+"""Our IK and OpenSim 4.6's InverseKinematicsTool side by side, on the same trial and model.
+
+The trial: the shipped pose2sim model scaled by known factors with OpenSim's ScaleTool, moved by
+OpenSim along a realistic motion (the pycgm movement, solved on the pose2sim model, played forth
+and back to --frames at 120 Hz), its 56 LSTM markers read off by OpenSim, with 2 mm noise,
+8 mm soft-tissue artefact and 40 occlusion gaps of up to 0.5 s. Both tools solve with that
+scaled model (ours imported with `import-osim`) and the same marker weights (the shared Pose2Sim
+IK setup's; its L5_S1 coordinate task is left out, see tests/test_osim_ik.py).
+Prints both tools' frames/s (solve only, models loaded) and their ratio, our figure on 1 and 2
+processes, both tools' error against the truth (coordinates in degrees, keypoint joint centres
+in mm), and our frames/s on the real recordings (pycgm movement, ktk serve; Plug-in Gait set).
+Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--work DIR]
+OpenSim runs in a child process (scripts/opensim_oracle.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import h5py
+import numpy as np
+import osim_trials as ot
+import tomllib
+from opensim_oracle import call
+
+REPO = Path(__file__).resolve().parents[1]
+REAL = REPO.parent / "shared" / "data" / "real"
+SETUPS = REPO.parent / "shared" / "data" / "opensim" / "pose2sim"
+CLI = str(Path(sys.executable).with_name("roofing-pipeline"))
+MODEL = REPO / "models" / "pose2sim"
+FACTORS = {
+    **{b: (1.05, 1.05, 1.05) for b in ("femur_r", "femur_l", "tibia_r", "tibia_l")},
+    **{b: (0.96, 0.96, 1.03) for b in ("torso", "head", "sacrum")},
+    "pelvis": (1.03, 0.98, 1.08),
+}
+
+
+def _cli(*args: str) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run([CLI, *args], capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"roofing-pipeline {args[0]}: {done.stderr.strip()}")
+    return time.perf_counter() - t0
+
+
+def _setup_without_tasks(out: Path) -> Path:
+    tree = ET.parse(SETUPS / "IK_Setup_Pose2Sim_withHands_LSTM.xml")
+    for holder in tree.getroot().iter("objects"):
+        for task in holder.findall("IKCoordinateTask"):
+            holder.remove(task)
+    tree.write(out, encoding="UTF-8", xml_declaration=True)
+    return out
+
+
+def make_trial(work: Path, frames: int) -> dict:
+    truth = ot.scale_truth_model(MODEL / "model.osim", work / "truth.osim", FACTORS, mass_kg=75.0)
+    motion, rate = ot.realistic_motion(work, REAL, frames=frames, cli=CLI)
+    info = call([{"op": "info", "model": str(truth)}])[0]
+    names = tuple(info["markers"])
+    trial = ot.generate(truth, motion, rate, names)
+    markers = ot.add_noise(trial.markers_m, sd_m=0.002, seed=11)
+    markers = ot.add_soft_tissue(markers, rate, amplitude_m=0.008, seed=12)
+    markers = ot.add_gaps(markers, rate, n_gaps=40, max_s=0.5, seed=13)
+    ot.write_trcs(names, markers, rate, work / "trial_lab.trc", work / "trial_ground.trc")
+    setup = _setup_without_tasks(work / "ik_setup.xml")
+    subject = work / "subject"
+    if subject.exists():
+        shutil.rmtree(subject)
+    _cli("import-osim", str(truth), "--ik-setup", str(setup), "-o", str(subject))
+    rotational = {c["name"]: c["motion_type"] != 2 for c in info["coordinates"]}
+    return {"truth": truth, "trial": trial, "motion": motion, "rate": rate, "setup": setup,
+            "subject": subject, "rotational": rotational}  # fmt: skip
+
+
+def _errors(coords: dict, keypoints_ground: dict, data: dict) -> tuple[float, float]:
+    motion, rotational = data["motion"], data["rotational"]
+    angles = [n for n in coords if rotational.get(n) and not n.startswith(("neck", "mtp"))]
+    wrap = lambda a: (a + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+    deg = np.rad2deg(np.mean([np.nanmean(np.abs(wrap(coords[n] - motion[n]))) for n in angles]))
+    truth = data["trial"].joints
+    mm = 1000 * np.mean(
+        [
+            np.nanmean(np.linalg.norm(keypoints_ground[j] - truth[j], axis=1))
+            for j in keypoints_ground
+        ]
+    )
+    return float(deg), float(mm)
+
+
+def run_opensim(work: Path, data: dict) -> dict:
+    frames = len(data["trial"].markers_m)
+    mot = work / "opensim.mot"
+    setup = ot.ik_setup(data["setup"], mot, model=data["truth"], trc=work / "trial_ground.trc",
+                        time_range_s=(0.0, (frames - 1) / data["rate"]))  # fmt: skip
+    result = call([{"op": "ik", "setup": str(setup)}])[0]
+    _, coords = ot.read_mot(mot, data["rotational"])
+    joints = [k["joint"] for k in tomllib.loads((MODEL / "model.toml").read_text())["keypoints"]]
+    fk = call([{"op": "fk", "model": str(data["truth"]), "markers": False,
+                "coordinates": {k: v.tolist() for k, v in coords.items()}}])[0]  # fmt: skip
+    keypoints = {j: np.array(fk["joints"][j]["child"]) for j in joints}
+    deg, mm = _errors(coords, keypoints, data)
+    return {"fps": frames / result["seconds"], "deg": deg, "mm": mm}
+
+
+def run_ours(work: Path, data: dict, workers: int) -> dict:
+    out = work / f"ours_{workers}"
+    if out.exists():
+        shutil.rmtree(out)
+    config = work / f"workers_{workers}.toml"
+    # every chunk in the pool when there are workers (the default keeps short trials in process)
+    config.write_text(f"[settings.ik]\nworkers = {workers}\nmin_parallel_frames = 0\n")
+    seconds = _cli("ik", str(work / "trial_lab.trc"), "--subject", str(data["subject"]), "-o",
+                   str(out), "--no-progress", "--config", str(config))  # fmt: skip
+    report = json.loads((out / "ik_report.json").read_text())
+    joints = [k["joint"] for k in tomllib.loads((MODEL / "model.toml").read_text())["keypoints"]]
+    with h5py.File(out / "ik.h5") as h5:
+        names = [str(n) for n in h5["coordinates"].attrs["names"]]
+        coords = {n: h5["coordinates"][:, k] for k, n in enumerate(names)}
+        kp = h5["keypoints_lab_m"][:] @ ot.R_MODEL_LAB.T
+        q = h5["coordinates"][:]
+    deg, mm = _errors(coords, {j: kp[:, k] for k, j in enumerate(joints)}, data)
+    return {
+        "fps": report["frames_per_second"],
+        "seconds_command": seconds,
+        "deg": deg,
+        "mm": mm,
+        "restarts": report["random_restarts"],
+        "flags": report["flag_counts"],
+        "q": q,
+    }
+
+
+def real_speed(work: Path) -> dict:
+    out = {}
+    for model in ("pose2sim", "human36"):
+        pycgm = work / f"real_{model}"
+        _cli("scale", str(REAL / "pycgm" / "Static_trial.c3d"), "--model", model, "--markerset",
+             "plug_in_gait", "--mass", "85", "-o", str(pycgm / "subject"))  # fmt: skip
+        serve = REAL / "ktk" / "kinematics_tennis_serve.c3d"
+        _cli("scale", str(serve), "--model", model, "--markerset", "plug_in_gait", "-o",
+             str(pycgm / "ktk_subject"))  # fmt: skip
+        for label, trial, subject in (
+            ("pycgm movement", REAL / "pycgm" / "Movement_trial.c3d", pycgm / "subject"),
+            ("ktk serve", serve, pycgm / "ktk_subject"),
+        ):
+            target = pycgm / label.replace(" ", "_")
+            _cli("ik", str(trial), "--subject", str(subject), "-o", str(target), "--no-progress",
+                 "--workers", "1")  # fmt: skip
+            report = json.loads((target / "ik_report.json").read_text())
+            out[(model, label)] = (report["frames_per_second"], 1000 * report["marker_rms_mean_m"])
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
+    args = parser.parse_args(argv)
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_vs_opensim_"))
+    work.mkdir(parents=True, exist_ok=True)
+    data = make_trial(work, args.frames)
+    theirs = run_opensim(work, data)
+    ours = {w: run_ours(work, data, w) for w in (1, 2)}
+    same = float(np.nanmax(np.abs(ours[1]["q"] - ours[2]["q"])))
+    frames = len(data["trial"].markers_m)
+    print(f"trial: {frames} frames at {data['rate']:.0f} Hz, 56 markers (49 weighted), 2 mm "
+          "noise, 8 mm soft tissue, 40 gaps")  # fmt: skip
+    print("| tool | frames/s | vs OpenSim | coordinates to truth | joint centres to truth |")
+    print("|---|---|---|---|---|")
+    print(f"| OpenSim 4.6 IK tool | {theirs['fps']:.0f} | 1.0x | {theirs['deg']:.2f} deg | "
+          f"{theirs['mm']:.2f} mm |")  # fmt: skip
+    for w, r in ours.items():
+        ratio = r["fps"] / theirs["fps"]
+        label = f"ours, {w} process{'es' if w > 1 else ''}"
+        print(
+            f"| {label} | {r['fps']:.0f} | {ratio:.1f}x | {r['deg']:.2f} deg | {r['mm']:.2f} mm |"
+        )
+    scaling = ours[2]["fps"] / ours[1]["fps"]
+    print(
+        f"2 vs 1 process: {scaling:.2f}x; coordinates equal to {same:.1e}; random restarts "
+        f"{ours[1]['restarts']}; flags {ours[1]['flags']}"
+    )
+    print(f"`ik` command, 1 process: {ours[1]['seconds_command']:.1f} s end to end")
+    for (model, label), (fps, rms) in real_speed(work).items():
+        print(f"real {label} ({model}, Plug-in Gait): {fps:.0f} frames/s, marker RMS {rms:.1f} mm")
+    if args.work is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
