@@ -11,7 +11,7 @@ import pinocchio as pin
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.solver import FramePose, FrameSolver
-from roofing_pipeline.ik.track import TrialTracker
+from roofing_pipeline.ik.track import TrialTracker, cold_start
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 
@@ -53,21 +53,28 @@ def fit_static_pose(
     source: str = "",
     start: FramePose | None = None,
 ) -> StaticFit:
-    """IK of one (time-averaged) frame: from `start`, or a staged cold start as the trial IK
-    does one (root markers first, proximal segments next, limb restarts if needed)."""
+    """IK of one (time-averaged) frame: the best of a staged cold start (root markers first,
+    proximal segments next, limb restarts if needed, as the trial IK's), a plain solve from
+    the rigid fit of the root, and, given, a solve from `start` (the pose markers were placed
+    on). A static trial is solved once: trying several starts costs little, a wrong branch
+    would be baked into every placed marker."""
     present = np.all(np.isfinite(targets_m), axis=1)
     sqrt_w = np.sqrt(problem.weights * present)
+    iterations = problem.settings.first_frame_iterations
+    solver = FrameSolver(problem)
+    candidates = [TrialTracker(problem).cold_solve(targets_m, sqrt_w, present)]
+    root = cold_start(problem, targets_m, present)
+    if root is not None:
+        candidates.append(solver.solve(targets_m, sqrt_w, root, max_iterations=iterations))
     if start is not None:
-        solution = FrameSolver(problem).solve(
-            targets_m, sqrt_w, start, max_iterations=problem.settings.first_frame_iterations
-        )
-    else:
-        solution = TrialTracker(problem).cold_solve(targets_m, sqrt_w, present)
-    if solution is None:
+        candidates.append(solver.solve(targets_m, sqrt_w, start, max_iterations=iterations))
+    solutions = [c for c in candidates if c is not None]
+    if not solutions:
         raise MarkerError(
             f"{source}: the static trial has fewer than 3 markers on the root segment "
             "(pelvis); cannot fit the static pose"
         )
+    solution = min(solutions, key=lambda c: c.cost)
     errors = np.linalg.norm(solution.model_points_m - targets_m, axis=1)
     return StaticFit(solution.pose, problem.marker_names, np.where(present, errors, np.nan))
 

@@ -17,9 +17,16 @@ class ErrorStats:
         self.frame_rms: list[np.ndarray] = []
         self.frames = 0
         self.solved = 0
+        self.restarts = 0
         self.flag_counts: dict[int, int] = {}
 
-    def add(self, errors_m: np.ndarray, flags: np.ndarray, solved: np.ndarray) -> None:
+    def add(
+        self,
+        errors_m: np.ndarray,
+        flags: np.ndarray,
+        solved: np.ndarray,
+        restarts: np.ndarray | None = None,
+    ) -> None:
         present = np.isfinite(errors_m)
         e = np.where(present, errors_m, 0.0)
         self.sum_sq += (e**2).sum(axis=0)
@@ -30,6 +37,7 @@ class ErrorStats:
         self.frame_rms.append(rms.astype(np.float32))
         self.frames += len(flags)
         self.solved += int(solved.sum())
+        self.restarts += 0 if restarts is None else int(restarts.sum())
         for bit in range(16):
             hits = int(((flags >> bit) & 1).sum())
             if hits:
@@ -45,6 +53,7 @@ class ErrorStats:
         return {
             "frames": self.frames,
             "frames_solved": self.solved,
+            "random_restarts": self.restarts,
             "marker_rms_mean_m": float(np.nanmean(rms)) if np.isfinite(rms).any() else None,
             "marker_rms_max_m": float(np.nanmax(rms)) if np.isfinite(rms).any() else None,
             "marker_max_m": float(self.peak[worst]) if seen.any() else None,
