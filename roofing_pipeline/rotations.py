@@ -52,6 +52,14 @@ def wrap_deg(angles_deg: np.ndarray) -> np.ndarray:
     return (np.asarray(angles_deg) + 180.0) % 360.0 - 180.0
 
 
+def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations by `angle` (rad, (...)) about the unit `axis` (3,)."""
+    angle = np.asarray(angle, dtype=float)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
 def exp_so3(omega: np.ndarray) -> np.ndarray:
     """Rotation matrix of a rotation vector (rad), Rodrigues' formula; small angles exact."""
     omega = np.asarray(omega, dtype=float)

@@ -23,8 +23,8 @@ from pathlib import Path
 import cv2
 
 from roofing_pipeline.cameras.synthetic import ring_rig
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.dataset.export import export_session_dataset
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 
 

@@ -18,8 +18,8 @@ import numpy as np
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.trial import solve_trial
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.model.human import build_human_model
-from roofing_pipeline.model.markerset import load_markerset
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.model.scaling import model_marker_positions
 
 SECONDARY = (

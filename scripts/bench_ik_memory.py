@@ -23,8 +23,8 @@ import numpy as np
 
 from roofing_pipeline.markers.io import write_markers
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.model.human import build_human_model
-from roofing_pipeline.model.markerset import load_markerset
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.model.scaling import model_marker_positions
 from roofing_pipeline.subject.folder import scale_report, write_subject
 from roofing_pipeline.subject.scale import scale_subject

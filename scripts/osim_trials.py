@@ -342,11 +342,11 @@ def realistic_motion(
 
 def model_with_markers(folder: Path, markerset_toml: Path, out: Path) -> Path:
     """A copy of a model folder's .osim whose MarkerSet is one of our marker sets."""
+    from roofing_pipeline.model.build import build_human_model
     from roofing_pipeline.model.definition import load_model_definition
-    from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset_io import load_markerset
     from roofing_pipeline.osim.document import parse_document
-    from roofing_pipeline.osim.subject import write_markers
+    from roofing_pipeline.subject.osim import write_markers
 
     definition = load_model_definition(folder)
     markerset = load_markerset(markerset_toml, model=build_human_model(definition))

@@ -17,14 +17,10 @@ import numpy as np
 import pinocchio as pin
 
 from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
-from roofing_pipeline.model.human import HumanModel, build_human_model
-from roofing_pipeline.model.markerset import (
-    MarkerDef,
-    MarkerSet,
-    ScaleMeasurement,
-    to_toml,
-    write_markerset,
-)
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.human import HumanModel
+from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement
+from roofing_pipeline.model.markerset_io import to_toml, write_markerset
 from roofing_pipeline.model.meshes import load_body_meshes
 from roofing_pipeline.resources import data_dir
 

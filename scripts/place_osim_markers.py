@@ -17,7 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement, to_toml
+from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement
+from roofing_pipeline.model.markerset_io import to_toml
 
 FOLDER = Path(__file__).resolve().parents[1] / "models" / "pose2sim"
 
@@ -127,9 +128,9 @@ HAMNER_MEASUREMENTS = (
 
 
 def _landmarks() -> dict[str, MarkerDef]:
+    from roofing_pipeline.model.build import build_human_model
     from roofing_pipeline.model.definition import load_model_definition
-    from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset_io import load_markerset
 
     human = build_human_model(load_model_definition(FOLDER))
     own = load_markerset(FOLDER / "markerset.toml", model=human)

@@ -50,7 +50,7 @@ def synthetic_session(tmp_path_factory):
 @pytest.fixture(scope="session")
 def synthetic_run(synthetic_session, tmp_path_factory):
     """The shared session run into its own folder (scale, IK, export) in 2 worker processes."""
-    from roofing_pipeline.session.config import load_session
+    from roofing_pipeline.config.session import load_session
     from roofing_pipeline.session.runner import run_session
 
     out = tmp_path_factory.mktemp("shared_run") / "run"

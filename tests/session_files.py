@@ -6,7 +6,7 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
-from roofing_pipeline.session.config import SessionConfig
+from roofing_pipeline.config.session import SessionConfig
 
 
 def _s(value) -> str:

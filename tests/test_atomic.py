@@ -20,8 +20,8 @@ import pytest
 from session_files import write_session_subset
 
 from roofing_pipeline.atomic import aside_path, atomic_dir, recover_dir, remove_stale_temporaries
+from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
-from roofing_pipeline.session.config import load_session
 
 # Run in a child process: atomic_dir writing NEW, SIGKILLed just before its kill_at-th call
 # of a file-system function (0: never); prints how many calls it made.

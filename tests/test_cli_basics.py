@@ -13,8 +13,8 @@ import pytest
 from roofing_pipeline import __version__
 from roofing_pipeline.cli import main
 from roofing_pipeline.errors import ConfigError
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
-from roofing_pipeline.model.human import build_human_model
 from roofing_pipeline.model.urdf_location import find_human_urdf
 
 MODELS = Path(__file__).parents[1] / "models"
@@ -82,7 +82,7 @@ def test_a_reflection_is_refused(tmp_path):
 
 
 def test_printed_defaults_load_back_as_the_defaults(tmp_path, capsys):
-    from roofing_pipeline.session.config import PipelineSettings, load_settings
+    from roofing_pipeline.config.session import PipelineSettings, load_settings
 
     assert main(["settings"]) == 0
     path = tmp_path / "settings.toml"

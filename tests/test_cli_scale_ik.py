@@ -26,7 +26,18 @@ def pycgm_subject(real_data, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("pycgm") / "subject"
     static = real_data / "pycgm" / "Static_trial.c3d"
     code = main(
-        ["scale", str(static), "--markerset", "plug_in_gait", "--mass", "85", "-o", str(out)]
+        [
+            "scale",
+            str(static),
+            "--model",
+            "human36",
+            "--markerset",
+            "plug_in_gait",
+            "--mass",
+            "85",
+            "-o",
+            str(out),
+        ]
     )
     assert code == 0
     return out
@@ -99,7 +110,17 @@ def test_markerset_with_unknown_body_is_a_clear_error(real_data, tmp_path, capsy
     bad.write_text(text.replace('body = "right_lowerleg"', 'body = "right_tibia"', 1))
     static = real_data / "pycgm" / "Static_trial.c3d"
     code, _, err = _run(
-        ["scale", str(static), "--markerset", str(bad), "-o", str(tmp_path / "s")], capsys
+        [
+            "scale",
+            str(static),
+            "--model",
+            "human36",
+            "--markerset",
+            str(bad),
+            "-o",
+            str(tmp_path / "s"),
+        ],
+        capsys,
     )
     assert code == 2 and "right_tibia" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "s").exists()
@@ -111,7 +132,17 @@ def test_static_missing_every_pair_of_a_segment_is_reported(real_data, tmp_path,
     path = write_markers(static.select(keep), tmp_path / "static.c3d")
     with pytest.warns(UserWarning, match="_foot has no usable measurement"):
         code, out, _ = _run(
-            ["scale", str(path), "--markerset", "plug_in_gait", "-o", str(tmp_path / "s")], capsys
+            [
+                "scale",
+                str(path),
+                "--model",
+                "human36",
+                "--markerset",
+                "plug_in_gait",
+                "-o",
+                str(tmp_path / "s"),
+            ],
+            capsys,
         )
     assert code == 0
     report = json.loads((tmp_path / "s" / "scale_report.json").read_text())
@@ -123,7 +154,18 @@ def test_static_missing_every_pair_of_a_segment_is_reported(real_data, tmp_path,
 def test_moving_static_trial_warns(real_data, tmp_path, capsys):
     moving = real_data / "pycgm" / "Movement_trial.c3d"
     with pytest.warns(UserWarning, match="static trial moves"):
-        main(["scale", str(moving), "--markerset", "plug_in_gait", "-o", str(tmp_path / "s")])
+        main(
+            [
+                "scale",
+                str(moving),
+                "--model",
+                "human36",
+                "--markerset",
+                "plug_in_gait",
+                "-o",
+                str(tmp_path / "s"),
+            ]
+        )
 
 
 def test_trial_sharing_no_marker_names_is_a_clear_error(real_data, pycgm_subject, tmp_path, capsys):

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from roofing_pipeline.cameras.synthetic import ring_rig
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import PipelineSettings
 from roofing_pipeline.dataset.export import export_session_dataset
 from roofing_pipeline.dataset.layout import validate_h5
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 from roofing_pipeline.errors import ConfigError, InputFileError, VideoError
 from roofing_pipeline.provenance import sha256_file
-from roofing_pipeline.session.config import PipelineSettings
 
 SIZE = (320, 180)
 SETTINGS = ExportSettings(bbox_margin_px=15, crop_size_px=64)

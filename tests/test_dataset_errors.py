@@ -11,11 +11,11 @@ import pytest
 
 from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.synthetic import ring_rig
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import PipelineSettings
 from roofing_pipeline.dataset.export import export_session_dataset
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 from roofing_pipeline.errors import CalibrationError, ConfigError, InputFileError, VideoError
-from roofing_pipeline.session.config import PipelineSettings
 
 SIZE = (320, 180)
 RIG = ring_rig(3, image_size_px=SIZE, f_px=150)

@@ -12,10 +12,10 @@ from roofing_pipeline.cameras.io import read_rig
 from roofing_pipeline.cameras.projection import project_points
 from roofing_pipeline.cameras.rig import Camera, CameraRig
 from roofing_pipeline.cameras.synthetic import look_at_camera, ring_rig
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.dataset.export import export_session_dataset
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.dataset.samples import box_contains, decode_jpeg
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.summary import format_export_summary
 from roofing_pipeline.dataset.synthetic import (
     BACKGROUND_BGR,

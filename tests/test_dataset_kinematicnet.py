@@ -11,9 +11,9 @@ from rotations_by_hand import wrapped_deg, zxy_deg
 from roofing_pipeline.cameras.io import read_rig, write_rig
 from roofing_pipeline.cameras.synthetic import ring_rig
 from roofing_pipeline.cli import main
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.dataset.export import export_session_dataset
 from roofing_pipeline.dataset.kinematicnet import to_kinematicnet
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 from roofing_pipeline.errors import InputFileError
 

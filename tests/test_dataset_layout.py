@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from roofing_pipeline.cameras.synthetic import ring_rig
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.dataset.export import export_session_dataset
 from roofing_pipeline.dataset.layout import LAYOUT, validate_h5
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 from roofing_pipeline.errors import InputFileError
 

@@ -38,6 +38,17 @@ def test_demo_prints_the_accuracy_table_and_writes_the_report(tmp_path, capsys):
         assert trial["mpjpe_mm"] < MPJPE_MAX_MM
     assert (out / "run" / "report" / "index.html").is_file()
     assert (out / "run" / "dataset.h5").is_file()
+    # The second table solves with the default model (pose2sim), whose joint centres are not
+    # the generator's: measured MPJPE 44.8-53.7 mm, MPJAE 4.8-5.3 deg. Solving with the
+    # truth's model again would give ~3 mm; a broken offset removal tens of degrees.
+    assert "another model than the truth's: solved with pose2sim" in text
+    cross = accuracy["cross_model"]
+    assert cross["model"] == "pose2sim" and len(cross["trials"]) == 2
+    for trial in cross["trials"]:
+        assert trial["frames"] == 200 and trial["frames_not_solved"] == 0
+        assert 20 < trial["mpjpe_mm"] < 80
+        assert trial["table_mean_mpjae_deg"] < 8
+    assert not (out / "run_pose2sim" / "dataset.h5").exists()
 
 
 def _rewrite(source: Path, target: Path, edit) -> Path:
@@ -71,6 +82,28 @@ def test_accuracy_refuses_files_that_do_not_hold_the_same_frames(trial_files, tm
     with pytest.raises(InputFileError, match=r"late\.h5: time_s differs .* by up to 0\.01 s") as e:
         trial_accuracy(late, truth, subject="S1", trial="t")
     assert "\n" not in str(e.value)
+
+
+def test_offset_removal_takes_out_a_constant_frame_rotation_only(trial_files, tmp_path):
+    from roofing_pipeline.rotations import matrix_to_zxy_deg, zxy_deg_to_matrix
+
+    ik_h5, truth = trial_files
+    rng = np.random.default_rng(3)
+    offsets = zxy_deg_to_matrix(rng.uniform(-40, 40, size=(14, 3)))
+
+    def rotate(name, a):
+        if name != "rotations/zxy_deg":
+            return a
+        return matrix_to_zxy_deg(np.einsum("fkij,kjl->fkil", zxy_deg_to_matrix(a), offsets))
+
+    turned = _rewrite(ik_h5, tmp_path / "turned.h5", rotate)
+    plain = trial_accuracy(ik_h5, truth, subject="S1", trial="t")
+    raw = trial_accuracy(turned, truth, subject="S1", trial="t")
+    fixed = trial_accuracy(turned, truth, subject="S1", trial="t", remove_offsets=True)
+    assert raw.table_mean_deg > 10
+    # What remains is the estimate's own error, at most what it was with its offsets (zero).
+    assert fixed.table_mean_deg <= plain.table_mean_deg + 0.05
+    assert fixed.mpjpe_mm == plain.mpjpe_mm
 
 
 def test_accuracy_reports_unsolved_frames_and_scores_the_others(trial_files, tmp_path):

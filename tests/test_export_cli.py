@@ -15,9 +15,9 @@ from ik_outputs import check_mot_against_coordinates
 from session_files import write_session_subset
 
 from roofing_pipeline.cli import main
+from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.provenance import sha256_file
-from roofing_pipeline.session.config import load_session
 
 S1 = [("S1", "shingles_01"), ("S1", "shingles_02")]
 

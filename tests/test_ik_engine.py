@@ -15,8 +15,8 @@ from roofing_pipeline.ik.solver import FramePose, FrameSolver
 from roofing_pipeline.ik.track import TrialTracker
 from roofing_pipeline.ik.trial import solve_trial
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.model.human import build_human_model
-from roofing_pipeline.model.markerset import load_markerset
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.model.scaling import model_marker_positions
 from roofing_pipeline.rotations import exp_so3
 

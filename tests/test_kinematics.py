@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from roofing_pipeline.model.human import build_human_model
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.kinematics import (
     joint_placements_sx,
     joint_translations,

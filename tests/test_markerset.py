@@ -14,14 +14,9 @@ import pinocchio as pin
 import pytest
 
 from roofing_pipeline.errors import MarkerSetError
-from roofing_pipeline.model.human import build_human_model
-from roofing_pipeline.model.markerset import (
-    MarkerDef,
-    MarkerSet,
-    ScaleMeasurement,
-    load_markerset,
-    write_markerset,
-)
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement
+from roofing_pipeline.model.markerset_io import load_markerset, write_markerset
 from roofing_pipeline.model.meshes import load_body_meshes
 
 REPO = Path(__file__).resolve().parents[1]

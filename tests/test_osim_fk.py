@@ -21,9 +21,10 @@ from osim_models import MODEL, V3, V4, write_model
 from osim_xml import Offset, model_xml
 
 from roofing_pipeline.cli import main
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
-from roofing_pipeline.model.human import HumanModel, build_human_model
-from roofing_pipeline.model.markerset import markerset_for
+from roofing_pipeline.model.human import HumanModel
+from roofing_pipeline.model.markerset_io import markerset_for
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "pose2sim"
 N_POSES = 200

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from roofing_pipeline.cli import main
+from roofing_pipeline.config.session import load_session
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.io import read_markers, write_markers
 from roofing_pipeline.report.references import read_mot, read_truth
 from roofing_pipeline.report.session import find_session_file, write_run_report
 from roofing_pipeline.report.trial_data import read_trial
 from roofing_pipeline.report.trial_page import build_trial_page, find_subject_dir
-from roofing_pipeline.session.config import load_session
 from roofing_pipeline.trial.run_ik import IKOptions, run_ik
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from roofing_pipeline.cameras.io import read_rig, write_rig
+from roofing_pipeline.config.session import load_session
 from roofing_pipeline.markers.io import read_markers, write_markers
 from roofing_pipeline.provenance import sha256_file
-from roofing_pipeline.session.config import load_session
 from roofing_pipeline.session.export_step import STEP_ATTR, export_hash
 from roofing_pipeline.session.runner import run_session
 

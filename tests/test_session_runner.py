@@ -17,8 +17,8 @@ import h5py
 import numpy as np
 import pytest
 
+from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
-from roofing_pipeline.session.config import load_session
 from roofing_pipeline.session.runner import _map, run_session, summary_table
 
 

@@ -16,9 +16,9 @@ from roofing_pipeline.cameras.video import VideoReader, probe_video
 from roofing_pipeline.cli import main
 from roofing_pipeline.ik.pose import pose_outputs_from_q
 from roofing_pipeline.markers.io import read_markers
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
-from roofing_pipeline.model.human import build_human_model
-from roofing_pipeline.model.markerset import load_markerset
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.session.synth import (
     GAP_MARKERS,
     Roof,

@@ -14,10 +14,11 @@ import pytest
 from roofing_pipeline.ik.pose import compute_pose_outputs, pose_outputs_from_q
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.trial import solve_trial
-from roofing_pipeline.model.markerset import load_markerset
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.rotations import matrix_to_zxy_deg, wrap_deg
 from roofing_pipeline.session import synth
-from roofing_pipeline.subject.scale import ScaleOptions, scale_subject
+from roofing_pipeline.subject.records import ScaleOptions
+from roofing_pipeline.subject.scale import scale_subject
 
 TABLE = ("r_hip", "l_hip", "r_knee", "l_knee", "r_shoulder", "l_shoulder", "r_elbow", "l_elbow")
 

@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     options = IKOptions()
     if args.config is not None:
-        from roofing_pipeline.session.config import load_settings
+        from roofing_pipeline.config.session import load_settings
 
         settings = load_settings(args.config)
         options = IKOptions(clean=settings.clean, ik=settings.ik)

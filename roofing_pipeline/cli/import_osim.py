@@ -25,7 +25,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from roofing_pipeline.osim.importer import import_osim
+    from roofing_pipeline.osim_import.importer import import_osim
 
     result = import_osim(
         args.model,

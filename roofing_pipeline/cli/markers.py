@@ -103,7 +103,7 @@ def _clusters(args: argparse.Namespace):
     if not args.markerset:
         return None, ""
     # Only the CLI joins the two: the markers package stays upstream of the model package.
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset_io import load_markerset
 
     markerset = load_markerset(args.markerset)
     return {k: tuple(v) for k, v in markerset.clusters.items()}, f"marker set {args.markerset}"

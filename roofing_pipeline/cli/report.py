@@ -43,8 +43,8 @@ def _videos(args: argparse.Namespace):
 
 
 def _trial(args: argparse.Namespace) -> Path:
+    from roofing_pipeline.config.session import load_session
     from roofing_pipeline.report import session as rs
-    from roofing_pipeline.session.config import load_session
 
     video, truth = _videos(args), args.truth
     if args.session is not None:

@@ -42,8 +42,8 @@ def register(subparsers) -> None:
         "--model",
         default=None,
         metavar="NAME|DIR",
-        help="model: a shipped name (models/) or a folder from import-osim (default: "
-        "the default model, see README)",
+        help="model: a shipped name (models/) or a folder from import-osim (default "
+        "pose2sim, chosen by measurement: README)",
     )
     p.add_argument("--subject", help="subject prefix to keep when the file has several")
     p.add_argument("-o", "--output", type=Path, required=True, help="subject folder to write")
@@ -66,16 +66,17 @@ def _manual(pairs: list[str]) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.errors import ConfigError
     from roofing_pipeline.markers.io import read_markers
-    from roofing_pipeline.model.definition import load_model_definition
-    from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import markerset_for
+    from roofing_pipeline.model.build import build_human_model
+    from roofing_pipeline.model.definition import DEFAULT_MODEL, load_model_definition
+    from roofing_pipeline.model.markerset_io import markerset_for
     from roofing_pipeline.provenance import sha256_file
     from roofing_pipeline.subject.folder import scale_report, write_subject
-    from roofing_pipeline.subject.scale import ScaleOptions, scale_subject
+    from roofing_pipeline.subject.records import ScaleOptions
+    from roofing_pipeline.subject.scale import scale_subject
 
     if args.mass is not None and not args.mass > 0:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
-    definition = load_model_definition(args.model) if args.model else load_model_definition()
+    definition = load_model_definition(args.model or DEFAULT_MODEL)
     markerset = markerset_for(args.markerset, build_human_model(definition))
     static = read_markers(args.static, subject=args.subject)
     options = ScaleOptions(
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     if args.config is not None:
         import dataclasses
 
-        from roofing_pipeline.session.config import load_settings
+        from roofing_pipeline.config.session import load_settings
 
         # The file gives the base; the flags that were given override it.
         settings = load_settings(args.config)

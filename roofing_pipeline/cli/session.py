@@ -42,7 +42,7 @@ def register_settings(subparsers) -> None:
 
 
 def run_settings(args: argparse.Namespace) -> int:
-    from roofing_pipeline.session.config import defaults_toml
+    from roofing_pipeline.config.session import defaults_toml
 
     print(defaults_toml(), end="")
     return 0
@@ -55,7 +55,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def run_run(args: argparse.Namespace) -> int:
-    from roofing_pipeline.session.config import load_session
+    from roofing_pipeline.config.session import load_session
     from roofing_pipeline.session.runner import run_session, summary_table
 
     session = load_session(args.session)
@@ -83,7 +83,7 @@ def _report(run_dir: Path, session_file: Path) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from roofing_pipeline.session.config import load_session
+    from roofing_pipeline.config.session import load_session
     from roofing_pipeline.session.runner import run_session, summary_table
 
     session = load_session(args.session)
@@ -103,7 +103,7 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from roofing_pipeline.session.demo import run_demo as demo
+    from roofing_pipeline.demo import run_demo as demo
 
     result = demo(
         args.output,

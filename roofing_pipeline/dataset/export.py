@@ -20,16 +20,16 @@ from pathlib import Path
 import h5py
 
 from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.dataset.h5_writer import DatasetWriter
 from roofing_pipeline.dataset.inputs import IK_H5, read_ik_h5
 from roofing_pipeline.dataset.layout import validate_h5
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.summary import ExportSummary
 from roofing_pipeline.dataset.trial_export import TrialJob, export_trial
 from roofing_pipeline.errors import ConfigError, InputFileError
 from roofing_pipeline.model.definition import KEYPOINT_ORDER
 from roofing_pipeline.provenance import versions
-from roofing_pipeline.session.config import SessionConfig
 
 
 def check_settings(settings: ExportSettings, *, where: str) -> None:

@@ -14,8 +14,8 @@ import h5py
 import numpy as np
 
 from roofing_pipeline.cameras.rig import Camera
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.dataset import layout
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.errors import ConfigError
 
 _NUMERIC = {"compression": "gzip", "compression_opts": 4, "shuffle": True}

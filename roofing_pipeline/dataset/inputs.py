@@ -18,11 +18,11 @@ from roofing_pipeline.cameras.io import read_rig
 from roofing_pipeline.cameras.rig import Camera
 from roofing_pipeline.cameras.sync import VideoSync, frames_with_mocap
 from roofing_pipeline.cameras.video import VideoInfo, probe_video
+from roofing_pipeline.config.session import TrialConfig
 from roofing_pipeline.errors import CalibrationError, ConfigError, InputFileError, VideoError
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.io import marker_error_rows
 from roofing_pipeline.model.definition import KEYPOINT_ORDER
-from roofing_pipeline.session.config import TrialConfig
 
 IK_H5 = "ik.h5"  # name of the ik step's output in a trial folder (trial.run_ik.IK_H5)
 _IK_DATASETS = (

@@ -20,19 +20,19 @@ from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.projection import project_points
 from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.cameras.sync import VideoSync
-from roofing_pipeline.dataset.settings import ExportSettings
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import (
+    PipelineSettings,
+    SessionConfig,
+    SubjectConfig,
+    TrialConfig,
+)
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.io import IKH5Writer
 from roofing_pipeline.ik.pose import PoseOutputs
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.model.definition import KEYPOINT_ORDER
 from roofing_pipeline.rotations import zxy_deg_to_matrix
-from roofing_pipeline.session.config import (
-    PipelineSettings,
-    SessionConfig,
-    SubjectConfig,
-    TrialConfig,
-)
 
 # Standing pose (lab, m, z up), in KEYPOINT_ORDER.
 STANDING_LAB_M = np.array(

@@ -12,6 +12,8 @@ import numpy as np
 from tqdm import tqdm
 
 from roofing_pipeline.cameras.sync import VideoSync, frames_with_mocap
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import TrialConfig
 from roofing_pipeline.dataset.batch import SampleBatch, view_crops
 from roofing_pipeline.dataset.frames import synced_frames
 from roofing_pipeline.dataset.h5_writer import DatasetWriter
@@ -24,11 +26,9 @@ from roofing_pipeline.dataset.inputs import (
     warn_unlikely_rate_ratio,
 )
 from roofing_pipeline.dataset.samples import ViewBoxes, view_boxes
-from roofing_pipeline.dataset.settings import ExportSettings
 from roofing_pipeline.dataset.summary import TrialExport
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.provenance import sha256_file, versions
-from roofing_pipeline.session.config import TrialConfig
 
 BATCH_SAMPLES = 128  # samples buffered before an HDF5 write
 

@@ -18,8 +18,13 @@ from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.resources import data_dir
 
 ERD_PREFIX = "example-robot-data:"
-# The model that sessions and commands naming none use (README: chosen by measurement).
-DEFAULT_MODEL = "human36"
+# The model that sessions and commands naming none use, chosen by measurement: its keypoints
+# are 5.5 mm from OpenSim's joint centres on OpenSim-made trials, human36's 49 mm
+# (scripts/compare_models.py, README). The synthetic generator keeps human36.
+DEFAULT_MODEL = "pose2sim"
+# The URDF model the synthetic generator poses and the library functions' default (subject
+# folders written before model.toml existed are human36 folders).
+GENERATOR_MODEL = "human36"
 DEFINITION_FILE = "model.toml"
 KINDS = ("urdf", "osim")
 KEYPOINT_ORDER = (
@@ -135,8 +140,9 @@ def _rotation(value, source: Path) -> np.ndarray:
     return R
 
 
-def load_model_definition(name_or_path: str | Path = DEFAULT_MODEL) -> ModelDefinition:
-    """Read a model definition by name (models/NAME.toml, models/NAME/), folder or path."""
+def load_model_definition(name_or_path: str | Path = GENERATOR_MODEL) -> ModelDefinition:
+    """Read a model definition by name (models/NAME.toml, models/NAME/), folder or path
+    (commands and sessions that name no model use DEFAULT_MODEL)."""
     path = resolve_model(name_or_path)
     raw = tomllib.read_toml(path, ConfigError)
     try:

@@ -13,10 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from roofing_pipeline import toml_compat as tomllib
-from roofing_pipeline.errors import ConfigError, MarkerSetError
-from roofing_pipeline.model.markerset_toml import parse_markerset, to_toml, write_markerset
-from roofing_pipeline.resources import resolve_named_file
+from roofing_pipeline.errors import MarkerSetError
 
 if TYPE_CHECKING:
     from roofing_pipeline.model.human import HumanModel
@@ -210,47 +207,6 @@ def _check_content(ms: MarkerSet) -> None:
                 raise MarkerSetError(f"{where}: fallbacks loop: {' -> '.join(chain)}")
 
 
-def load_markerset(name_or_path: str | Path, *, model: HumanModel | None = None) -> MarkerSet:
-    """Read a marker set by name (markersets/NAME.toml) or path.
-
-    With `model`, also check that every body exists in it and that measurement and fallback
-    segments are segments of its definition (MarkerSetError naming the marker or segment).
-    """
-    try:
-        path = resolve_named_file(name_or_path, folder="markersets")
-    except ConfigError as exc:
-        raise MarkerSetError(str(exc)) from None
-    raw = tomllib.read_toml(path, MarkerSetError)
-    markerset = parse_markerset(raw, path)
-    if model is not None:
-        check_against_model(markerset, model)
-    return markerset
-
-
-def markerset_path(name_or_path: str | Path | None, definition) -> Path:
-    """The file of `--markerset` for a model definition: a path, a set of the model's folder
-    (markersets/NAME.toml), a shipped set (markersets/NAME.toml), or (None) the model's own
-    default set."""
-    if name_or_path is None:
-        if definition.default_markerset is None:
-            raise MarkerSetError(
-                f"model {definition.name} has no default marker set: give --markerset"
-            )
-        return definition.folder / definition.default_markerset
-    own = definition.markerset_path(str(name_or_path))
-    if own is not None:
-        return own
-    try:
-        return resolve_named_file(name_or_path, folder="markersets")
-    except ConfigError as exc:
-        raise MarkerSetError(str(exc)) from None
-
-
-def markerset_for(name_or_path: str | Path | None, model: HumanModel) -> MarkerSet:
-    """The marker set of `--markerset` for `model` (see markerset_path), checked against it."""
-    return load_markerset(markerset_path(name_or_path, model.definition), model=model)
-
-
 def check_against_model(markerset: MarkerSet, model: HumanModel) -> None:
     """MarkerSetError when a marker's body or a measurement/fallback segment is not in `model`."""
     where, lacks = _where(markerset), f"which model {model.definition.name} lacks"
@@ -289,6 +245,3 @@ def _check_bodies(markerset: MarkerSet, model: HumanModel, where: str, lacks: st
                 )
     if markerset.fallbacks:
         raise MarkerSetError(f"{where}: [fallbacks] is for URDF models; OpenSim models keep 1.0")
-
-
-__all__ = ["parse_markerset", "to_toml", "write_markerset"]  # in markerset_toml

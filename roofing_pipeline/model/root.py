@@ -17,16 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.errors import ModelError
+from roofing_pipeline.rotations import axis_rotation
 
 LAB_ZXY_NAMES = ("pelvis_tx", "pelvis_ty", "pelvis_tz", "pelvis_rz", "pelvis_rx", "pelvis_ry")
-
-
-def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations by `angle` (rad, (...)) about the unit `axis` (3,)."""
-    angle = np.asarray(angle, dtype=float)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
 def _xyz_intrinsic(R: np.ndarray) -> np.ndarray:

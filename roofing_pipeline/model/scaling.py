@@ -104,7 +104,7 @@ def _measured_pairs(static, human, markerset, *, pooled: bool, virtual: dict):
 
 def _scaled_virtual(human: HumanModel, markerset: MarkerSet, factors: dict[str, float]) -> dict:
     from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
-    from roofing_pipeline.model.human import build_human_model
+    from roofing_pipeline.model.build import build_human_model
 
     definition = human.definition
     xml = scale_urdf(human.urdf_path, definition, factors)

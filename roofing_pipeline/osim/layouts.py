@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from roofing_pipeline.errors import ModelError
-from roofing_pipeline.model.root import axis_rotation
 from roofing_pipeline.osim.functions import Multiplier, find_function, linear, parse_function
 from roofing_pipeline.osim.records import (
     GROUND,
@@ -21,6 +20,7 @@ from roofing_pipeline.osim.records import (
     MarkerRecord,
     Placement,
 )
+from roofing_pipeline.rotations import axis_rotation
 
 _X, _Y, _Z = np.eye(3)
 # Joints other than CustomJoint, as transform axes: (rotation?, axis); coordinates in order.

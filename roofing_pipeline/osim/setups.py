@@ -14,10 +14,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.errors import ModelError
-from roofing_pipeline.model.markerset import CoordinateTask
 from roofing_pipeline.osim.document import parse_document
 
 AXES = "XYZ"
+
+
+@dataclass(frozen=True)
+class IKCoordinateTask:
+    """An applied IKCoordinateTask: weight (per rad^2 or m^2), value (None: the default)."""
+
+    coordinate: str
+    weight: float
+    value: float | None = None
 
 
 @dataclass(frozen=True)
@@ -25,7 +33,7 @@ class TaskSet:
     """Marker weights (applied tasks only) and coordinate tasks of one IKTaskSet."""
 
     marker_weights: dict[str, float]
-    coordinate_tasks: tuple[CoordinateTask, ...]
+    coordinate_tasks: tuple[IKCoordinateTask, ...]
 
 
 @dataclass(frozen=True)
@@ -114,7 +122,7 @@ def _task_set(holder: ET.Element | None, *, where: str) -> TaskSet:
                     f"{label}: value_type {kind} is not supported (no coordinate file)"
                 )
             value = _number(task, "value", 0.0, where=label) if kind == "manual_value" else None
-            tasks.append(CoordinateTask(name, weight, value))
+            tasks.append(IKCoordinateTask(name, weight, value))
         else:
             raise ModelError(f"{label}: task type {task.tag} is not supported")
     return TaskSet(weights, tuple(tasks))

@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.config.session import SessionConfig, TrialConfig, load_session
 from roofing_pipeline.errors import ConfigError, InputFileError
 from roofing_pipeline.report.index_page import TrialRow, index_html
 from roofing_pipeline.report.references import read_truth
@@ -26,7 +27,6 @@ from roofing_pipeline.report.trial_page import (
     write_trial_report,
 )
 from roofing_pipeline.report.verdict import Thresholds, verdict_dict
-from roofing_pipeline.session.config import SessionConfig, TrialConfig, load_session
 
 REPORT_DIR = "report"
 INDEX_FILE = "index.html"

@@ -70,15 +70,40 @@ def _check_same_frames(est: dict, true: dict, ik_h5: Path, truth_h5: Path) -> No
         raise InputFileError(ik_h5, f"time_s differs from {truth_h5}'s by up to {shift:.6g} s")
 
 
-def trial_accuracy(ik_h5: Path, truth_h5: Path, *, subject: str, trial: str) -> TrialAccuracy:
+def _without_offsets(est_zxy: np.ndarray, true_zxy: np.ndarray) -> np.ndarray:
+    """The estimated ZXY angles (F, K, 3) after removing, per keypoint, the constant rotation
+    between the two models' body frames: R_est ~ R_true R_offset, R_offset the chordal mean
+    of R_true^T R_est over the frames. Another model's thigh frame is not the truth's, so
+    the raw angles differ by a constant even where the motion agrees."""
+    from roofing_pipeline.rotations import matrix_to_zxy_deg, zxy_deg_to_matrix
+
+    R_est, R_true = zxy_deg_to_matrix(est_zxy), zxy_deg_to_matrix(true_zxy)
+    relative = np.einsum("fkji,fkjl->fkil", R_true, R_est).mean(axis=0)
+    u, _, vt = np.linalg.svd(relative)
+    fix = np.ones((len(u), 3))
+    fix[:, 2] = np.sign(np.linalg.det(u @ vt))
+    offset = np.einsum("kij,kj,kjl->kil", u, fix, vt)
+    return matrix_to_zxy_deg(np.einsum("fkij,kjl->fkil", R_true, offset))
+
+
+def trial_accuracy(
+    ik_h5: Path, truth_h5: Path, *, subject: str, trial: str, remove_offsets: bool = False
+) -> TrialAccuracy:
     """Compare an ik.h5 with the truth file of the same trial, frame by frame (the same
-    frames: InputFileError otherwise). Unsolved frames are counted, not scored."""
+    frames: InputFileError otherwise). Unsolved frames are counted, not scored.
+
+    remove_offsets: for a model other than the truth's, compare rotations after removing
+        each keypoint's constant frame offset (see _without_offsets); positions as they are.
+    """
     est, true = _read(ik_h5), _read(truth_h5)
     _check_same_frames(est, true, Path(ik_h5), Path(truth_h5))
     solved = np.isfinite(est["zxy"]).all(axis=(1, 2))
     solved &= np.isfinite(est["keypoints"]).all(axis=(1, 2))
     n_solved = int(solved.sum())
-    diff = np.abs(wrap_deg(est["zxy"][solved] - true["zxy"][solved]))
+    reference = true["zxy"][solved]
+    if remove_offsets and n_solved:
+        reference = _without_offsets(est["zxy"][solved], reference)
+    diff = np.abs(wrap_deg(est["zxy"][solved] - reference))
     err = np.linalg.norm(est["keypoints"][solved] - true["keypoints"][solved], axis=2)
     mpjae = {}
     for k, name in enumerate(est["names"]):
@@ -89,7 +114,10 @@ def trial_accuracy(ik_h5: Path, truth_h5: Path, *, subject: str, trial: str) -> 
 
 
 def accuracy_table(
-    trials: list[TrialAccuracy], factor_errors_pct: dict[str, dict[str, float]]
+    trials: list[TrialAccuracy],
+    factor_errors_pct: dict[str, dict[str, float]],
+    *,
+    title: str = "MPJAE (deg, ZXY wrapped, hinges on flexion; unsolved frames not scored)",
 ) -> str:
     """Table 1 style text: MPJAE per joint and mean (deg), MPJPE (mm), scale-factor errors (%)."""
     head = (
@@ -97,7 +125,7 @@ def accuracy_table(
         + "".join(f"{j:>11}" for j in TABLE_JOINTS)
         + f"{'mean':>8}{'MPJPE mm':>10}{'unsolved':>10}"
     )
-    lines = ["MPJAE (deg, ZXY wrapped, hinges on flexion; unsolved frames not scored)"]
+    lines = [title]
     lines += [head, "-" * len(head)]
     for t in trials:
         row = f"{t.subject + '/' + t.trial:<22}" + "".join(
@@ -111,6 +139,8 @@ def accuracy_table(
         mpjpe = float(np.mean([t.mpjpe_mm for t in trials]))
         unsolved = sum(t.frames_not_solved for t in trials)
         lines.append(row + f"{total:>8.2f}{mpjpe:>10.1f}{unsolved:>10}")
+    if not factor_errors_pct:
+        return "\n".join(lines)
     lines.append("")
     lines.append("scale factors: estimated vs true (% error)")
     for subject, errors in factor_errors_pct.items():

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import h5py
 
-from roofing_pipeline.session.config import SessionConfig
+from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.session.steps import StepResult, content_hash
 
 STEP_ATTR = "step_hash"

@@ -20,7 +20,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from roofing_pipeline.atomic import remove_stale_temporaries
-from roofing_pipeline.session.config import SessionConfig
+from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.session.steps import IKJob, ScaleJob, StepResult, run_ik_job, run_scale_job
 from roofing_pipeline.worker_warnings import recording_warnings, reraise
 

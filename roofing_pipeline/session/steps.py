@@ -66,7 +66,7 @@ class ScaleJob:
 
     def input_hash(self) -> str:
         from roofing_pipeline.model.definition import load_model_definition
-        from roofing_pipeline.model.markerset import markerset_path
+        from roofing_pipeline.model.markerset_io import markerset_path
 
         definition = load_model_definition(self.model)
         markerset_file = markerset_path(self.markerset, definition)
@@ -115,11 +115,12 @@ def run_scale_job(job: ScaleJob) -> StepResult:
         return StepResult("scale", (job.subject,), job.folder, job_hash, 0.0, True, report)
     from roofing_pipeline.ik.settings import IKSettings
     from roofing_pipeline.markers.io import read_markers
+    from roofing_pipeline.model.build import build_human_model
     from roofing_pipeline.model.definition import load_model_definition
-    from roofing_pipeline.model.human import build_human_model
-    from roofing_pipeline.model.markerset import markerset_for
+    from roofing_pipeline.model.markerset_io import markerset_for
     from roofing_pipeline.subject.folder import scale_report, write_subject
-    from roofing_pipeline.subject.scale import ScaleOptions, scale_subject
+    from roofing_pipeline.subject.records import ScaleOptions
+    from roofing_pipeline.subject.scale import scale_subject
 
     t0 = time.perf_counter()
     definition = load_model_definition(job.model)

@@ -12,15 +12,17 @@ import numpy as np
 
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import (
     DEFINITION_FILE,
     ModelDefinition,
     load_model_definition,
 )
-from roofing_pipeline.model.human import HumanModel, build_human_model
-from roofing_pipeline.model.markerset import MarkerSet, load_markerset, write_markerset
+from roofing_pipeline.model.human import HumanModel
+from roofing_pipeline.model.markerset import MarkerSet
+from roofing_pipeline.model.markerset_io import load_markerset, write_markerset
 from roofing_pipeline.provenance import versions
-from roofing_pipeline.subject.scale import MODEL_FILES, ScaledSubject
+from roofing_pipeline.subject.records import MODEL_FILES, ScaledSubject
 
 MARKERSET_FILE = "markerset.toml"
 REPORT_FILE = "scale_report.json"

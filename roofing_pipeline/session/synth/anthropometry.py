@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import ModelDefinition, load_model_definition
-from roofing_pipeline.model.human import HumanModel, build_human_model
+from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 
 FACTOR_RANGE = (0.85, 1.15)
@@ -99,7 +100,7 @@ def make_subject(
 
     markerset: the set whose technical markers get placement offsets (default hamner2010).
     """
-    from roofing_pipeline.model.markerset import load_markerset
+    from roofing_pipeline.model.markerset_io import load_markerset
 
     definition = definition or load_model_definition()
     markerset = markerset or load_markerset("hamner2010")

@@ -25,9 +25,11 @@ from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.markers.c3d_io import write_c3d
+from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
-from roofing_pipeline.model.human import HumanModel, build_human_model
-from roofing_pipeline.model.markerset import MarkerSet, load_markerset
+from roofing_pipeline.model.human import HumanModel
+from roofing_pipeline.model.markerset import MarkerSet
+from roofing_pipeline.model.markerset_io import load_markerset
 from roofing_pipeline.session.synth.anthropometry import (
     make_subject,
     true_markerset,

@@ -1,6 +1,6 @@
 """The session.toml of a synthetic session, in the format the session runner reads.
 
-Paths are relative to the session file; see roofing_pipeline/session/config.py.
+Paths are relative to the session file; see roofing_pipeline/config/session.py.
 """
 
 from __future__ import annotations

@@ -21,9 +21,10 @@ from roofing_pipeline.errors import ModelError
 from roofing_pipeline.model.coordinates import Coordinate, Coupling, Drive
 from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.human import ROOT_JOINT, HumanModel, check_definition
-from roofing_pipeline.model.root import RootJoint, axis_rotation, osim_root
+from roofing_pipeline.model.root import RootJoint, osim_root
 from roofing_pipeline.osim.document import GROUND, JointRecord, OsimDocument, read_osim
 from roofing_pipeline.osim.functions import PiecewisePolynomial, linear, split_multiplier
+from roofing_pipeline.rotations import axis_rotation
 
 _IDENTITY = linear(1.0, 0.0).key()
 

@@ -1,8 +1,8 @@
 """Scale an imported OpenSim model to a subject: ScaleTool factors, then MarkerPlacer.
 
-The static window's frames give per-body, per-axis factors (osim.scale); the model document
-is scaled and read back, so the written .osim and the model the IK uses are the same; the
-static pose is solved with the marker set's placement weights and the definition's placement
+The static window's frames give per-body, per-axis factors (model.osim_scaling); the model
+document is scaled and read back, so the written .osim and the model the IK uses are the same;
+the static pose is solved with the marker set's placement weights and the definition's placement
 coordinate tasks, unfixed markers are moved onto it, and the placed markers are written into
 the scaled document's MarkerSet.
 """
@@ -19,15 +19,11 @@ import numpy as np
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.markerset import MarkerSet
-from roofing_pipeline.osim.build import build_osim_model
+from roofing_pipeline.model.osim_scaling import measure_body_factors, scale_osim_tree
+from roofing_pipeline.model.osim_tree import build_osim_model
 from roofing_pipeline.osim.document import document_from_tree, parse_document
-from roofing_pipeline.osim.scale import measure_body_factors, scale_osim_tree
-from roofing_pipeline.subject.scale import (
-    ScaledSubject,
-    ScaleOptions,
-    fit_and_place,
-    static_settings,
-)
+from roofing_pipeline.subject.fit import fit_and_place, static_settings
+from roofing_pipeline.subject.records import ScaledSubject, ScaleOptions
 from roofing_pipeline.subject.static import check_still, find_static_window
 
 
@@ -106,7 +102,7 @@ def scale_osim_subject(
     )
     human = build_osim_model(definition, document=document_from_tree(scaled_tree, version, path))
     settings = static_settings(options, definition)
-    before, placed, after = fit_and_place(
+    fit = fit_and_place(
         human,
         scaled_markerset(markerset, factors.factors),
         static,
@@ -115,5 +111,7 @@ def scale_osim_subject(
         cache_dir=cache_dir,
         place=bool(scale.get("marker_placement", True)),
     )
-    text = _text(write_markers(scaled_tree, version, placed))
-    return ScaledSubject(human, text, placed, factors, window, before, after, None, options)
+    text = _text(write_markers(scaled_tree, version, fit.markerset))
+    return ScaledSubject(
+        human, text, fit.markerset, factors, window, fit.before, fit.after, None, options
+    )

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from roofing_pipeline import toml_compat as tomllib
-from roofing_pipeline.dataset.settings import ExportSettings
+from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings

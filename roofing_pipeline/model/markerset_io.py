@@ -1,4 +1,5 @@
-"""Marker sets as commented TOML that load_markerset reads back equal (docs/markersets.md)."""
+"""Marker-set files: find one by name, read it, write it as commented TOML that reads back
+equal (docs/markersets.md)."""
 
 from __future__ import annotations
 
@@ -8,16 +9,20 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from roofing_pipeline import toml_compat as tomllib
 from roofing_pipeline.atomic import atomic_path
-from roofing_pipeline.errors import MarkerSetError
+from roofing_pipeline.errors import ConfigError, MarkerSetError
+from roofing_pipeline.model.markerset import (
+    CoordinateTask,
+    MarkerDef,
+    MarkerSet,
+    ScaleMeasurement,
+    check_against_model,
+)
+from roofing_pipeline.resources import resolve_named_file
 
 if TYPE_CHECKING:
-    from roofing_pipeline.model.markerset import (
-        CoordinateTask,
-        MarkerDef,
-        MarkerSet,
-        ScaleMeasurement,
-    )
+    from roofing_pipeline.model.human import HumanModel
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _MARKER_KEYS = frozenset({"name", "body", "offset_m", "weight", "anatomical"})
@@ -125,7 +130,6 @@ def _float(value: float) -> str:
 
 def parse_markerset(raw: dict[str, Any], path: Path) -> MarkerSet:
     """The MarkerSet of a parsed markerset TOML file (MarkerSetError naming the field)."""
-    from roofing_pipeline.model.markerset import MarkerSet
 
     for key in sorted(set(raw) - _TOP_KEYS):
         raise MarkerSetError(f"{path}: unknown table {key!r}")
@@ -174,7 +178,6 @@ def _fields(
 
 
 def _marker(entry: Any, path: Path, index: int) -> MarkerDef:
-    from roofing_pipeline.model.markerset import MarkerDef
 
     label = _fields(entry, _MARKER_KEYS, path, "marker", index, _OPTIONAL_MARKER_KEYS)
     offset = entry["offset_m"]
@@ -198,7 +201,6 @@ def _marker(entry: Any, path: Path, index: int) -> MarkerDef:
 
 
 def _tasks(entries: list, path: Path, what: str) -> tuple[CoordinateTask, ...]:
-    from roofing_pipeline.model.markerset import CoordinateTask
 
     out = []
     for index, entry in enumerate(entries):
@@ -216,7 +218,6 @@ def _tasks(entries: list, path: Path, what: str) -> tuple[CoordinateTask, ...]:
 
 
 def _measurement(entry: Any, path: Path, index: int) -> ScaleMeasurement:
-    from roofing_pipeline.model.markerset import ScaleMeasurement
 
     label = _fields(
         entry, _MEASUREMENT_KEYS, path, "measurement", index, _OPTIONAL_MEASUREMENT_KEYS
@@ -262,3 +263,44 @@ def _number(value: Any, path: Path, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise MarkerSetError(f"{path}: {what} must be a number")
     return float(value)
+
+
+def load_markerset(name_or_path: str | Path, *, model: HumanModel | None = None) -> MarkerSet:
+    """Read a marker set by name (markersets/NAME.toml) or path.
+
+    With `model`, also check that every body exists in it and that measurement and fallback
+    segments are segments of its definition (MarkerSetError naming the marker or segment).
+    """
+    try:
+        path = resolve_named_file(name_or_path, folder="markersets")
+    except ConfigError as exc:
+        raise MarkerSetError(str(exc)) from None
+    raw = tomllib.read_toml(path, MarkerSetError)
+    markerset = parse_markerset(raw, path)
+    if model is not None:
+        check_against_model(markerset, model)
+    return markerset
+
+
+def markerset_path(name_or_path: str | Path | None, definition) -> Path:
+    """The file of `--markerset` for a model definition: a path, a set of the model's folder
+    (markersets/NAME.toml), a shipped set (markersets/NAME.toml), or (None) the model's own
+    default set."""
+    if name_or_path is None:
+        if definition.default_markerset is None:
+            raise MarkerSetError(
+                f"model {definition.name} has no default marker set: give --markerset"
+            )
+        return definition.folder / definition.default_markerset
+    own = definition.markerset_path(str(name_or_path))
+    if own is not None:
+        return own
+    try:
+        return resolve_named_file(name_or_path, folder="markersets")
+    except ConfigError as exc:
+        raise MarkerSetError(str(exc)) from None
+
+
+def markerset_for(name_or_path: str | Path | None, model: HumanModel) -> MarkerSet:
+    """The marker set of `--markerset` for `model` (see markerset_path), checked against it."""
+    return load_markerset(markerset_path(name_or_path, model.definition), model=model)

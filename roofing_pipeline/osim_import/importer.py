@@ -21,8 +21,9 @@ from pathlib import Path
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import ModelError
 from roofing_pipeline.model.definition import DEFINITION_FILE, load_model_definition
-from roofing_pipeline.model.markerset import MarkerDef, MarkerSet, ScaleMeasurement, to_toml
-from roofing_pipeline.osim.build import build_osim_model, weld_segments
+from roofing_pipeline.model.markerset import CoordinateTask, MarkerDef, MarkerSet, ScaleMeasurement
+from roofing_pipeline.model.markerset_io import to_toml
+from roofing_pipeline.model.osim_tree import build_osim_model, weld_segments
 from roofing_pipeline.osim.document import (
     MarkerRecord,
     OsimDocument,
@@ -30,9 +31,9 @@ from roofing_pipeline.osim.document import (
     read_marker_file,
     read_osim,
 )
-from roofing_pipeline.osim.keypoints import keypoints_toml, map_keypoints
-from roofing_pipeline.osim.model_toml import definition_toml
 from roofing_pipeline.osim.setups import ScaleSetup, TaskSet, read_ik_setup, read_scale_setup
+from roofing_pipeline.osim_import.keypoints import keypoints_toml, map_keypoints
+from roofing_pipeline.osim_import.model_toml import definition_toml
 
 MODEL_OSIM, MARKERSET = "model.osim", "markerset.toml"
 LICENCE_NAMES = ("LICENSE", "LICENSE.txt", "LICENCE", "COPYING")
@@ -104,10 +105,14 @@ def _markerset(
             )
         )
     measurements, dropped = _measurements(setup, doc, {m.name for m in markers})
-    ik_tasks = () if ik is None else ik.coordinate_tasks
-    placement_tasks = () if setup is None else setup.placer.coordinate_tasks
+    ik_tasks = () if ik is None else _tasks(ik.coordinate_tasks)
+    placement_tasks = () if setup is None else _tasks(setup.placer.coordinate_tasks)
     markerset = MarkerSet(name, tuple(defs), measurements, {}, {}, None, ik_tasks, placement_tasks)
     return markerset, dropped
+
+
+def _tasks(tasks) -> tuple[CoordinateTask, ...]:
+    return tuple(CoordinateTask(t.coordinate, t.weight, t.value) for t in tasks)
 
 
 def _merged_osim(doc: OsimDocument, markers_path: Path | None) -> ET.ElementTree:

@@ -1,0 +1,1 @@
+"""Import an OpenSim model into a model folder (`roofing-pipeline import-osim`)."""
