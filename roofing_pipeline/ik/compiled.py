@@ -4,7 +4,8 @@ Calling a CasADi Function from Python converts every argument and result to a DM
 far more than evaluating the residual of one frame. Generating C once per model and marker list,
 compiling it with the system C compiler and calling it through ctypes removes that overhead.
 Compiled libraries are cached by a hash of the generated source. CasADi is imported only to
-compile, so worker processes that merely evaluate start fast.
+compile, so worker processes that merely evaluate start fast. NativeLM runs the per-frame
+Levenberg-Marquardt loop itself in C (lm_c), on the buffers of a compiled residual.
 """
 
 from __future__ import annotations
@@ -40,38 +41,51 @@ def _compile(function, cache_dir: Path) -> Path:
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_text()
-        digest = hashlib.sha256(source.encode()).hexdigest()[:20]
-        library = cache_dir / f"{name}_{digest}.so"
-        if library.is_file():
-            return library
-        compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-        if compiler is None:
-            raise SolverError("no C compiler found (set CC)")
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        partial = library.with_suffix(f".{os.getpid()}.tmp")
-        cmd = [compiler, "-O2", "-shared", "-fPIC", "-o", str(partial), str(Path(tmp, f"{name}.c"))]
+    # -O1: the generated code is one long straight-line function, whose -O2 compile took
+    # 3x longer (7 s against 2 s for 56 markers) for evaluations 7% faster (1% of a frame).
+    return build_library(name, source, cache_dir, "-O1")
+
+
+def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2") -> Path:
+    """The shared library of C `source`, compiled once and cached by a hash of the source."""
+    digest = hashlib.sha256(f"{optimise}\n{source}".encode()).hexdigest()[:20]
+    library = cache_dir / f"{name}_{digest}.so"
+    if library.is_file():
+        return library
+    compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if compiler is None:
+        raise SolverError("no C compiler found (set CC)")
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    partial = library.with_suffix(f".{os.getpid()}.tmp")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp, f"{name}.c")
+        path.write_text(source)
+        cmd = [compiler, optimise, "-shared", "-fPIC", "-o", str(partial), str(path), "-lm"]
         done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if done.returncode != 0:
-            partial.unlink(missing_ok=True)
-            raise SolverError(f"compiling {name} failed: {done.stderr.strip()[:200]}")
-        os.replace(partial, library)
+    if done.returncode != 0:
+        partial.unlink(missing_ok=True)
+        raise SolverError(f"compiling {name} failed: {done.stderr.strip()[:200]}")
+    os.replace(partial, library)
     return library
 
 
 class CompiledFunction:
-    """A dense CasADi Function evaluated in C: `f(*inputs)` returns views of its result buffers.
+    """A CasADi Function evaluated in C: `f(*inputs)` returns views of its result buffers.
 
+    Results are dense arrays. A mostly-zero output (the Jacobian: a marker moves only its
+    own chain) is computed as its nonzeros only and scattered into its dense buffer after
+    each call, fewer values to write for the generated code and fewer to read for NativeLM.
     The result arrays are reused by the next call: copy what must be kept. Pickles by library
     path, so worker processes reload the same compiled code.
     """
 
     def __init__(self, function, cache_dir: Path | None = None) -> None:
-        dense = _densified(function)
-        self.name = dense.name()
-        self._shapes_in = [dense.size_in(i) for i in range(dense.n_in())]
-        self._shapes_out = [dense.size_out(i) for i in range(dense.n_out())]
-        self._work = (dense.sz_arg(), dense.sz_res(), dense.sz_iw(), dense.sz_w())
-        self._library = _compile(dense, cache_dir or default_cache_dir())
+        prepared, self.patterns = _prepared(function)
+        self.name = prepared.name()
+        self._shapes_in = [prepared.size_in(i) for i in range(prepared.n_in())]
+        self._shapes_out = [function.size_out(i) for i in range(function.n_out())]
+        self._work = (prepared.sz_arg(), prepared.sz_res(), prepared.sz_iw(), prepared.sz_w())
+        self._library = _compile(prepared, cache_dir or default_cache_dir())
         self._load()
 
     def _load(self) -> None:
@@ -86,45 +100,168 @@ class CompiledFunction:
         self._in = [np.zeros(r * c, order="F") for r, c in self._shapes_in]
         self._sent: list[np.ndarray | None] = [None] * len(self._in)
         self._out = [np.zeros((r, c), order="F") for r, c in self._shapes_out]
+        # What the C code writes: the dense buffer itself, or the nonzeros of a sparse output.
+        self.raw = [
+            out if pattern is None else np.zeros(len(pattern))
+            for out, pattern in zip(self._out, self.patterns, strict=True)
+        ]
         for i, buf in enumerate(self._in):
             self._arg[i] = buf.ctypes.data_as(_PTR)
-        for i, buf in enumerate(self._out):
+        for i, buf in enumerate(self.raw):
             self._res[i] = buf.ctypes.data_as(_PTR)
         self._wp = self._w.ctypes.data_as(_PTR)
+        self._native: tuple | None = None  # NativeLM's library and layout, made once
 
     def __call__(self, *inputs: np.ndarray | None) -> list[np.ndarray]:
         """Evaluate; an input given as None, or as the very array object of the previous
         call, keeps the value already in the buffer (constants are copied once)."""
+        self.load(*inputs)
+        if self._fn(self._arg, self._res, self._iw, self._wp, 0) != 0:
+            raise SolverError(f"{self.name}: evaluation failed")
+        for out, raw, pattern in zip(self._out, self.raw, self.patterns, strict=True):
+            if pattern is not None:
+                out.T.reshape(-1)[pattern] = raw  # a view: column-major flat indices
+        return self._out
+
+    def load(self, *inputs: np.ndarray | None) -> None:
+        """Copy inputs into their buffers without evaluating (None: keep the buffer)."""
         for i, (buf, value) in enumerate(zip(self._in, inputs, strict=True)):
             if value is not None and value is not self._sent[i]:
                 # CasADi matrices are column-major: ravel in Fortran order.
                 buf[:] = np.ravel(value, order="F")
                 self._sent[i] = value if not value.flags.writeable else None
-        if self._fn(self._arg, self._res, self._iw, self._wp, 0) != 0:
-            raise SolverError(f"{self.name}: evaluation failed")
-        return self._out
+
+    def input_buffer(self, i: int) -> np.ndarray:
+        """The flat (column-major) buffer of input i, for callers that fill it in place."""
+        self._sent[i] = None  # its content no longer matches the last array sent
+        return self._in[i]
 
     def __getstate__(self) -> dict:
-        return {
-            "name": self.name,
-            "_shapes_in": self._shapes_in,
-            "_shapes_out": self._shapes_out,
-            "_work": self._work,
-            "_library": self._library,
-        }
+        keys = ("name", "patterns", "_shapes_in", "_shapes_out", "_work", "_library")
+        return {k: getattr(self, k) for k in keys}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._load()
 
 
-def _densified(function):
-    """The same function with dense outputs, so results map 1:1 onto NumPy buffers."""
+class NativeLM:
+    """FrameSolver's Levenberg-Marquardt loop run in C on a CompiledFunction (see lm_c).
+
+    Slot 0 is the function's own buffers; slot 1 has its own pose inputs (p, R, x) and
+    outputs (r, J, points), so a candidate step never overwrites the current iterate. After
+    `run`, the dense outputs of the function (its __call__ results) are stale. Not
+    thread-safe, like the function it drives.
+    lower, upper: (n) bounds of the free coordinates; tolerances: step (m or rad) and
+    relative cost, as IKSettings.step_tolerance and cost_tolerance.
+    """
+
+    def __init__(self, function: CompiledFunction, lower, upper, tolerances) -> None:
+        if function._native is None:  # a tracker makes two solvers per chunk: once will do
+            from roofing_pipeline.ik import lm_c
+
+            library = build_library(lm_c.NAME, lm_c.SOURCE, function._library.parent, "-O3")
+            solve = ctypes.CDLL(str(library)).ik_lm_solve
+            solve.restype = ctypes.c_int
+            solve.argtypes = [ctypes.c_void_p]
+            function._native = (solve, _jacobian_layout(function))
+        self._solve, layout = function._native
+        self.function = function
+        self.pose = [function._in[:3], [np.zeros_like(b) for b in function._in[:3]]]
+        self.outputs = [function.raw[:3], [np.zeros_like(b) for b in function.raw[:3]]]
+        arg1 = (_PTR * len(function._arg))(*function._arg)
+        res1 = (_PTR * len(function._res))(*function._res)
+        for i in range(3):
+            arg1[i] = self.pose[1][i].ctypes.data_as(_PTR)
+            res1[i] = self.outputs[1][i].ctypes.data_as(_PTR)
+        self.layout = layout.copy()  # its iteration limit is per solver
+        self.result = np.zeros(3)
+        nx = function._shapes_out[1][1]
+        # Everything ik_lm_solve reads or writes, kept alive as long as the context.
+        self._arrays = [
+            self.layout,
+            np.array(tolerances, dtype=float),
+            np.ascontiguousarray(lower, dtype=float),
+            np.ascontiguousarray(upper, dtype=float),
+            np.zeros(2 * nx * nx + 4 * nx),
+            np.zeros(nx, dtype=np.int64),
+            self.result,
+        ]
+        self._pointers = (arg1, res1)
+        address = ctypes.addressof
+        pointers = [ctypes.cast(function._fn, ctypes.c_void_p).value]
+        pointers += [address(a) for a in (function._arg, arg1, function._res, res1)]
+        pointers += [address(function._iw), function._w.ctypes.data]
+        pointers += [a.ctypes.data for a in self._arrays]
+        self._context = (ctypes.c_void_p * len(pointers))(*pointers)
+
+    def run(self, max_iterations: int) -> int:
+        """Solve from the pose in slot 0 (inputs loaded); returns the solution's slot, with
+        cost, iterations and converged in `result`."""
+        self.layout[2] = max_iterations
+        slot = self._solve(self._context)
+        if slot < 0:
+            raise SolverError(f"{self.function.name}: evaluation failed")
+        self.function._sent[:3] = [None] * 3  # the pose buffers were written to
+        return slot
+
+
+def _jacobian_layout(function: CompiledFunction) -> np.ndarray:
+    """[rows, columns, 0 (iteration limit), then the nonzeros of output 1 row by row: rowptr,
+    column, position among the output's values; then the columns in elimination order] (the
+    layout ik_lm_solve reads)."""
+    nr, nx = function._shapes_out[1]
+    flat = function.patterns[1]
+    flat = np.arange(nr * nx) if flat is None else flat
+    rows, cols = flat % nr, flat // nr
+    order = np.lexsort((cols, rows))
+    rowptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=nr))])
+    coupled = np.zeros((nx, nx), dtype=bool)
+    for k in range(nr):
+        c = cols[order[rowptr[k] : rowptr[k + 1]]]
+        coupled[np.ix_(c, c)] = True
+    layout = [[nr, nx, 0], rowptr, cols[order], order, _minimum_degree(coupled)]
+    return np.concatenate(layout).astype(np.int64)
+
+
+def _minimum_degree(coupled: np.ndarray) -> np.ndarray:
+    """An elimination order of a symmetric pattern (n, n) that keeps the Cholesky factor
+    sparse: repeatedly the unknown with the fewest neighbours left, its neighbours joined
+    (the fill its elimination creates). Distal joints go first, the root's six (on every
+    marker's chain) late, and the limbs, which do not couple, leave the factor sparse."""
+    graph = coupled.copy()
+    np.fill_diagonal(graph, False)
+    left = list(range(len(graph)))
+    order = []
+    while left:
+        degrees = graph[np.ix_(left, left)].sum(axis=1)
+        node = left.pop(int(np.argmin(degrees)))
+        neighbours = np.flatnonzero(graph[node])
+        graph[np.ix_(neighbours, neighbours)] = True
+        graph[node, :] = graph[:, node] = False
+        np.fill_diagonal(graph, False)
+        order.append(node)
+    return np.array(order)
+
+
+def _prepared(function):
+    """The function to compile, with every output dense but the mostly-zero ones (explicit
+    zeros dropped from their pattern), and per output the column-major flat indices of its
+    nonzeros (None: dense)."""
     import casadi as ca
 
     sx_in = function.sx_in()
-    outs = function.call(sx_in)
-    return ca.Function(function.name(), sx_in, [ca.densify(o) for o in outs])
+    outs, patterns = [], []
+    for out in function.call(sx_in):
+        sparse = ca.sparsify(out)
+        if sparse.nnz() <= out.numel() // 2:
+            rows, cols = sparse.sparsity().get_triplet()
+            patterns.append(np.array(rows, dtype=np.int64) + out.shape[0] * np.array(cols))
+            outs.append(sparse)
+        else:
+            patterns.append(None)
+            outs.append(ca.densify(out))
+    return ca.Function(function.name(), sx_in, outs), patterns
 
 
 def compile_or_fallback(function, cache_dir: Path | None = None):

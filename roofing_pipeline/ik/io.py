@@ -43,9 +43,13 @@ class IKH5Writer:
             "marker_errors_m": ((M,), "f4", "m", "model-measured distance, NaN if missing"),
             "flags": ((), "u2", "1", "FrameFlag bits, see attribute flag_bits"),
             "iterations": ((), "i4", "1", "Levenberg-Marquardt iterations"),
+            "restarts": ((), "i4", "1", "random limb restarts (the last resort)"),
         }
+        # Handles stay open: reopening a dataset per chunk closes the last handle, which
+        # compresses its partly filled chunk, only to decompress it at the next append.
+        self._datasets = {}
         for name, (shape, dtype, units, convention) in shapes.items():
-            ds = h5.create_dataset(
+            ds = self._datasets[name] = h5.create_dataset(
                 name,
                 shape=(0, *shape),
                 maxshape=(None, *shape),
@@ -83,6 +87,7 @@ class IKH5Writer:
             "marker_errors_m": chunk.marker_errors_m,
             "flags": chunk.flags,
             "iterations": chunk.iterations,
+            "restarts": chunk.restarts,
         }
         solved = np.isfinite(pose.q[:, 0])
         for name in ("rotations/zxy_deg", "rotations/quat_wxyz"):
@@ -91,7 +96,7 @@ class IKH5Writer:
             )
         values["rotations/zxy_deg"][:, self.hinge, 1:] = 0.0  # hinges store [flexion, 0, 0]
         for name, value in values.items():
-            ds = self.h5[name]
+            ds = self._datasets[name]
             n0 = ds.shape[0]
             ds.resize(n0 + len(value), axis=0)
             ds[n0:] = value
@@ -140,4 +145,11 @@ def marker_error_rows(time_s: np.ndarray, errors_m: np.ndarray) -> np.ndarray:
 
 def append_rows(fh, rows: np.ndarray) -> None:
     """Tab-separated rows with 8 significant digits (NaN written as nan)."""
-    np.savetxt(fh, rows, delimiter="\t", fmt="%.8g")
+    # What np.savetxt(fh, rows, delimiter="\t", fmt="%.8g") writes, formatted in one go
+    # rather than row by row (a quarter faster).
+    rows = np.asarray(rows, dtype=float)
+    if not rows.size:
+        return
+    rows = rows.reshape(len(rows), -1)
+    line = "\t".join(["%.8g"] * rows.shape[1]) + "\n"
+    fh.write((line * len(rows)) % tuple(rows.ravel().tolist()))

@@ -41,19 +41,19 @@ def coordinate_rotational(human: HumanModel) -> np.ndarray:
 
 
 def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
-    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates."""
+    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates (as HumanModel.q_of
+    per frame; the coordinate functions evaluated for the whole chunk at once)."""
     F = len(chunk.flags)
     q = np.full((F, human.model.nq), np.nan)
-    for f in range(F):
-        if np.isfinite(chunk.p_lab_root_m[f, 0]):
-            q[f] = human.q_of(chunk.p_lab_root_m[f], chunk.R_lab_root[f], chunk.coordinates[f])
+    solved = np.flatnonzero(np.isfinite(chunk.p_lab_root_m[:, 0]))
+    if not len(solved):
+        return q
+    cmap = human.coordinate_map
+    q[solved, :3] = chunk.p_lab_root_m[solved]
+    q[solved, 7:] = cmap.joint_values(cmap.full(chunk.coordinates[solved]))
+    for f in solved:
+        q[f, 3:7] = pin.Quaternion(chunk.R_lab_root[f]).normalized().coeffs()
     return q
-
-
-def _body_rotation(human: HumanModel, data: pin.Data, body: str) -> np.ndarray:
-    if body == "world":
-        return human.definition.R_model_lab.T  # the model world seen from the lab
-    return data.oMf[human.body_frame_id(body)].rotation
 
 
 def _coordinates(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
@@ -69,23 +69,45 @@ def pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
     F, K = q.shape[0], len(human.definition.keypoints)
     keypoints = np.full((F, K, 3), np.nan)
     rotations = np.full((F, K, 3, 3), np.nan)
-    model, data = human.model, human.model.createData()
-    frame_ids = [human.joint_frame_id(kp.joint) for kp in human.definition.keypoints]
-    for f in range(F):
-        if not np.isfinite(q[f, 0]):
-            continue
-        pin.framesForwardKinematics(model, data, q[f])
-        for k, kp in enumerate(human.definition.keypoints):
-            keypoints[f, k] = data.oMf[frame_ids[k]].translation
-            R_parent = _body_rotation(human, data, kp.parent_body)
-            rotations[f, k] = R_parent.T @ _body_rotation(human, data, kp.child_body)
-    solved = np.isfinite(q[:, 0])
+    solved = np.flatnonzero(np.isfinite(q[:, 0]))
+    kps = human.definition.keypoints
+    bodies = sorted({b for kp in kps for b in (kp.parent_body, kp.child_body)} - {"world"})
+    frame_ids = [human.joint_frame_id(kp.joint) for kp in kps]
+    placements = _placements(human, q[solved], frame_ids + [human.body_frame_id(b) for b in bodies])
+    keypoints[solved] = placements[:, :K, :3, 3]
+    R_lab = {b: placements[:, K + i, :3, :3] for i, b in enumerate(bodies)}
+    R_lab["world"] = human.definition.R_model_lab.T  # the model world seen from the lab
+    for k, kp in enumerate(kps):
+        rotations[solved, k] = np.swapaxes(R_lab[kp.parent_body], -1, -2) @ R_lab[kp.child_body]
     coords = np.full((F, len(coordinate_names(human))), np.nan)
-    if solved.any():
+    if len(solved):
         coords[solved] = _coordinates(human, _rows(chunk, solved))
     return PoseOutputs(
         q=q, coordinates=coords, keypoints_lab_m=keypoints, local_rotations=rotations
     )
+
+
+def _placements(human: HumanModel, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
+    """(F, len(frame_ids), 4, 4) lab placements of Pinocchio frames for configurations q.
+
+    Every access to Pinocchio is a Python call: per configuration, only the placements of
+    the frames' joints are fetched (a frame is its joint's placement times a constant one),
+    and the constant placements applied for the whole chunk at once."""
+    model = human.model
+    parents = [model.frames[i].parentJoint for i in frame_ids]
+    joints = sorted(set(parents))
+    oMi = np.empty((len(q), len(joints), 4, 4))
+    data = model.createData()
+    for f in range(len(q)):
+        pin.forwardKinematics(model, data, q[f])
+        placements = data.oMi
+        oMi[f] = [placements[j].homogeneous for j in joints]
+    out = oMi[:, [joints.index(j) for j in parents]]
+    for k, i in enumerate(frame_ids):
+        local = model.frames[i].placement
+        if not local.isIdentity():
+            out[:, k] = out[:, k] @ local.homogeneous  # as Pinocchio, to rounding
+    return out
 
 
 def _rows(chunk: ChunkResult, mask: np.ndarray) -> ChunkResult:
@@ -109,6 +131,7 @@ def chunk_from_q(human: HumanModel, q: np.ndarray) -> ChunkResult:
         marker_errors_m=np.full((F, 0), np.nan),
         flags=np.zeros(F, dtype=np.uint16),
         iterations=np.zeros(F, dtype=np.int32),
+        restarts=np.zeros(F, dtype=np.int32),
     )
 
 
@@ -129,6 +152,30 @@ def unwrap_columns(
     value before it, starting from `previous`, the last row of the chunk before): root
     angles are read off rotation matrices in (-pi, pi], while OpenSim reports them as they
     move (a subject turning round goes past 180 deg). Returns (new array, last finite row)."""
+    out = coordinates.copy()
+    rows = np.flatnonzero(np.all(np.isfinite(out[:, columns]), axis=1))
+    if not len(rows):
+        return out, None if previous is None else previous.copy()
+    values = out[np.ix_(rows, columns)]
+    # Whole turns to take off each row: the row before's plus the nearest whole turns of the
+    # step between them, for the chunk at once. Checked against the frame-by-frame rule
+    # (they differ only for a step of half a turn, where rounding can go either way).
+    turns = np.round(np.diff(values, axis=0) / (2 * np.pi))
+    first = (
+        np.zeros(len(columns))
+        if previous is None
+        else np.round((values[0] - previous) / (2 * np.pi))
+    )
+    turns = np.cumsum(np.vstack([first, turns]), axis=0)
+    unwrapped = values - 2 * np.pi * turns
+    if not np.array_equal(np.round((values[1:] - unwrapped[:-1]) / (2 * np.pi)), turns[1:]):
+        return _unwrap_frame_by_frame(coordinates, columns, previous)
+    out[np.ix_(rows, columns)] = unwrapped
+    return out, unwrapped[-1].copy()
+
+
+def _unwrap_frame_by_frame(coordinates, columns, previous):
+    """unwrap_columns' rule applied one frame at a time (its reference, and its fallback)."""
     out = coordinates.copy()
     last = None if previous is None else previous.copy()
     for f in range(out.shape[0]):

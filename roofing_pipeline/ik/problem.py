@@ -273,3 +273,17 @@ def build_ik_problem(
         residual=residual,
         settings=settings,
     )
+
+
+def undetermined_coordinates(problem: IKProblem, names: tuple[str, ...]) -> tuple[str, ...]:
+    """Free coordinates that no marker of weight > 0 moves (their Jacobian columns are zero
+    at the start pose with every marker present): held by the regularisation, never measured.
+    names: the problem's free-coordinate names, in order."""
+    from roofing_pipeline.ik.solver import FramePose, FrameSolver
+
+    solver = FrameSolver(problem)
+    pose = FramePose(np.zeros(3), np.eye(3), problem.start.copy())
+    targets = np.zeros((3, problem.n_markers))
+    _, J, _, _ = solver.evaluate(pose, targets, np.sqrt(problem.weights))
+    moved = np.abs(J[: 3 * problem.n_markers, 6:]).sum(axis=0) > 0
+    return tuple(n for n, m in zip(names, moved, strict=True) if not m)

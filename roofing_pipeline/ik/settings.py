@@ -22,8 +22,12 @@ class IKSettings:
     high_error_m: per-marker error above which a frame is flagged (OpenSim guideline 4 cm).
     min_root_markers: root-segment markers needed to solve a warm-started frame (a cold
         start always needs 3, for the rigid fit of the root).
-    retry_every: frames between two re-solves triggered only by an error above high_error_m.
-    cold_restarts: random restarts of badly fitted limbs after a cold start (0 = none).
+    retry_every: frames between two re-solves triggered only by outlying markers.
+    restart_error_factor: a marker is an outlier (a wrong branch, worth a re-solve or a
+        restart) when its error is above high_error_m and this many times the frame's median
+        marker error: a model fitting every marker a few cm off is not in a wrong branch.
+    cold_restarts: random restarts of badly fitted limbs after a cold start (0 = none): the
+        last resort, counted per frame in ik.h5 (`restarts`).
     chunk_frames: frames per work chunk: the memory bound and the parallel unit. Every chunk
         starts cold, so results do not depend on how many workers solve them.
     workers: processes solving chunks in parallel (1 = in process).
@@ -45,5 +49,6 @@ class IKSettings:
     chunk_frames: int = 250
     cold_restarts: int = 12
     retry_every: int = 10
+    restart_error_factor: float = 3.0
     workers: int = 2
     min_parallel_frames: int = 5000

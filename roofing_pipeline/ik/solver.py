@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
+from roofing_pipeline.errors import SolverError
+from roofing_pipeline.ik.compiled import CompiledFunction, NativeLM
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.rotations import exp_so3
 
@@ -46,13 +49,33 @@ class FrameSolver:
         self.problem = problem
         self._n_x = 6 + problem.n_coordinates
         self._pulls = problem.pulls(0.0)
+        self._pulls_weight = 0.0
+        # The LM loop in C when the residual is compiled (NumPy per iteration cost 5x the
+        # residual); the loop below otherwise, which it mirrors rule for rule.
+        residual, s = problem.residual, problem.settings
+        self._native = None
+        if isinstance(residual, CompiledFunction):
+            tolerances = (s.step_tolerance, s.cost_tolerance)
+            try:
+                self._native = NativeLM(residual, problem.lower, problem.upper, tolerances)
+            except SolverError as exc:  # a cached residual, but no compiler for the loop
+                warnings.warn(f"IK loop runs in NumPy ({exc}); expect ~5x slower", stacklevel=2)
+
+    def _set_pulls(self, sqrt_w: np.ndarray) -> None:
+        # The coordinate-task pulls follow the frame's total marker weight, which changes only
+        # when markers come and go: recompute them only then.
+        weight = float(np.dot(sqrt_w, sqrt_w))
+        if weight != self._pulls_weight:
+            self._pulls, self._pulls_weight = self.problem.pulls(weight), weight
+            for value in self._pulls:  # read-only: the compiled function copies them once
+                value.setflags(write=False)
 
     def evaluate(self, pose: FramePose, targets, sqrt_w):
         """Residual, Jacobian, cost and model points; targets/sqrt_w None = as last call
         (the coordinate-task pulls follow the frame's total marker weight)."""
         prob = self.problem
         if sqrt_w is not None:
-            self._pulls = prob.pulls(float(np.dot(sqrt_w, sqrt_w)))
+            self._set_pulls(sqrt_w)
         r, J, points = prob.residual(
             pose.p_lab_root_m,
             pose.R_lab_root,
@@ -99,6 +122,8 @@ class FrameSolver:
         targets_m: (M, 3) measured positions (m), any value where sqrt_weights is 0.
         sqrt_weights: (M,) square roots of the frame's marker weights (0 drops a marker).
         """
+        if self._native is not None:
+            return self._solve_native(targets_m, sqrt_weights, start, max_iterations)
         targets = np.where(np.isfinite(targets_m), targets_m, 0.0).T
         tol = self.problem.settings.step_tolerance
         rel_tol = self.problem.settings.cost_tolerance
@@ -140,3 +165,26 @@ class FrameSolver:
         return FrameSolution(
             pose=pose, model_points_m=points, cost=cost, iterations=iteration, converged=converged
         )
+
+    def _solve_native(self, targets_m, sqrt_weights, start: FramePose, max_iterations: int):
+        prob, lm, f = self.problem, self._native, self.problem.residual
+        self._set_pulls(sqrt_weights)
+        p, R, x = lm.pose[0]
+        p[:] = start.p_lab_root_m
+        R[:] = start.R_lab_root.T.reshape(-1)  # column-major
+        x[:] = start.coordinates
+        # (M, 3) row-major is the (3, M) column-major layout CasADi expects
+        targets = f.input_buffer(3)
+        targets[:] = targets_m.reshape(-1)
+        targets[~np.isfinite(targets)] = 0.0
+        f.input_buffer(4)[:] = sqrt_weights
+        f.load(
+            None, None, None, None, None, prob.offsets_in_joint_m, prob.translations_m,
+            prob.drive_scales, *self._pulls,
+        )  # fmt: skip
+        slot = lm.run(max_iterations)
+        p, R, x = lm.pose[slot]
+        cost, iterations, converged = lm.result.tolist()
+        pose = FramePose(p.copy(), R.reshape(3, 3).T.copy(), x.copy())
+        points = lm.outputs[slot][2].T.copy()
+        return FrameSolution(pose, points, cost, int(iterations), bool(converged))

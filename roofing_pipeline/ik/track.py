@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -23,6 +25,7 @@ class ChunkResult:
     or m); NaN where not solved.
     marker_errors_m: (F, M) distance model-measured (m), NaN where the marker was missing.
     flags: (F,) FrameFlag bits; iterations: (F,) LM iterations spent (re-solves included).
+    restarts: (F,) random limb restarts tried (the last resort of a cold start).
     """
 
     p_lab_root_m: np.ndarray
@@ -31,6 +34,7 @@ class ChunkResult:
     marker_errors_m: np.ndarray
     flags: np.ndarray
     iterations: np.ndarray
+    restarts: np.ndarray
 
 
 def frame_weights(problem: IKProblem, valid: np.ndarray, filled: np.ndarray) -> np.ndarray:
@@ -49,16 +53,83 @@ def cold_start(problem: IKProblem, targets_m: np.ndarray, present: np.ndarray) -
 
 
 def _marker_errors(solution: FrameSolution, targets, sqrt_w) -> np.ndarray:
-    err = np.linalg.norm(solution.model_points_m - targets, axis=1)
-    return np.where(sqrt_w > 0, err, np.nan)
+    # np.linalg.norm(axis=1) spelled out (the same sums), without its per-call overhead
+    d = solution.model_points_m - targets
+    err = np.sqrt(np.add.reduce(d * d, axis=1))
+    err[~(sqrt_w > 0)] = np.nan
+    return err
 
 
-def _segments_missing(problem: IKProblem, present: np.ndarray) -> bool:
-    """True when a segment that carries weighted markers has none this frame (a marker of
+def _rms(errors: np.ndarray) -> float:
+    """sqrt(np.nanmean(errors**2)), the same sums at a fraction of nanmean's overhead."""
+    missing = np.isnan(errors)
+    squares = errors * errors
+    squares[missing] = 0.0
+    return float(np.sqrt(squares.sum() / (errors.size - np.count_nonzero(missing))))
+
+
+def _outliers(errors: np.ndarray, high_error_m: float, factor: float) -> np.ndarray:
+    """(M,) markers fitted badly enough to suggest a wrong branch: above the high-error line
+    and `factor` times the frame's median error. A model that fits every marker a few cm off
+    (a real subject) is not a wrong branch; a limb turned inside out is."""
+    high = errors > high_error_m  # a missing marker (NaN) counts as 0, as nan_to_num has it
+    if high_error_m < 0:
+        high |= np.isnan(errors)
+    if not high.any():  # most frames: no need for the median
+        return high
+    e = np.where(np.isnan(errors), 0.0, errors)
+    return high & (e > factor * np.nanmedian(errors))
+
+
+class _SegmentCheck:
+    """Whether a segment that carries weighted markers has none this frame (a marker of
     weight 0, such as a video keypoint kept in the set, determines nothing)."""
-    segs = np.array(problem.marker_segments)
-    weighted = problem.weights > 0
-    return bool(set(segs[weighted]) - set(segs[present & weighted]))
+
+    def __init__(self, problem: IKProblem) -> None:
+        segs = np.array(problem.marker_segments)
+        weighted = problem.weights > 0
+        names = sorted(set(segs[weighted]))
+        # (segments, M): the weighted markers of each segment
+        self._markers = np.array([(segs == n) & weighted for n in names]).reshape(-1, len(segs))
+        self._last: tuple[bytes, bool] = (b"", False)
+
+    def missing(self, present: np.ndarray) -> bool:
+        key = present.tobytes()  # markers come and go rarely: remember the last answer
+        if key != self._last[0]:
+            self._last = (key, not (self._markers & present).any(axis=1).all())
+        return self._last[1]
+
+
+class _RunningMedian:
+    """np.median of the last `size` values, kept sorted as they come (NaN-aware like it)."""
+
+    def __init__(self, size: int) -> None:
+        self._window: deque[float] = deque()
+        self._sorted: list[float] = []
+        self._size = size
+        self._nans = 0
+
+    def __len__(self) -> int:
+        return len(self._window)
+
+    def append(self, value: float) -> None:
+        if len(self._window) == self._size:
+            old = self._window.popleft()
+            if math.isnan(old):
+                self._nans -= 1
+            else:
+                del self._sorted[bisect.bisect_left(self._sorted, old)]
+        self._window.append(value)
+        if math.isnan(value):
+            self._nans += 1
+        else:
+            bisect.insort(self._sorted, value)
+
+    def median(self) -> float:
+        values, n = self._sorted, len(self._sorted)
+        if self._nans:
+            return math.nan
+        return values[n // 2] if n % 2 else (values[n // 2 - 1] + values[n // 2]) / 2
 
 
 class TrialTracker:
@@ -77,9 +148,14 @@ class TrialTracker:
         )
         self.cold_solver = FrameSolver(ranged)
         self.previous: FramePose | None = None
-        self._rms_history: deque[float] = deque(maxlen=25)
+        self.before_previous: FramePose | None = None
+        self._rms_history = _RunningMedian(25)
+        self._segments = _SegmentCheck(problem)
+        self._rotational = np.flatnonzero(problem.rotational)
+        self._rms_of: tuple[np.ndarray | None, float] = (None, 0.0)
         self._stages = list(problem.stages)
         self._frames_since_retry = 0
+        self.restarts = 0  # random restarts tried for the frame being solved
 
     def cold_solve(self, targets, sqrt_w, present) -> FrameSolution | None:
         """Solve from scratch, proximal segments first, so distal markers cannot drag a limb
@@ -115,7 +191,7 @@ class TrialTracker:
         """
         s = self.problem.settings
         errors = _marker_errors(solution, targets, sqrt_w)
-        bad = np.nan_to_num(errors) > s.high_error_m
+        bad = _outliers(errors, s.high_error_m, s.restart_error_factor)
         if not bad.any() or s.cold_restarts == 0:
             return solution
         _, J, _, _ = self.solver.evaluate(solution.pose, targets.T, sqrt_w)
@@ -125,6 +201,7 @@ class TrialTracker:
         lower, upper = self.problem.sample_lower, self.problem.sample_upper
         best = solution
         for _ in range(s.cold_restarts):
+            self.restarts += 1
             coordinates = best.pose.coordinates.copy()
             coordinates[joints] = rng.uniform(lower[joints], upper[joints])
             start = dataclasses.replace(best.pose, coordinates=coordinates)
@@ -133,26 +210,33 @@ class TrialTracker:
             )
             if trial.cost < best.cost:
                 best = trial
-            if np.nanmax(_marker_errors(best, targets, sqrt_w)) <= s.high_error_m:
+            if not _outliers(_marker_errors(best, targets, sqrt_w), s.high_error_m,
+                             s.restart_error_factor).any():  # fmt: skip
                 break
         return best
 
+    def _rms(self, errors: np.ndarray) -> float:
+        """_rms(errors), remembered for the last array (a frame asks twice)."""
+        if errors is not self._rms_of[0]:
+            self._rms_of = (errors, _rms(errors))
+        return self._rms_of[1]
+
     def _looks_like_local_minimum(self, solution: FrameSolution, errors: np.ndarray) -> bool:
         s = self.problem.settings
-        rms = float(np.sqrt(np.nanmean(errors**2)))
+        rms = self._rms(errors)
         if self.previous is not None:
-            step = np.abs(solution.pose.coordinates - self.previous.coordinates)
-            jump = step[self.problem.rotational].max(initial=0.0)
-            if np.rad2deg(jump) > s.jump_deg:
+            rot = self._rotational
+            step = np.abs(solution.pose.coordinates[rot] - self.previous.coordinates[rot])
+            if math.degrees(step.max(initial=0.0)) > s.jump_deg:  # as np.rad2deg
                 return True
         if len(self._rms_history) >= 5:
-            median = float(np.median(self._rms_history))
+            median = self._rms_history.median()
             if rms > s.error_jump_factor * median and rms > 0.01:
                 return True
-        # A fit above the high-error line may be a wrong branch the warm start drifted into;
-        # retry it, but not every frame (a truly bad marker would make that costly).
-        high = np.nanmax(errors) > s.high_error_m
-        return bool(high and self._frames_since_retry >= s.retry_every)
+        # A limb fitted far worse than the rest may be a wrong branch the warm start drifted
+        # into; retry it, but not every frame (a truly bad marker would make that costly).
+        odd = _outliers(errors, s.high_error_m, s.restart_error_factor).any()
+        return bool(odd and self._frames_since_retry >= s.retry_every)
 
     def solve_frame(self, targets, sqrt_w, filled_any: bool):
         """One frame: returns (solution or None, errors (M,), flags, iterations).
@@ -162,9 +246,10 @@ class TrialTracker:
         frame, after unsolved frames) needs three, for the rigid fit of the root.
         """
         s = self.problem.settings
+        self.restarts = 0
         present = sqrt_w > 0
         flags = FrameFlag.FILLED_MARKERS if filled_any else FrameFlag.NONE
-        n_root = int((present & self.problem.root_marker_mask).sum())
+        n_root = np.count_nonzero(present & self.problem.root_marker_mask)
         solution = None
         if n_root >= s.min_root_markers and self.previous is not None:
             solution, errors, iterations, flags = self._warm(targets, sqrt_w, present, flags)
@@ -174,21 +259,32 @@ class TrialTracker:
                 errors = _marker_errors(solution, targets, sqrt_w)
                 iterations = solution.iterations
         if solution is None:
-            self.previous = None
+            self.previous = self.before_previous = None
             return None, np.full(len(sqrt_w), np.nan), flags | FrameFlag.NOT_SOLVED, 0
         if not solution.converged:
             flags |= FrameFlag.NOT_CONVERGED
-        if np.nanmax(errors) > s.high_error_m:
+        if np.fmax.reduce(errors) > s.high_error_m:  # nanmax, without its overhead
             flags |= FrameFlag.HIGH_ERROR
-        if _segments_missing(self.problem, present):
+        if self._segments.missing(present):
             flags |= FrameFlag.UNDERDETERMINED
-        self._rms_history.append(float(np.sqrt(np.nanmean(errors**2))))
-        self.previous = solution.pose
+        self._rms_history.append(self._rms(errors))
+        self.before_previous, self.previous = self.previous, solution.pose
         return solution, errors, flags, iterations
 
+    def _extrapolated(self) -> FramePose | None:
+        """The pose the last two frames' motion leads to (coordinates and root position;
+        rotation of the last frame), or None without two previous frames."""
+        if self.previous is None or self.before_previous is None:
+            return None
+        a, b = self.before_previous, self.previous
+        prob = self.problem
+        coordinates = np.clip(2 * b.coordinates - a.coordinates, prob.lower, prob.upper)
+        return FramePose(2 * b.p_lab_root_m - a.p_lab_root_m, b.R_lab_root, coordinates)
+
     def _warm(self, targets, sqrt_w, present, flags):
-        """Solve from the previous frame, re-solving cold when that looks like a local
-        minimum: (solution, its marker errors (M,), iterations, flags)."""
+        """Solve from the previous frame; when that looks like a local minimum, solve again
+        from the neighbours' motion, then from a cold start (its random limb restarts last):
+        (solution, its marker errors (M,), iterations, flags)."""
         s = self.problem.settings
         solution = self.solver.solve(
             targets, sqrt_w, self.previous, max_iterations=s.max_iterations
@@ -196,15 +292,23 @@ class TrialTracker:
         iterations = solution.iterations
         errors = _marker_errors(solution, targets, sqrt_w)
         self._frames_since_retry += 1
-        if self._looks_like_local_minimum(solution, errors):
-            self._frames_since_retry = 0
-            flags |= FrameFlag.RESOLVED
-            retry = self.cold_solve(targets, sqrt_w, present)
-            if retry is not None:
-                iterations += retry.iterations
-                if retry.cost < solution.cost:
-                    solution = retry
-                    errors = _marker_errors(solution, targets, sqrt_w)
+        if not self._looks_like_local_minimum(solution, errors):
+            return solution, errors, iterations, flags
+        self._frames_since_retry = 0
+        flags |= FrameFlag.RESOLVED
+        start = self._extrapolated()
+        if start is not None:
+            moved = self.solver.solve(targets, sqrt_w, start, max_iterations=s.max_iterations)
+            iterations += moved.iterations
+            if moved.cost < solution.cost:
+                solution, errors = moved, _marker_errors(moved, targets, sqrt_w)
+            if not self._looks_like_local_minimum(solution, errors):
+                return solution, errors, iterations, flags
+        retry = self.cold_solve(targets, sqrt_w, present)
+        if retry is not None:
+            iterations += retry.iterations
+            if retry.cost < solution.cost:
+                solution, errors = retry, _marker_errors(retry, targets, sqrt_w)
         return solution, errors, iterations, flags
 
     def solve_chunk(
@@ -220,10 +324,13 @@ class TrialTracker:
             marker_errors_m=np.full((F, M), np.nan),
             flags=np.zeros(F, dtype=np.uint16),
             iterations=np.zeros(F, dtype=np.int32),
+            restarts=np.zeros(F, dtype=np.int32),
         )
+        filled_any = (filled & (sqrt_w > 0)).any(axis=1)
         for f in range(F):
-            filled_any = bool((filled[f] & (sqrt_w[f] > 0)).any())
-            solution, errors, flags, iters = self.solve_frame(targets_m[f], sqrt_w[f], filled_any)
+            solution, errors, flags, iters = self.solve_frame(
+                targets_m[f], sqrt_w[f], bool(filled_any[f])
+            )
             if solution is not None:
                 out.p_lab_root_m[f] = solution.pose.p_lab_root_m
                 out.R_lab_root[f] = solution.pose.R_lab_root
@@ -231,6 +338,7 @@ class TrialTracker:
             out.marker_errors_m[f] = errors
             out.flags[f] = int(flags)
             out.iterations[f] = iters
+            out.restarts[f] = self.restarts
             if progress is not None:
                 progress(1)
         return out

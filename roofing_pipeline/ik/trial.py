@@ -5,6 +5,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -32,6 +33,21 @@ def _solve(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
     # (two processes x two OpenBLAS threads on two cores ran 30x slower).
     with threadpool_limits(limits=1, user_api="blas"):
         return TrialTracker(problem).solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
+
+
+# A worker process's copy of the problem, sent once when the process starts rather than with
+# every chunk: unpickling reloads the compiled code and rebuilds the solver's layout (2 ms,
+# 7% of a 250-frame chunk's solve).
+_WORKER: dict[str, IKProblem] = {}
+
+
+def _start_worker(problem: IKProblem) -> None:
+    _WORKER["problem"] = problem
+    TrialTracker(problem)  # loads the native solver while the pool starts
+
+
+def _solve_in_worker(chunk: ChunkInput) -> ChunkResult:
+    return _solve(_WORKER["problem"], chunk)
 
 
 def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
@@ -92,21 +108,47 @@ def solve_chunks(
                 on_frames(len(result.flags))
             yield chunk.start, result
         return
+    # This process solves chunks too (see _in_order): the pool has one process fewer.
+    pool_size = min(workers - 1, n_chunks)
     context = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=min(workers, n_chunks), mp_context=context) as pool:
-        pending: list[tuple[int, cf.Future]] = []
-        for chunk in chunks:
-            pending.append((chunk.start, pool.submit(_solve, problem, chunk)))
-            # Keep a bounded number of chunks in flight: memory stays bounded on long trials.
-            while len(pending) > 2 * workers:
-                yield _collect(pending.pop(0), on_frames)
-        while pending:
-            yield _collect(pending.pop(0), on_frames)
+    with cf.ProcessPoolExecutor(
+        max_workers=pool_size, mp_context=context, initializer=_start_worker, initargs=(problem,)
+    ) as pool:
+        # two chunks out per worker: one solving, one queued while this process is busy
+        yield from _in_order(pool, problem, chunks, 2 * pool_size, on_frames)
 
 
-def _collect(item: tuple[int, cf.Future], on_frames) -> tuple[int, ChunkResult]:
-    start, future = item
-    result = future.result()
+def _in_order(pool, problem, chunks, window: int, on_frames):
+    """Chunk results in frame order, `window` chunks in the pool at most. This process
+    solves the next chunk itself until a worker is up (they take half a second to start, the
+    time this process needs for thousands of frames) and whenever `window` are out. Every
+    chunk starts cold, so who solves it does not change its result."""
+    started = pool.submit(_worker_started)
+    pending: deque[tuple[int, cf.Future | ChunkResult]] = deque()
+    for chunk in chunks:
+        # Results back are handed on (memory stays bounded on long trials).
+        while pending and (len(pending) >= 4 * window or _done(pending[0][1])):
+            yield _collect(pending.popleft(), on_frames)
+        out = sum(isinstance(p, cf.Future) for _, p in pending)
+        if started.done() and out < window:
+            pending.append((chunk.start, pool.submit(_solve_in_worker, chunk)))
+        else:
+            pending.append((chunk.start, _solve(problem, chunk)))
+    while pending:
+        yield _collect(pending.popleft(), on_frames)
+
+
+def _worker_started() -> None:
+    """A no-op task: done once a worker process has started."""
+
+
+def _done(item: cf.Future | ChunkResult) -> bool:
+    return not isinstance(item, cf.Future) or item.done()
+
+
+def _collect(item: tuple[int, cf.Future | ChunkResult], on_frames) -> tuple[int, ChunkResult]:
+    start, value = item
+    result = value.result() if isinstance(value, cf.Future) else value
     if on_frames:
         on_frames(len(result.flags))
     return start, result

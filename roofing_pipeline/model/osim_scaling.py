@@ -28,7 +28,11 @@ from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
-from roofing_pipeline.model.scaling import PairMeasurement, model_marker_positions
+from roofing_pipeline.model.scaling import (
+    PairMeasurement,
+    experimental_distance,
+    model_marker_positions,
+)
 from roofing_pipeline.osim.document import GROUND
 from roofing_pipeline.osim.functions import find_function
 
@@ -47,14 +51,6 @@ class BodyFactors:
     sources: dict[str, tuple[str, str, str]]
     pairs: tuple[PairMeasurement, ...]
     missing_pairs: tuple[tuple[str, str, str], ...]
-
-
-def _distance(static: MarkerTrajectories, a: str, b: str) -> tuple[float, int]:
-    if a not in static.labels or b not in static.labels:
-        return float("nan"), 0
-    d = np.linalg.norm(static.marker(a) - static.marker(b), axis=1)
-    ok = np.isfinite(d)
-    return (float(d[ok].mean()) if ok.any() else float("nan")), int(ok.sum())
 
 
 def measure_body_factors(
@@ -81,7 +77,7 @@ def measure_body_factors(
         for meas in markerset.measurements:
             ratios = []
             for a, b in meas.pairs:
-                d_exp, n = _distance(static, a, b)
+                d_exp, n = experimental_distance(static, a, b)
                 if n == 0:
                     missing.append((meas.name, a, b))
                     continue

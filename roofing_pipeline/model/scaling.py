@@ -72,7 +72,9 @@ def model_marker_positions(human: HumanModel, markerset: MarkerSet, q: np.ndarra
     }
 
 
-def _experimental_distance(static: MarkerTrajectories, a: str, b: str) -> tuple[float, int]:
+def experimental_distance(static: MarkerTrajectories, a: str, b: str) -> tuple[float, int]:
+    """Mean distance (m) between markers a and b over the frames that see both, and how many
+    frames those are (nan, 0 when none does)."""
     if a not in static.labels or b not in static.labels:
         return float("nan"), 0
     d = np.linalg.norm(static.marker(a) - static.marker(b), axis=1)
@@ -92,7 +94,7 @@ def _measured_pairs(static, human, markerset, *, pooled: bool, virtual: dict):
     pairs, missing = [], []
     for meas in markerset.measurements:
         for a, b in meas.pairs:
-            d_exp, n = _experimental_distance(static, a, b)
+            d_exp, n = experimental_distance(static, a, b)
             if n == 0:
                 missing.append((meas.name, a, b))
                 continue

@@ -22,7 +22,7 @@ from roofing_pipeline.ik.pose import (
     root_angle_columns,
     unwrap_columns,
 )
-from roofing_pipeline.ik.problem import build_ik_problem
+from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.ik.trial import solve_chunks
 from roofing_pipeline.markers.cleaning import (
@@ -104,6 +104,8 @@ def run_ik(
     del raw  # long trials: keep one copy of the positions, the cleaned one
     names = coordinate_names(subject.human)
     rotational = coordinate_rotational(subject.human)
+    free_names = tuple(c.name for c in subject.human.free_coordinates)
+    undetermined = undetermined_coordinates(problem, free_names)
     attrs = {
         "units": "SI: metres, radians, seconds (rotations/zxy_deg in degrees)",
         "lab_frame": "lab frame of the C3D (Z up for VICON); model world = R_model_lab @ lab",
@@ -120,6 +122,8 @@ def run_ik(
         "settings": dataclasses.asdict(options),
         "versions": versions(),
         "flag_bits": {f.name: int(f) for f in FrameFlag if f},
+        # Moved by no weighted marker: held at their default by the regularisation.
+        "undetermined_coordinates": list(undetermined),
     }
     stats = ErrorStats(problem.marker_names)
     time_s = markers.time_s
@@ -145,7 +149,8 @@ def run_ik(
                 writer.append(t, pose, chunk)
                 ik_io.append_rows(mot, ik_io.mot_rows(t, rotational, pose.coordinates))
                 ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
-                stats.add(chunk.marker_errors_m, chunk.flags, np.isfinite(pose.q[:, 0]))
+                solved = np.isfinite(pose.q[:, 0])
+                stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
             seconds = time.perf_counter() - t0
             for key, mask in masks.items():
                 ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
@@ -173,6 +178,7 @@ def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) ->
     summary["frames_per_second"] = stats.frames / seconds if seconds > 0 else None
     summary["solve_seconds"] = seconds
     summary["flag_counts"] = {FrameFlag(k).name: v for k, v in sorted(stats.flag_counts.items())}
+    summary["undetermined_coordinates"] = attrs["undetermined_coordinates"]
     summary["input_file"] = str(trial_path)
     summary["input_sha256"] = attrs["input_sha256"]
     summary["versions"] = attrs["versions"]

@@ -1,0 +1,133 @@
+"""The fast paths of the IK engine give what the plain ones give: the Levenberg-Marquardt loop
+in C against the NumPy loop, the process pool against one process, and the per-frame
+bookkeeping against the NumPy calls it replaces."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import time
+
+import numpy as np
+import pytest
+
+from roofing_pipeline.ik import solver as solver_module
+from roofing_pipeline.ik import trial as trial_module
+from roofing_pipeline.ik.pose import _unwrap_frame_by_frame, unwrap_columns
+from roofing_pipeline.ik.problem import build_ik_problem
+from roofing_pipeline.ik.track import _RunningMedian
+from roofing_pipeline.ik.trial import solve_trial
+from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.model.build import build_human_model
+from roofing_pipeline.model.markerset_io import load_markerset
+from roofing_pipeline.model.scaling import model_marker_positions
+
+
+@pytest.fixture(scope="module")
+def trial():
+    """60 frames of a smooth random motion with 3 mm noise and a gap, hamner2010 markers."""
+    human = build_human_model()
+    markerset = load_markerset("hamner2010", model=human)
+    problem = build_ik_problem(human, markerset)
+    rng = np.random.default_rng(5)
+    lower, upper = human.joint_limits_rad()
+    q0 = human.neutral_q(p_lab_pelvis_m=np.array([0.2, -0.1, 0.95]))
+    q0[7:] = np.clip(rng.uniform(-0.3, 0.3, human.n_joints), lower, upper)
+    q1 = q0.copy()
+    q1[7:] = np.clip(q0[7:] + rng.uniform(-0.4, 0.4, human.n_joints), lower, upper)
+    positions = []
+    for t in np.linspace(0.0, 1.0, 60):
+        at = model_marker_positions(human, markerset, q0 + (q1 - q0) * t)
+        positions.append(np.stack([at[n] for n in problem.marker_names]))
+    positions = np.array(positions) + rng.normal(scale=0.003, size=(60, problem.n_markers, 3))
+    positions[20:26, 5] = np.nan
+    markers = MarkerTrajectories(problem.marker_names, positions, rate_hz=100.0)
+    small = dataclasses.replace(
+        problem, settings=dataclasses.replace(problem.settings, chunk_frames=20)
+    )
+    return small, markers
+
+
+def test_c_loop_matches_the_numpy_loop(trial, monkeypatch):
+    problem, markers = trial
+    native = solve_trial(problem, markers, workers=1).result
+    plain_init = solver_module.FrameSolver.__init__
+
+    def numpy_loop(self, p):
+        plain_init(self, p)
+        self._native = None
+
+    monkeypatch.setattr(solver_module.FrameSolver, "__init__", numpy_loop)
+    plain = solve_trial(problem, markers, workers=1).result
+    # Only the order of the sums differs: measured 1.4e-14 rad on the 6000-frame OpenSim
+    # bench trial, 6e-14 on scripts/bench_ik.py's.
+    assert np.nanmax(np.abs(native.coordinates - plain.coordinates)) < 1e-10
+    np.testing.assert_array_equal(native.iterations, plain.iterations)
+    np.testing.assert_array_equal(native.flags, plain.flags)
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_pool_gives_what_one_process_gives(trial, workers, monkeypatch):
+    problem, markers = trial
+    pooled = dataclasses.replace(
+        problem,
+        settings=dataclasses.replace(problem.settings, min_parallel_frames=0, chunk_frames=3),
+    )
+    one = solve_trial(pooled, markers, workers=1).result
+    # This process solves chunks too (all of them if it is quick enough while the workers
+    # start, half a second): slowed to 0.1 s a chunk here, so that the workers get some of
+    # the 20 chunks.
+    here = []
+    plain = trial_module._solve
+
+    def slow(problem, chunk):
+        here.append(chunk.start)
+        time.sleep(0.1)
+        return plain(problem, chunk)
+
+    monkeypatch.setattr(trial_module, "_solve", slow)
+    many = solve_trial(pooled, markers, workers=workers).result
+    assert 0 < len(here) < 20
+    for name in ("coordinates", "R_lab_root", "marker_errors_m", "flags", "iterations"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
+
+
+def test_running_median_is_numpy_median_over_the_window():
+    rng = np.random.default_rng(2)
+    values = rng.choice([0.01, 0.02, 0.03], size=300) + rng.normal(scale=1e-3, size=300)
+    values[[40, 41, 200]] = np.nan
+    running = _RunningMedian(25)
+    for k, value in enumerate(values):
+        running.append(float(value))
+        window = values[max(0, k - 24) : k + 1]
+        expected = np.median(window)
+        assert running.median() == expected or (np.isnan(expected) and np.isnan(running.median()))
+
+
+def test_unwrap_for_the_chunk_equals_the_frame_by_frame_rule():
+    rng = np.random.default_rng(4)
+    for case in range(100):
+        F = int(rng.integers(1, 50))
+        angles = np.cumsum(rng.normal(scale=[0.1, 1.0, 3.0][case % 3], size=(F, 3)), axis=0)
+        coords = np.column_stack([rng.normal(size=F), (angles + np.pi) % (2 * np.pi) - np.pi])
+        coords[rng.random(F) < 0.2, 2] = np.nan
+        previous = None if case % 4 == 0 else rng.normal(scale=5.0, size=3)
+        columns = np.array([1, 2, 3])
+        fast, fast_last = unwrap_columns(coords, columns, previous)
+        slow, slow_last = _unwrap_frame_by_frame(coords, columns, previous)
+        np.testing.assert_array_equal(fast, slow)
+        assert (fast_last is None) == (slow_last is None)
+        if fast_last is not None:
+            np.testing.assert_array_equal(fast_last, slow_last)
+
+
+def test_text_rows_are_what_savetxt_writes():
+    from roofing_pipeline.ik.io import append_rows
+
+    rng = np.random.default_rng(6)
+    rows = rng.normal(size=(40, 7)) * 10.0 ** rng.integers(-9, 9, size=(40, 7))
+    rows[3, 2], rows[5, 0] = np.nan, -np.inf
+    ours, numpy_ = io.StringIO(), io.StringIO()
+    append_rows(ours, rows)
+    np.savetxt(numpy_, rows, delimiter="\t", fmt="%.8g")
+    assert ours.getvalue() == numpy_.getvalue()
