@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -288,6 +289,11 @@ def test_root_coordinates_round_trip(case, humans, reference) -> None:
     back = human.root.coordinates(p_lab, R_lab, R_model_lab)
     # Measured: 2.2e-14 (rad or m) over 200 poses, the middle angle up to 1.2 or pi/2 rad.
     np.testing.assert_allclose(back, values, rtol=0, atol=1e-12)
+    # The IK's root coordinate tasks use the CasADi copy of the same map: equal values.
+    p, R = ca.SX.sym("p", 3), ca.SX.sym("R", 3, 3)
+    fn = ca.Function("root", [p, R], [ca.vertcat(*human.root.coordinates_sx(p, R, R_model_lab))])
+    symbolic = np.array([np.asarray(fn(p_lab[f], R_lab[f])).ravel() for f in range(len(values))])
+    np.testing.assert_allclose(symbolic, values, rtol=0, atol=1e-12)
 
 
 def test_v3_and_v4_layouts_give_identical_models(humans, reference) -> None:
