@@ -131,3 +131,21 @@ def test_text_rows_are_what_savetxt_writes():
     append_rows(ours, rows)
     np.savetxt(numpy_, rows, delimiter="\t", fmt="%.8g")
     assert ours.getvalue() == numpy_.getvalue()
+
+
+def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
+    """A chunk solved in a worker carries its warnings back; collecting it raises them here,
+    under this process's filters (pytest's warnings-as-errors included)."""
+    import concurrent.futures as cf
+    import warnings
+
+    def warns(problem, chunk):
+        warnings.warn(f"chunk {chunk} of {problem}", UserWarning, stacklevel=1)
+        return "result"
+
+    monkeypatch.setitem(trial_module._WORKER, "problem", "P")
+    monkeypatch.setattr(trial_module, "_solve", warns)
+    future = cf.Future()
+    future.set_result(trial_module._solve_in_worker("C"))  # what the pool hands back
+    with pytest.warns(UserWarning, match="chunk C of P"):
+        assert trial_module._collect((7, future), None) == (7, "result")

@@ -16,6 +16,7 @@ from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.track import ChunkResult, TrialTracker, frame_weights
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
 
 @dataclass(frozen=True)
@@ -46,8 +47,9 @@ def _start_worker(problem: IKProblem) -> None:
     TrialTracker(problem)  # loads the native solver while the pool starts
 
 
-def _solve_in_worker(chunk: ChunkInput) -> ChunkResult:
-    return _solve(_WORKER["problem"], chunk)
+def _solve_in_worker(chunk: ChunkInput):
+    """(result, warnings): a worker's warnings are raised again in the caller (_collect)."""
+    return recording_warnings(_solve, _WORKER["problem"], chunk)
 
 
 def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
@@ -148,7 +150,7 @@ def _done(item: cf.Future | ChunkResult) -> bool:
 
 def _collect(item: tuple[int, cf.Future | ChunkResult], on_frames) -> tuple[int, ChunkResult]:
     start, value = item
-    result = value.result() if isinstance(value, cf.Future) else value
+    result = reraise(value.result()) if isinstance(value, cf.Future) else value
     if on_frames:
         on_frames(len(result.flags))
     return start, result
