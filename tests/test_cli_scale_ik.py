@@ -14,6 +14,9 @@ from ik_outputs import check_mot_against_coordinates
 from roofing_pipeline.cli import main
 from roofing_pipeline.markers.io import read_markers, write_markers
 
+# These tests measure the URDF model's path: its figures, factor sources and segment names.
+HUMAN36_PIG = ("--model", "human36", "--markerset", "plug_in_gait")
+
 
 def _run(args: list[str], capsys) -> tuple[int, str, str]:
     code = main(args)
@@ -29,10 +32,7 @@ def pycgm_subject(real_data, tmp_path_factory) -> Path:
         [
             "scale",
             str(static),
-            "--model",
-            "human36",
-            "--markerset",
-            "plug_in_gait",
+            *HUMAN36_PIG,
             "--mass",
             "85",
             "-o",
@@ -135,10 +135,7 @@ def test_static_missing_every_pair_of_a_segment_is_reported(real_data, tmp_path,
             [
                 "scale",
                 str(path),
-                "--model",
-                "human36",
-                "--markerset",
-                "plug_in_gait",
+                *HUMAN36_PIG,
                 "-o",
                 str(tmp_path / "s"),
             ],
@@ -158,10 +155,7 @@ def test_moving_static_trial_warns(real_data, tmp_path, capsys):
             [
                 "scale",
                 str(moving),
-                "--model",
-                "human36",
-                "--markerset",
-                "plug_in_gait",
+                *HUMAN36_PIG,
                 "-o",
                 str(tmp_path / "s"),
             ]
