@@ -1,4 +1,6 @@
-"""Locations of the repository's data folders (`models/`, `markersets/`)."""
+"""Locations of the data folders (`models/`, `markersets/`): inside the package when it was
+installed from a wheel (setup.py copies them to roofing_pipeline/_data/), else at the top of
+the repository (an editable install)."""
 
 from __future__ import annotations
 
@@ -6,17 +8,19 @@ from pathlib import Path
 
 from roofing_pipeline.errors import ConfigError
 
-# The package is installed in editable mode from the repository (see README); the model
-# definitions and marker sets live beside it, at the top of the repository.
+PACKAGED = Path(__file__).resolve().parent / "_data"
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def data_dir(name: str) -> Path:
-    """Path of a top-level data folder of the repository, e.g. `models` or `markersets`."""
-    path = REPO_ROOT / name
-    if not path.is_dir():
-        raise ConfigError(f"data folder {path} not found (install the repository with pip -e)")
-    return path
+    """Path of a data folder, e.g. `models` or `markersets`."""
+    for base in (PACKAGED, REPO_ROOT):
+        if (base / name).is_dir():
+            return base / name
+    raise ConfigError(
+        f"data folder {name} found neither in {PACKAGED} nor in {REPO_ROOT} (install the "
+        "package from a wheel or the repository)"
+    )
 
 
 def resolve_named_file(name_or_path: str | Path, *, folder: str, suffix: str = ".toml") -> Path:
