@@ -244,20 +244,19 @@ def read_mot(path: Path, rotational: dict[str, bool]) -> tuple[np.ndarray, dict[
     return columns["time"], out
 
 
-def placer_ik_setup(
-    scale_template: Path,
+def _ik_tool_setup(
+    name: str,
+    tasks: ET.Element,
     out_mot: Path,
     *,
     model: Path,
     trc: Path,
     time_range_s: tuple[float, float],
-    accuracy: float = 1e-8,
+    accuracy: float,
 ) -> Path:
-    """An InverseKinematicsTool setup with the MarkerPlacer's task set of `scale_template`:
-    OpenSim's static pose solved to `accuracy` (the MarkerPlacer stops at 1e-4)."""
-    tasks = ET.parse(scale_template).getroot().find("ScaleTool/MarkerPlacer/IKTaskSet")
+    """Write an InverseKinematicsTool setup with the IKTaskSet `tasks` beside `out_mot`."""
     doc = ET.Element("OpenSimDocument", Version="40000")
-    tool = _sub(doc, "InverseKinematicsTool", name="static")
+    tool = _sub(doc, "InverseKinematicsTool", name=name)
     _sub(tool, "results_directory", str(out_mot.parent.resolve()))
     _sub(tool, "model_file", str(model.resolve()))
     _sub(tool, "constraint_weight", "Inf")
@@ -271,6 +270,24 @@ def placer_ik_setup(
     path = out_mot.with_suffix(".ik_setup.xml")
     ET.ElementTree(doc).write(path, encoding="UTF-8", xml_declaration=True)
     return path
+
+
+def placer_ik_setup(
+    scale_template: Path,
+    out_mot: Path,
+    *,
+    model: Path,
+    trc: Path,
+    time_range_s: tuple[float, float],
+    accuracy: float = 1e-8,
+) -> Path:
+    """An InverseKinematicsTool setup with the MarkerPlacer's task set of `scale_template`:
+    OpenSim's static pose solved to `accuracy` (the MarkerPlacer stops at 1e-4)."""
+    tasks = ET.parse(scale_template).getroot().find("ScaleTool/MarkerPlacer/IKTaskSet")
+    return _ik_tool_setup(
+        "static", tasks, out_mot, model=model, trc=trc, time_range_s=time_range_s,
+        accuracy=accuracy,
+    )  # fmt: skip
 
 
 def mean_frame_trc(
@@ -369,13 +386,8 @@ def ik_setup_from_markerset(
     import tomllib
 
     raw = tomllib.loads(Path(markerset_toml).read_text())
-    doc = ET.Element("OpenSimDocument", Version="40000")
-    tool = _sub(doc, "InverseKinematicsTool", name="ik")
-    _sub(tool, "results_directory", str(out_mot.parent.resolve()))
-    _sub(tool, "model_file", str(model.resolve()))
-    _sub(tool, "constraint_weight", "Inf")
-    _sub(tool, "accuracy", repr(accuracy))
-    objects = _sub(_sub(tool, "IKTaskSet"), "objects")
+    tasks = ET.Element("IKTaskSet")
+    objects = _sub(tasks, "objects")
     for marker in raw["markers"]:
         task = _sub(objects, "IKMarkerTask", name=marker["name"])
         _sub(task, "apply", "true" if marker["weight"] > 0 else "false")
@@ -387,14 +399,9 @@ def ik_setup_from_markerset(
         manual = "value" in entry
         _sub(task, "value_type", "manual_value" if manual else "default_value")
         _sub(task, "value", repr(float(entry.get("value", 0.0))))
-    _sub(tool, "marker_file", str(trc.resolve()))
-    _sub(tool, "coordinate_file", "Unassigned")
-    _sub(tool, "time_range", f"{time_range_s[0]!r} {time_range_s[1]!r}")
-    _sub(tool, "output_motion_file", str(out_mot.resolve()))
-    _sub(tool, "report_errors", "false")
-    path = out_mot.with_suffix(".ik_setup.xml")
-    ET.ElementTree(doc).write(path, encoding="UTF-8", xml_declaration=True)
-    return path
+    return _ik_tool_setup(
+        "ik", tasks, out_mot, model=model, trc=trc, time_range_s=time_range_s, accuracy=accuracy
+    )
 
 
 def lab_to_ground_trc(source: Path, out: Path) -> tuple[tuple[str, ...], float, int]:

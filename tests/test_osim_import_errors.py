@@ -102,7 +102,28 @@ def _case(name: str, inputs: Path, data: Path) -> tuple[list[str], list[str]]:
     if name == "root_not_free":  # found while the folder is being written (its last check)
         path = _test_model(inputs, "root.osim", V4, ground_pelvis=_scaled_root)
         return [str(path)], [str(path), "joint ground_pelvis", "pelvis_tx"]
+    if name == "root_with_three_coordinates":  # the keypoint mapping asks for the root first
+        path = _test_model(inputs, "pinned.osim", V4, ground_pelvis=_pinned_root)
+        return [str(path)], [str(path), "one joint to ground with six coordinates", "ground_pelvis"]
+    if name == "no_knee":
+        path = _test_model(
+            inputs, "no_knee.osim", V4, knee_r=lambda j: dataclasses.replace(j, name="joint_7")
+        )
+        return [str(path)], [str(path), "no joint looks like the r_knee", "knee.*_r$"]
     raise KeyError(name)
+
+
+def _pinned_root(joint):
+    """The root joint with its three translations gone (a pelvis pinned to ground)."""
+    keep = {c.name for c in joint.coordinates if c.motion != "translational"}
+    return dataclasses.replace(
+        joint,
+        coordinates=tuple(c for c in joint.coordinates if c.name in keep),
+        axes=tuple(
+            a if a.coordinate in keep else dataclasses.replace(a, coordinate=None, function=None)
+            for a in joint.axes
+        ),
+    )
 
 
 CASES = [
@@ -116,6 +137,8 @@ CASES = [
     "marker_on_missing_body",
     "measurement_with_missing_marker",
     "root_not_free",
+    "root_with_three_coordinates",
+    "no_knee",
 ]
 
 

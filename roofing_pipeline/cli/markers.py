@@ -27,7 +27,10 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, help="output .c3d or .trc")
     p.add_argument("--max-gap-s", type=non_negative, default=0.2, help="longest spline gap (s)")
     p.add_argument(
-        "--lowpass-hz", type=positive, default=None, help="Butterworth cut-off (Hz, default 12)"
+        "--lowpass-hz",
+        type=positive,
+        default=None,
+        help="Butterworth cut-off (Hz, default 20; the default skips trials below 80 Hz)",
     )
     p.add_argument("--no-lowpass", action="store_true", help="do not low-pass the markers")
     p.add_argument("--markerset", metavar="NAME|PATH", help="marker set giving rigid clusters")

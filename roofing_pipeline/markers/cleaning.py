@@ -1,4 +1,4 @@
-"""The cleaning pipeline (fill gaps, low-pass at 12 Hz by default, data checks) and its report.
+"""The cleaning pipeline (fill gaps, low-pass at 20 Hz by default, data checks) and its report.
 
 The report is written beside the cleaned file as `<output stem>.clean.json`
 (`walk.trc` -> `walk.clean.json`) unless another path is given.

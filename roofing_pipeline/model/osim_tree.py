@@ -22,7 +22,7 @@ from roofing_pipeline.model.coordinates import Coordinate, Coupling, Drive
 from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.human import ROOT_JOINT, HumanModel, check_definition
 from roofing_pipeline.model.root import RootJoint, osim_root
-from roofing_pipeline.osim.document import GROUND, JointRecord, OsimDocument, read_osim
+from roofing_pipeline.osim.document import JointRecord, OsimDocument, read_osim
 from roofing_pipeline.osim.functions import PiecewisePolynomial, linear, split_multiplier
 from roofing_pipeline.rotations import axis_rotation
 
@@ -64,17 +64,11 @@ def _tree(doc: OsimDocument) -> tuple[JointRecord, list[JointRecord]]:
                 f"({by_child[j.child.body].name}, {j.name}): closed loops are not supported"
             )
         by_child[j.child.body] = j
-    roots = [j for j in doc.joints if j.parent.body == GROUND]
-    free = [j for j in roots if len(j.coordinates) == 6]
-    if len(free) != 1 or len(roots) != 1:
-        raise ModelError(
-            f"{doc.path}: needs exactly one joint to ground with six coordinates (the free root);"
-            f" found {', '.join(j.name for j in roots) or 'none'}"
-        )
+    root = doc.root_joint()
     for body in doc.bodies:
         if body.name not in by_child:
             raise ModelError(f"{doc.path}: body {body.name} is attached to the model by no joint")
-    order, queue = [], deque([free[0].child.body])
+    order, queue = [], deque([root.child.body])
     while queue:
         parent = queue.popleft()
         for j in doc.joints:
@@ -83,7 +77,7 @@ def _tree(doc: OsimDocument) -> tuple[JointRecord, list[JointRecord]]:
                 queue.append(j.child.body)
     if len(order) != len(doc.joints) - 1:
         raise ModelError(f"{doc.path}: some joints are not connected to the root body")
-    return free[0], order
+    return root, order
 
 
 def _root_joint(joint: JointRecord, *, where: str) -> RootJoint:

@@ -58,6 +58,11 @@ class RootJoint:
     order: tuple[tuple[str, int], ...]
     defaults: np.ndarray
 
+    def key(self) -> tuple:
+        """What code generated from coordinates_sx depends on (its constants)."""
+        arrays = (self.rotation_axes, self.translation_axes, self.R_ground_F, self.p_ground_F)
+        return (self.kind, self.order, *(np.asarray(a, float).tobytes() for a in arrays))
+
     def rotational(self) -> tuple[bool, ...]:
         """Per name: True for an angle (rad), False for a translation (m)."""
         return tuple(kind == "r" for kind, _ in self.order)

@@ -102,6 +102,16 @@ class OsimDocument:
     couplers: tuple[CouplerRecord, ...]
     markers: tuple[MarkerRecord, ...]
 
+    def root_joint(self) -> JointRecord:
+        """The one joint to ground, with six coordinates (the free root); ModelError else."""
+        roots = [j for j in self.joints if j.parent.body == GROUND]
+        if len(roots) != 1 or len(roots[0].coordinates) != 6:
+            raise ModelError(
+                f"{self.path}: needs exactly one joint to ground with six coordinates (the free "
+                f"root); found {', '.join(j.name for j in roots) or 'none'}"
+            )
+        return roots[0]
+
     def body(self, name: str) -> BodyRecord:
         for b in self.bodies:
             if b.name == name:

@@ -9,11 +9,10 @@ acromial_r or shoulder_r, elbow_r, radius_hand_r or wrist_r); the user can edit 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 
 from roofing_pipeline.errors import ModelError
 from roofing_pipeline.model.definition import KEYPOINT_ORDER, KeypointDef
-from roofing_pipeline.osim.document import GROUND, JointRecord, OsimDocument
+from roofing_pipeline.osim.document import JointRecord, OsimDocument
 
 # (keypoint, joint name patterns, hinge); "{s}" is r or l. First match wins.
 _PATTERNS = {
@@ -32,20 +31,24 @@ _BACK = [r"^back$", r"lumbar", r"L5_S1", r"^spine", r"pelvis_torso"]
 _FOOT_BODY = r"^calcn_{s}$"
 
 
-@dataclass(frozen=True)
-class _Found:
-    joint: JointRecord
-    child_body: str
+def _filled(patterns: list[str], side: str | None) -> list[str]:
+    """The patterns with the side filled in ("{s}": r or l, "{side}": right or left)."""
+    words = {"s": side or "", "side": {"r": "right", "l": "left"}.get(side or "", "")}
+    return [pattern.format(**words) for pattern in patterns]
 
 
 def _find(doc: OsimDocument, patterns: list[str], side: str | None) -> JointRecord | None:
-    words = {"s": side or "", "side": {"r": "right", "l": "left"}.get(side or "", "")}
-    for pattern in patterns:
-        regex = re.compile(pattern.format(**words), re.IGNORECASE)
+    for pattern in _filled(patterns, side):
+        regex = re.compile(pattern, re.IGNORECASE)
         for joint in doc.joints:
             if regex.search(joint.name):
                 return joint
     return None
+
+
+def _tried(patterns: list[str], side: str | None) -> str:
+    """The joint-name patterns searched, for an error message (rename a joint to match)."""
+    return "joint names searched: " + ", ".join(_filled(patterns, side))
 
 
 def _foot(doc: OsimDocument, ankle: JointRecord, side: str) -> str:
@@ -58,20 +61,22 @@ def _foot(doc: OsimDocument, ankle: JointRecord, side: str) -> str:
 
 def map_keypoints(doc: OsimDocument) -> tuple[KeypointDef, ...]:
     """The 14 keypoints on `doc`'s joints; ModelError naming a keypoint no joint matches."""
-    root = next(j for j in doc.joints if j.parent.body == GROUND)
+    root = doc.root_joint()
     found: dict[str, KeypointDef] = {
         "pelvis": KeypointDef("pelvis", root.name, "world", root.child.body)
     }
     back = _find(doc, _BACK, None)
     if back is None:
-        raise ModelError(f"{doc.path}: no joint looks like the back (lumbar); pass --keypoints")
+        raise ModelError(f"{doc.path}: no joint looks like the back ({_tried(_BACK, None)})")
     found["back"] = KeypointDef("back", back.name, back.parent.body, back.child.body)
     for side in ("r", "l"):
         for part, (patterns, hinge) in _PATTERNS.items():
             name = f"{side}_{part}"
             joint = _find(doc, patterns, side)
             if joint is None:
-                raise ModelError(f"{doc.path}: no joint looks like the {name}; pass --keypoints")
+                raise ModelError(
+                    f"{doc.path}: no joint looks like the {name} ({_tried(patterns, side)})"
+                )
             child = _foot(doc, joint, side) if part == "ankle" else joint.child.body
             found[name] = KeypointDef(name, joint.name, joint.parent.body, child, hinge)
     return tuple(found[name] for name in KEYPOINT_ORDER)

@@ -91,7 +91,7 @@ def definition_toml(
 ) -> str:
     """model.toml text of an imported model (see docs/models.md)."""
     given = ", ".join(f"{k} {Path(v).name}" for k, v in sources.items() if v is not None)
-    root = next(j for j in doc.joints if j.parent.body == "ground")
+    root = doc.root_joint()
     R = ", ".join("[" + ", ".join(repr(v) for v in row) + "]" for row in VICON_R_MODEL_LAB)
     stages = cold_start_stages(doc, keypoints, segments)
     lines = [

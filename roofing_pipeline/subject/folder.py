@@ -135,12 +135,13 @@ def write_subject(subject: ScaledSubject, out_dir: str | Path, report: dict) -> 
     return out_dir
 
 
-def load_subject(path: str | Path, definition: ModelDefinition | None = None) -> SubjectFolder:
-    """Read a subject folder written by `roofing-pipeline scale`."""
+def load_subject(path: str | Path) -> SubjectFolder:
+    """Read a subject folder written by `roofing-pipeline scale` (or an import-osim folder).
+
+    Its model.toml names the model; folders without one are human36 folders."""
     path = Path(path)
-    if definition is None and (path / DEFINITION_FILE).is_file():
-        definition = load_model_definition(path)
-    definition = definition or load_model_definition()
+    has_definition = (path / DEFINITION_FILE).is_file()
+    definition = load_model_definition(path) if has_definition else load_model_definition()
     model_file = MODEL_FILES[definition.kind]
     # A model folder from import-osim is a subject as it is: an already scaled OpenSim model.
     imported = definition.kind == "osim" and not (path / REPORT_FILE).is_file()
