@@ -36,6 +36,14 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
+def remove_temporaries_of(path: str | Path) -> None:
+    """Delete the temporaries that killed atomic_path writes of `path` left beside it (only
+    where no other process is writing `path`)."""
+    path = Path(path)
+    for stale in path.parent.glob(f".{path.stem}.*.tmp{path.suffix}"):
+        stale.unlink(missing_ok=True)
+
+
 def aside_path(path: str | Path) -> Path:
     """Where atomic_dir keeps the folder it replaces until the new one is in place."""
     path = Path(path)

@@ -56,7 +56,7 @@ def main() -> None:
         work.mkdir(parents=True, exist_ok=True)
         static_q = np.tile(human.neutral_q(p_lab_pelvis_m=np.array([0.0, 0.0, 1.0])), (200, 1))
         static = _markers(human, markerset, static_q, rng=rng, rate_hz=100.0)
-        subject = scale_subject(static, markerset)
+        subject = scale_subject(static, markerset, generic=human)
         write_subject(
             subject, work / "subject", scale_report(subject, static_file="", static_sha256="")
         )

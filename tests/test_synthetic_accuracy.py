@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from roofing_pipeline.ik.pose import compute_pose_outputs, pose_outputs_from_q
+from roofing_pipeline.ik.pose import pose_outputs, pose_outputs_from_q
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.trial import solve_trial
 from roofing_pipeline.model.markerset_io import load_markerset
@@ -40,7 +40,7 @@ def motion(subject):
 def _angle_errors_deg(human, q_true, result):
     """(F, 14, 3) |wrapped ZXY differences| of the keypoint local rotations."""
     true = matrix_to_zxy_deg(pose_outputs_from_q(human, q_true).local_rotations)
-    est = compute_pose_outputs(human, result)
+    est = pose_outputs(human, result)
     return np.abs(wrap_deg(matrix_to_zxy_deg(est.local_rotations) - true)), est
 
 

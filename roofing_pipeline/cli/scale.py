@@ -71,13 +71,13 @@ def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.model.markerset_io import markerset_for
     from roofing_pipeline.provenance import sha256_file
     from roofing_pipeline.subject.folder import scale_report, write_subject
-    from roofing_pipeline.subject.records import ScaleOptions
+    from roofing_pipeline.subject.records import MODEL_FILES, ScaleOptions
     from roofing_pipeline.subject.scale import scale_subject
 
     if args.mass is not None and not args.mass > 0:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
-    definition = load_model_definition(args.model or DEFAULT_MODEL)
-    markerset = markerset_for(args.markerset, build_human_model(definition))
+    generic = build_human_model(load_model_definition(args.model or DEFAULT_MODEL))
+    markerset = markerset_for(args.markerset, generic)
     static = read_markers(args.static, subject=args.subject)
     options = ScaleOptions(
         mass_kg=args.mass,
@@ -99,15 +99,13 @@ def run(args: argparse.Namespace) -> int:
             refine_iterations=args.refine_factors or settings.scale.refine_iterations,
             ik=settings.ik,
         )
-    subject = scale_subject(
-        static, markerset, options, definition=definition, subject_dir=args.output
-    )
+    subject = scale_subject(static, markerset, options, generic=generic, subject_dir=args.output)
     report = scale_report(
         subject, static_file=str(args.static), static_sha256=sha256_file(args.static)
     )
     write_subject(subject, args.output, report)
     print(format_scale_summary(report))
-    model_file = "model.osim" if definition.kind == "osim" else "model.urdf"
+    model_file = MODEL_FILES[generic.definition.kind]
     print(f"wrote {args.output}/ ({model_file}, model.toml, markerset.toml, scale_report.json)")
     return 0
 

@@ -34,7 +34,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-gaps", action="store_true", help="no occlusion gaps while crouching")
     p.add_argument(
         "--model",
-        default="human36",
+        default=None,
         metavar="NAME|DIR",
         help="model the session solves with (default human36, the generator's own: the "
         "truth always comes from human36)",
@@ -48,6 +48,7 @@ def _size(path: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from roofing_pipeline.model.definition import GENERATOR_MODEL
     from roofing_pipeline.session.synth import generate_session
 
     start = time.perf_counter()
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         soft_tissue=not args.no_soft_tissue,
         gaps=not args.no_gaps,
         progress=True,
-        solve_model=str(args.model),
+        solve_model=str(args.model or GENERATOR_MODEL),
     )
     for path in session.files():
         print(f"wrote {path} ({_size(path)})")

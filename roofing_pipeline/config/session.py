@@ -110,9 +110,7 @@ def _model(value: Any, path: Path) -> str:
     """A model name, or a model folder / definition file relative to the session file."""
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{path}: session.model must be a model name or folder")
-    candidate = path.parent / value
-    looks_like_path = "/" in value or value.endswith(".toml") or candidate.is_dir()
-    return str(candidate.resolve()) if looks_like_path else value
+    return _relative_to_session(value, path, folders=True)
 
 
 def _markerset(value: Any, path: Path) -> str | None:
@@ -121,8 +119,15 @@ def _markerset(value: Any, path: Path) -> str | None:
         return None
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{path}: session.markerset must be a marker set name or file")
-    if "/" in value or value.endswith(".toml"):
-        return str((path.parent / value).resolve())
+    return _relative_to_session(value, path, folders=False)
+
+
+def _relative_to_session(value: str, path: Path, *, folders: bool) -> str:
+    """`value` resolved against the session file's folder when it names a file (a "/" in it,
+    or .toml) or, with `folders`, an existing folder there; else as given (a shipped name)."""
+    candidate = path.parent / value
+    if "/" in value or value.endswith(".toml") or (folders and candidate.is_dir()):
+        return str(candidate.resolve())
     return value
 
 

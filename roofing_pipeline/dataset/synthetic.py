@@ -31,7 +31,7 @@ from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.io import IKH5Writer
 from roofing_pipeline.ik.pose import PoseOutputs
 from roofing_pipeline.ik.track import ChunkResult
-from roofing_pipeline.model.definition import KEYPOINT_ORDER
+from roofing_pipeline.model.definition import GENERATOR_MODEL, KEYPOINT_ORDER
 from roofing_pipeline.rotations import zxy_deg_to_matrix
 
 # Standing pose (lab, m, z up), in KEYPOINT_ORDER.
@@ -268,7 +268,7 @@ def synthetic_session(
     session = SessionConfig(
         name="synthetic",
         path=folder / "session.toml",
-        model="human36",
+        model=GENERATOR_MODEL,
         markerset="synthetic",
         subjects=tuple(subject_configs),
         split=split or {"train": tuple(subjects)},

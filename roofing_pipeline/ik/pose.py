@@ -142,7 +142,7 @@ def pose_outputs_from_q(human: HumanModel, q: np.ndarray) -> PoseOutputs:
 
 def root_angle_columns(human: HumanModel) -> np.ndarray:
     """Columns of PoseOutputs.coordinates holding the root's three angles."""
-    return np.array([k for k, (kind, _) in enumerate(human.root.order) if kind == "r"])
+    return np.flatnonzero(human.root.rotational())
 
 
 def unwrap_columns(
@@ -187,8 +187,3 @@ def _unwrap_frame_by_frame(coordinates, columns, previous):
             out[f, columns] = row
         last = row
     return out, last
-
-
-def compute_pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
-    """Pose outputs of a solved chunk (see pose_outputs)."""
-    return pose_outputs(human, chunk)

@@ -105,10 +105,7 @@ def solve_chunks(
     n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
     if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
         for chunk in chunks:
-            result = _solve(problem, chunk)
-            if on_frames:
-                on_frames(len(result.flags))
-            yield chunk.start, result
+            yield _collect((chunk.start, _solve(problem, chunk)), on_frames)
         return
     # This process solves chunks too (see _in_order): the pool has one process fewer.
     pool_size = min(workers - 1, n_chunks)

@@ -10,6 +10,7 @@ import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -135,6 +136,60 @@ def _check_points(path: Path, shape: tuple, n_labels: int, expected: int | None)
         )
 
 
+@dataclass(frozen=True)
+class C3dPoints:
+    """A C3D file opened and checked as the marker reader checks it: its header, the ezc3d
+    object and its POINT group (the marker reader and the Nexus-output reader share it)."""
+
+    path: Path
+    header: C3dHeader
+    c3d: Any
+    point: dict
+
+    def param(self, name: str) -> list:
+        """A POINT parameter's value as a list, [] when absent."""
+        return _param(self.point, name)
+
+    def labels(self, name: str = "LABELS") -> list[str]:
+        """POINT:LABELS (or another label list, e.g. ANGLES), continuations merged."""
+        return _merged(self.point, name)
+
+    def metres_per_unit(self) -> float:
+        """Metres per stored unit, from POINT:UNITS (InputFileError when unknown)."""
+        units = self.param("UNITS")
+        return metres_per_unit(self.path, str(units[0]) if units else None, where="POINT:UNITS")
+
+    def rate_hz(self) -> float:
+        rate = self.param("RATE")
+        return float(rate[0]) if rate else float(self.c3d["header"]["points"]["frame_rate"])
+
+    def points(self, columns, *, scale: float = 1.0) -> np.ndarray:
+        """(frames, len(columns), 3) times `scale`, NaN where missing (residual < 0, or
+        exactly (0, 0, 0))."""
+        cols = list(columns)
+        xyz = np.asarray(self.c3d["data"]["points"], dtype=np.float64)[:3, cols, :]
+        xyz = xyz.transpose(2, 1, 0)
+        residuals = np.asarray(self.c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
+        missing = residuals[0, cols, :].T < 0
+        missing |= np.all(xyz == 0.0, axis=2)
+        xyz = xyz * scale
+        xyz[missing] = np.nan
+        return xyz
+
+
+def open_c3d_points(path: str | Path) -> C3dPoints:
+    """Open a C3D with ezc3d after the header checks; InputFileError for a file without
+    points or frames, or holding fewer frames than its header says."""
+    path = Path(path)
+    header = read_c3d_header(path)
+    c3d = _open_ezc3d(path)
+    params = c3d["parameters"]
+    point = params.get("POINT", {})
+    shape = np.shape(c3d["data"]["points"])
+    _check_points(path, shape, len(_merged(point, "LABELS")), _expected_frames(header, params))
+    return C3dPoints(path, header, c3d, point)
+
+
 def read_c3d(
     path: str | Path, *, subject: str | None = None, duplicates: str = RAISE
 ) -> MarkerTrajectories:
@@ -144,16 +199,11 @@ def read_c3d(
     duplicates: "error" (default) or "first" (keep the first, warn).
     Missing samples (residual < 0, or exactly (0, 0, 0)) become NaN.
     """
-    path = Path(path)
-    header = read_c3d_header(path)
-    c3d = _open_ezc3d(path)
-    params = c3d["parameters"]
-    point = params.get("POINT", {})
-    points = np.asarray(c3d["data"]["points"], dtype=np.float64)
-    raw_labels = _merged(point, "LABELS")
-    _check_points(path, points.shape, len(raw_labels), _expected_frames(header, params))
-    units = _param(point, "UNITS")
-    scale = metres_per_unit(path, str(units[0]) if units else None, where="POINT:UNITS")
+    opened = open_c3d_points(path)
+    path, params, point = opened.path, opened.c3d["parameters"], opened.point
+    raw_labels = opened.labels()
+    scale = opened.metres_per_unit()
+    units = opened.param("UNITS")
     model_outputs = [x for g in MODEL_OUTPUT_GROUPS for x in _merged(point, g)]
     subjects = params.get("SUBJECTS", {})
     selection = select_markers(
@@ -164,8 +214,7 @@ def read_c3d(
         file_subjects=[str(s).strip() for s in _param(subjects, "NAMES")],
         duplicates=duplicates,
     )
-    positions = _positions_m(c3d, selection.columns, scale)
-    rate = _param(point, "RATE")
+    positions = opened.points(selection.columns, scale=scale)
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),
@@ -177,22 +226,10 @@ def read_c3d(
     return MarkerTrajectories(
         labels=selection.labels,
         positions_m=positions,
-        rate_hz=float(rate[0]) if rate else float(c3d["header"]["points"]["frame_rate"]),
-        first_frame=header.first_frame,
+        rate_hz=opened.rate_hz(),
+        first_frame=opened.header.first_frame,
         metadata=metadata,
     )
-
-
-def _positions_m(c3d, columns: tuple[int, ...], scale: float) -> np.ndarray:
-    """(frames, markers, 3) in metres with NaN where missing."""
-    cols = list(columns)
-    xyz = np.asarray(c3d["data"]["points"], dtype=np.float64)[:3, cols, :].transpose(2, 1, 0)
-    residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
-    missing = residuals[0, cols, :].T < 0
-    missing |= np.all(xyz == 0.0, axis=2)
-    xyz = xyz * scale
-    xyz[missing] = np.nan
-    return xyz
 
 
 def write_c3d(

@@ -35,16 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from roofing_pipeline.errors import InputFileError
-from roofing_pipeline.markers.c3d_io import (
-    _check_points,
-    _expected_frames,
-    _merged,
-    _open_ezc3d,
-    _param,
-    read_c3d_header,
-)
+from roofing_pipeline.markers.c3d_io import C3dPoints, open_c3d_points
 from roofing_pipeline.markers.labels import split_subject
-from roofing_pipeline.markers.units import metres_per_unit
 
 # Our keypoint names (models/human36.toml) for the joints Nexus gives a centre and angles of.
 JOINTS = ("l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
@@ -116,25 +108,23 @@ def read_nexus_outputs(path: str | Path) -> NexusOutputs:
     InputFileError (one line, naming the file and the point) when the file holds no PiG
     outputs, or when their units are missing or unknown.
     """
-    path = Path(path)
-    header, c3d, point = _open(path)
+    opened = open_c3d_points(path)
     names = [centre_point(j) for j in JOINTS] + [angle_point(j) for j in JOINTS]
-    values = _read_columns(c3d, _columns(path, point, names))
+    values = opened.points(_columns(opened, names))
     centres, angles = values[:, : len(JOINTS)], values[:, len(JOINTS) :]
-    declared = {split_subject(x)[1] for x in _merged(point, "ANGLES")}
+    declared = {split_subject(x)[1] for x in opened.labels("ANGLES")}
     undeclared = [angle_point(j) for j in JOINTS if angle_point(j) not in declared]
     if undeclared:
         raise InputFileError(
-            path, f"{undeclared[0]} is not listed in POINT:ANGLES, so its unit is unknown"
+            opened.path, f"{undeclared[0]} is not listed in POINT:ANGLES, so its unit is unknown"
         )
-    rate = _param(point, "RATE")
     return NexusOutputs(
         joints=JOINTS,
-        centres_lab_m=centres * _metres_per_unit(path, point),
-        angles_deg=angles * _degrees_per_unit(path, point),
-        rate_hz=float(rate[0]) if rate else float(c3d["header"]["points"]["frame_rate"]),
-        first_frame=header.first_frame,
-        source_file=str(path),
+        centres_lab_m=centres * opened.metres_per_unit(),
+        angles_deg=angles * _degrees_per_unit(opened),
+        rate_hz=opened.rate_hz(),
+        first_frame=opened.header.first_frame,
+        source_file=str(opened.path),
     )
 
 
@@ -143,9 +133,8 @@ def read_output_points_m(path: str | Path, names: Sequence[str]) -> np.ndarray:
 
     NaN where missing; InputFileError naming the first point the file does not hold.
     """
-    path = Path(path)
-    _, c3d, point = _open(path)
-    return _read_columns(c3d, _columns(path, point, names)) * _metres_per_unit(path, point)
+    opened = open_c3d_points(path)
+    return opened.points(_columns(opened, names), scale=opened.metres_per_unit())
 
 
 def read_segment_frames(path: str | Path, segments: Sequence[str]) -> np.ndarray:
@@ -161,21 +150,11 @@ def read_segment_frames(path: str | Path, segments: Sequence[str]) -> np.ndarray
     return np.swapaxes(axes, 2, 3)
 
 
-def _open(path: Path):
-    """The ezc3d object and its POINT group, after the checks the marker reader makes."""
-    header = read_c3d_header(path)
-    c3d = _open_ezc3d(path)
-    params = c3d["parameters"]
-    point = params.get("POINT", {})
-    shape = np.shape(c3d["data"]["points"])
-    _check_points(path, shape, len(_merged(point, "LABELS")), _expected_frames(header, params))
-    return header, c3d, point
-
-
-def _columns(path: Path, point: dict, names: Sequence[str]) -> list[int]:
+def _columns(opened: C3dPoints, names: Sequence[str]) -> list[int]:
     """Column of each named point (subject prefix ignored); error naming one missing or doubled."""
+    path = opened.path
     columns: dict[str, list[int]] = {}
-    for col, raw in enumerate(_merged(point, "LABELS")):
+    for col, raw in enumerate(opened.labels()):
         columns.setdefault(split_subject(raw)[1], []).append(col)
     missing = [n for n in names if n not in columns]
     if missing:
@@ -191,22 +170,8 @@ def _columns(path: Path, point: dict, names: Sequence[str]) -> list[int]:
     return [columns[n][0] for n in names]
 
 
-def _read_columns(c3d, cols: list[int]) -> np.ndarray:
-    """(frames, len(cols), 3) as stored, NaN where the residual is negative or xyz is 0."""
-    xyz = np.asarray(c3d["data"]["points"], dtype=np.float64)[:3, cols, :].transpose(2, 1, 0)
-    residuals = np.asarray(c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
-    missing = (residuals[0, cols, :].T < 0) | np.all(xyz == 0.0, axis=2)
-    xyz[missing] = np.nan
-    return xyz
-
-
-def _metres_per_unit(path: Path, point: dict) -> float:
-    units = _param(point, "UNITS")
-    return metres_per_unit(path, str(units[0]) if units else None, where="POINT:UNITS")
-
-
-def _degrees_per_unit(path: Path, point: dict) -> float:
-    units = _param(point, "ANGLE_UNITS")
+def _degrees_per_unit(opened: C3dPoints) -> float:
+    path, units = opened.path, opened.param("ANGLE_UNITS")
     if not units or not str(units[0]).strip():
         raise InputFileError(path, "POINT:ANGLE_UNITS missing: cannot tell degrees from radians")
     key = str(units[0]).strip().lower()

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.markerset import MarkerSet
@@ -74,11 +77,19 @@ def scale_markerset(
     markerset: MarkerSet, definition: ModelDefinition, factors: dict[str, float]
 ) -> MarkerSet:
     """Marker offsets multiplied by the factor of the segment of their body (a new set)."""
+    return scale_marker_offsets(markerset, lambda body: factors[definition.segment_of_body(body)])
+
+
+def scale_marker_offsets(
+    markerset: MarkerSet, factor_of: Callable[[str], float | tuple[float, float, float]]
+) -> MarkerSet:
+    """Marker offsets multiplied element-wise by factor_of(body): one factor, or one per
+    axis of the body frame (OpenSim's per-axis scaling). A new set."""
     markers = tuple(
         dataclasses.replace(
             m,
             offset_m=tuple(
-                float(v) * factors[definition.segment_of_body(m.body)] for v in m.offset_m
+                float(v) for v in np.asarray(m.offset_m) * np.asarray(factor_of(m.body))
             ),
         )
         for m in markerset.markers

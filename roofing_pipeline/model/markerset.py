@@ -7,6 +7,7 @@ described in docs/markersets.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -122,10 +123,7 @@ class MarkerSet:
 
     def with_markers(self, markers: Iterable[MarkerDef]) -> MarkerSet:
         """A new set with these markers (e.g. scaled or placed offsets), same measurements."""
-        return MarkerSet(
-            self.name, tuple(markers), self.measurements, dict(self.clusters),
-            dict(self.fallbacks), self.source, self.ik_tasks, self.placement_tasks,
-        )  # fmt: skip
+        return _replace(self, markers=tuple(markers))
 
     def subset(self, names: Iterable[str]) -> MarkerSet:
         """The markers named (kept in set order); pairs and clusters losing markers are pruned.
@@ -140,17 +138,20 @@ class MarkerSet:
         for ms in self.measurements:
             pairs = tuple(p for p in ms.pairs if p[0] in wanted and p[1] in wanted)
             if pairs:
-                measurements.append(ScaleMeasurement(ms.name, ms.segments, pairs, ms.axes))
+                measurements.append(dataclasses.replace(ms, pairs=pairs))
         clusters = {}
         for key, members in self.clusters.items():
             kept = tuple(m for m in members if m in wanted)
             if len(kept) >= MIN_CLUSTER_SIZE:
                 clusters[key] = kept
         markers = tuple(m for m in self.markers if m.name in wanted)
-        return MarkerSet(
-            self.name, markers, tuple(measurements), clusters, dict(self.fallbacks), self.source,
-            self.ik_tasks, self.placement_tasks,
-        )  # fmt: skip
+        return _replace(self, markers=markers, measurements=tuple(measurements), clusters=clusters)
+
+
+def _replace(ms: MarkerSet, **changes) -> MarkerSet:
+    """dataclasses.replace with the dict fields copied, so the new set shares no dict."""
+    changes = {"clusters": dict(ms.clusters), "fallbacks": dict(ms.fallbacks), **changes}
+    return dataclasses.replace(ms, **changes)
 
 
 def _where(ms: MarkerSet) -> str:

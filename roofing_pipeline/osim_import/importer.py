@@ -32,7 +32,7 @@ from roofing_pipeline.osim.document import (
     read_osim,
 )
 from roofing_pipeline.osim.setups import ScaleSetup, TaskSet, read_ik_setup, read_scale_setup
-from roofing_pipeline.osim_import.keypoints import keypoints_toml, map_keypoints
+from roofing_pipeline.osim_import.keypoints import map_keypoints
 from roofing_pipeline.osim_import.model_toml import definition_toml
 
 MODEL_OSIM, MARKERSET = "model.osim", "markerset.toml"
@@ -49,7 +49,6 @@ class ImportResult:
     n_free: int
     n_markers: int
     n_measurements: int
-    dropped: tuple[str, ...]
 
 
 def _measurements(
@@ -163,7 +162,6 @@ def import_osim(
     text = definition_toml(
         name=name,
         doc=doc,
-        keypoints_text=keypoints_toml(keypoints),
         keypoints=keypoints,
         segments=segments,
         setup=setup,
@@ -191,14 +189,12 @@ def import_osim(
         # The source document first, so that an error names the user's file, not the copy.
         definition = load_model_definition(tmp)
         build_osim_model(definition, document=doc)
-        build_osim_model(definition, document=read_osim(tmp / MODEL_OSIM))
-    free = [c for c in build_osim_model(load_model_definition(out_dir)).free_coordinates]
+        written = build_osim_model(definition, document=read_osim(tmp / MODEL_OSIM))
     return ImportResult(
         folder=out_dir,
         n_bodies=len(doc.bodies),
         n_coordinates=sum(len(j.coordinates) for j in doc.joints),
-        n_free=len(free),
+        n_free=len(written.free_coordinates),
         n_markers=len(records),
         n_measurements=len(markerset.measurements),
-        dropped=tuple(dropped),
     )

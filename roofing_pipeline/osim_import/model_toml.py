@@ -8,6 +8,7 @@ from pathlib import Path
 from roofing_pipeline.model.definition import KeypointDef
 from roofing_pipeline.osim.document import OsimDocument
 from roofing_pipeline.osim.setups import ScaleSetup
+from roofing_pipeline.osim_import.keypoints import keypoints_toml
 
 VICON_R_MODEL_LAB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 
@@ -83,7 +84,6 @@ def definition_toml(
     *,
     name: str,
     doc: OsimDocument,
-    keypoints_text: str,
     keypoints: tuple[KeypointDef, ...],
     segments: dict[str, tuple[str, ...]],
     setup: ScaleSetup | None,
@@ -128,6 +128,6 @@ def definition_toml(
         *_scale_section(setup),
         "# The 14 dataset keypoints: the centre of `joint` (its child frame) and the rotation of",
         "# child_body relative to parent_body, stored as intrinsic ZXY degrees (z, x, y).",
-        keypoints_text,
+        keypoints_toml(keypoints),
     ]
     return "\n".join(lines)

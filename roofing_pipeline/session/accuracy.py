@@ -71,18 +71,19 @@ def _check_same_frames(est: dict, true: dict, ik_h5: Path, truth_h5: Path) -> No
 
 
 def _without_offsets(est_zxy: np.ndarray, true_zxy: np.ndarray) -> np.ndarray:
-    """The estimated ZXY angles (F, K, 3) after removing, per keypoint, the constant rotation
-    between the two models' body frames: R_est ~ R_true R_offset, R_offset the chordal mean
-    of R_true^T R_est over the frames. Another model's thigh frame is not the truth's, so
-    the raw angles differ by a constant even where the motion agrees."""
+    """The true ZXY angles (F, K, 3) carried into the estimate's body frames: R_true R_offset,
+    R_offset per keypoint the chordal mean of R_true^T R_est over the frames. Another model's
+    thigh frame is not the truth's, so the raw angles differ by a constant even where the
+    motion agrees."""
+    from scipy.spatial.transform import Rotation
+
     from roofing_pipeline.rotations import matrix_to_zxy_deg, zxy_deg_to_matrix
 
     R_est, R_true = zxy_deg_to_matrix(est_zxy), zxy_deg_to_matrix(true_zxy)
-    relative = np.einsum("fkji,fkjl->fkil", R_true, R_est).mean(axis=0)
-    u, _, vt = np.linalg.svd(relative)
-    fix = np.ones((len(u), 3))
-    fix[:, 2] = np.sign(np.linalg.det(u @ vt))
-    offset = np.einsum("kij,kj,kjl->kil", u, fix, vt)
+    relative = np.einsum("fkji,fkjl->fkil", R_true, R_est)
+    offset = np.stack(
+        [Rotation.from_matrix(relative[:, k]).mean().as_matrix() for k in range(relative.shape[1])]
+    )
     return matrix_to_zxy_deg(np.einsum("fkij,kjl->fkil", R_true, offset))
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import h5py
 
+from roofing_pipeline.atomic import remove_temporaries_of
 from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.session.steps import StepResult, content_hash
 
@@ -51,9 +52,7 @@ def run_export_step(
     (None when the file was up to date). append: add trials to an existing dataset."""
     from roofing_pipeline.dataset.export import export_session_dataset
 
-    # A killed export left its temporary beside the dataset (atomic_path names it so).
-    for stale in dataset.parent.glob(f".{dataset.stem}.*.tmp{dataset.suffix}"):
-        stale.unlink(missing_ok=True)
+    remove_temporaries_of(dataset)  # a killed export's, beside the dataset
     expected = export_hash(session, solved)
     if dataset.is_file() and _stored_hash(dataset) == expected:
         return None

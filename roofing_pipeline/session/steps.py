@@ -123,8 +123,8 @@ def run_scale_job(job: ScaleJob) -> StepResult:
     from roofing_pipeline.subject.scale import scale_subject
 
     t0 = time.perf_counter()
-    definition = load_model_definition(job.model)
-    markerset = markerset_for(job.markerset, build_human_model(definition))
+    generic = build_human_model(load_model_definition(job.model))
+    markerset = markerset_for(job.markerset, generic)
     options = ScaleOptions(
         mass_kg=job.mass_kg,
         time_range_s=job.time_range_s,
@@ -133,7 +133,7 @@ def run_scale_job(job: ScaleJob) -> StepResult:
         ik=IKSettings(**job.ik_settings),
     )
     subject = scale_subject(
-        read_markers(job.static), markerset, options, definition=definition, subject_dir=job.folder
+        read_markers(job.static), markerset, options, generic=generic, subject_dir=job.folder
     )
     report = scale_report(
         subject, static_file=str(job.static), static_sha256=sha256_file(job.static)

@@ -14,10 +14,9 @@ import io
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import numpy as np
-
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.model.definition import ModelDefinition
+from roofing_pipeline.model.apply_scale import scale_marker_offsets
+from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.osim_scaling import measure_body_factors, scale_osim_tree
 from roofing_pipeline.model.osim_tree import build_osim_model
@@ -25,20 +24,6 @@ from roofing_pipeline.osim.document import document_from_tree, parse_document
 from roofing_pipeline.subject.fit import fit_and_place, static_settings
 from roofing_pipeline.subject.records import ScaledSubject, ScaleOptions
 from roofing_pipeline.subject.static import check_still, find_static_window
-
-
-def scaled_markerset(markerset: MarkerSet, factors: dict) -> MarkerSet:
-    """Marker offsets multiplied element-wise by their body's factors (a new set)."""
-    markers = tuple(
-        dataclasses.replace(
-            m,
-            offset_m=tuple(
-                float(v) for v in np.asarray(m.offset_m) * np.asarray(factors.get(m.body, 1.0))
-            ),
-        )
-        for m in markerset.markers
-    )
-    return markerset.with_markers(markers)
 
 
 def write_markers(tree: ET.ElementTree, version: int, markerset: MarkerSet) -> ET.ElementTree:
@@ -71,14 +56,14 @@ def scale_osim_subject(
     static: MarkerTrajectories,
     markerset: MarkerSet,
     options: ScaleOptions,
-    definition: ModelDefinition,
+    generic: HumanModel,
     *,
     cache_dir: Path | None = None,
 ) -> ScaledSubject:
-    """Scale the definition's OpenSim model to the static trial and place its markers."""
+    """Scale a generic imported OpenSim model to the static trial and place its markers."""
+    definition = generic.definition
     path = definition.osim_path()
     tree, version = parse_document(path)
-    generic = build_osim_model(definition, document=document_from_tree(tree, version, path))
     window = find_static_window(static, time_range_s=options.time_range_s)
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)
@@ -104,7 +89,7 @@ def scale_osim_subject(
     settings = static_settings(options, definition)
     fit = fit_and_place(
         human,
-        scaled_markerset(markerset, factors.factors),
+        scale_marker_offsets(markerset, lambda body: factors.factors.get(body, 1.0)),
         static,
         window,
         settings,

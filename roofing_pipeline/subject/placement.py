@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.ik.core import IKProblem
-from roofing_pipeline.ik.solver import FramePose, FrameSolver
+from roofing_pipeline.ik.solver import FramePose
 from roofing_pipeline.ik.track import TrialTracker, cold_start
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
@@ -61,8 +61,9 @@ def fit_static_pose(
     present = np.all(np.isfinite(targets_m), axis=1)
     sqrt_w = np.sqrt(problem.weights * present)
     iterations = problem.settings.first_frame_iterations
-    solver = FrameSolver(problem)
-    candidates = [TrialTracker(problem).cold_solve(targets_m, sqrt_w, present)]
+    tracker = TrialTracker(problem)
+    solver = tracker.solver
+    candidates = [tracker.cold_solve(targets_m, sqrt_w, present)]
     root = cold_start(problem, targets_m, present)
     if root is not None:
         candidates.append(solver.solve(targets_m, sqrt_w, root, max_iterations=iterations))
@@ -79,17 +80,14 @@ def fit_static_pose(
     return StaticFit(solution.pose, problem.marker_names, np.where(present, errors, np.nan))
 
 
-def q_of_pose(human: HumanModel, pose: FramePose) -> np.ndarray:
-    """Pinocchio q (root position, quaternion xyzw, joint values) of a FramePose."""
-    return human.q_of(pose.p_lab_root_m, pose.R_lab_root, pose.coordinates)
-
-
 def place_markers(
     human: HumanModel, markerset: MarkerSet, fit: StaticFit, targets_m: np.ndarray
 ) -> MarkerSet:
     """Move every non-anatomical marker seen in the static trial onto its measured position."""
     data = human.model.createData()
-    pin.framesForwardKinematics(human.model, data, q_of_pose(human, fit.pose))
+    pose = fit.pose
+    q = human.q_of(pose.p_lab_root_m, pose.R_lab_root, pose.coordinates)
+    pin.framesForwardKinematics(human.model, data, q)
     by_name = dict(zip(fit.marker_names, targets_m, strict=True))
     moved = []
     for marker in markerset.markers:

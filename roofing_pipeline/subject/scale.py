@@ -13,7 +13,7 @@ import pinocchio as pin
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
 from roofing_pipeline.model.build import build_human_model
-from roofing_pipeline.model.definition import ModelDefinition, load_model_definition
+from roofing_pipeline.model.definition import load_model_definition
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.meshes import load_body_meshes
@@ -44,16 +44,17 @@ def scale_subject(
     markerset: MarkerSet,
     options: ScaleOptions | None = None,
     *,
-    definition: ModelDefinition | None = None,
+    generic: HumanModel | None = None,
     subject_dir: Path | None = None,
     cache_dir: Path | None = None,
 ) -> ScaledSubject:
-    """Scale the generic model to the static trial and place the marker set on it."""
+    """Scale the generic model (default: the default definition's) to the static trial and
+    place the marker set on it."""
     options = options or ScaleOptions()
-    definition = definition or load_model_definition()
+    generic = generic or build_human_model(load_model_definition())
+    definition = generic.definition
     if definition.kind == "osim":
-        return scale_osim_subject(static, markerset, options, definition, cache_dir=cache_dir)
-    generic = build_human_model(definition)
+        return scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
     window = find_static_window(static, time_range_s=options.time_range_s)
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)

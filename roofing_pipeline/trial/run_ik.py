@@ -16,9 +16,9 @@ from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
-    compute_pose_outputs,
     coordinate_names,
     coordinate_rotational,
+    pose_outputs,
     root_angle_columns,
     unwrap_columns,
 )
@@ -143,7 +143,7 @@ def run_ik(
             angles, last = root_angle_columns(subject.human), None
             for start, chunk in solve_chunks(problem, markers, on_frames=bar.update):
                 t = time_s[start : start + len(chunk.flags)]
-                pose = compute_pose_outputs(subject.human, chunk)
+                pose = pose_outputs(subject.human, chunk)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
                 pose = dataclasses.replace(pose, coordinates=coordinates)
                 writer.append(t, pose, chunk)

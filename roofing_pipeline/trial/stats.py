@@ -25,7 +25,7 @@ class ErrorStats:
         errors_m: np.ndarray,
         flags: np.ndarray,
         solved: np.ndarray,
-        restarts: np.ndarray | None = None,
+        restarts: np.ndarray,
     ) -> None:
         present = np.isfinite(errors_m)
         e = np.where(present, errors_m, 0.0)
@@ -37,7 +37,7 @@ class ErrorStats:
         self.frame_rms.append(rms.astype(np.float32))
         self.frames += len(flags)
         self.solved += int(solved.sum())
-        self.restarts += 0 if restarts is None else int(restarts.sum())
+        self.restarts += int(restarts.sum())
         for bit in range(16):
             hits = int(((flags >> bit) & 1).sum())
             if hits:

@@ -26,7 +26,7 @@ from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.markers.c3d_io import write_c3d
 from roofing_pipeline.model.build import build_human_model
-from roofing_pipeline.model.definition import load_model_definition
+from roofing_pipeline.model.definition import GENERATOR_MODEL, load_model_definition
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.markerset_io import load_markerset
@@ -44,7 +44,6 @@ from roofing_pipeline.session.synth.roof import Roof, make_roof
 from roofing_pipeline.session.synth.seeds import derive_seed
 from roofing_pipeline.session.synth.session_file import (
     MARKERSET,
-    MODEL,
     SubjectEntry,
     TrialEntry,
     write_session_toml,
@@ -261,7 +260,7 @@ def generate_session(
     gaps: bool = True,
     rate_hz: float = 100.0,
     progress: bool = False,
-    solve_model: str = MODEL,
+    solve_model: str = GENERATOR_MODEL,
 ) -> SyntheticSession:
     """Generate a synthetic roofing session into `out_dir` (layout in the module docstring).
 

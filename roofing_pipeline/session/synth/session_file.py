@@ -11,9 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.model.definition import GENERATOR_MODEL
 
 SESSION_NAME = "synthetic_roofing"
-MODEL = "human36"
 MARKERSET = "hamner2010"
 
 
@@ -73,15 +73,16 @@ def _trial_lines(trial: TrialEntry) -> list[str]:
     return lines
 
 
-def session_toml(subjects: Sequence[SubjectEntry], *, solve_model: str = MODEL) -> str:
+def session_toml(subjects: Sequence[SubjectEntry], *, solve_model: str = GENERATOR_MODEL) -> str:
     """The text of session.toml (see the module docstring); `solve_model` is the model the
     session solves with (the truth always comes from the generator's model, human36)."""
     split = split_subjects([s.name for s in subjects])
-    if solve_model == MODEL:
+    if solve_model == GENERATOR_MODEL:
         note = "# The truth was generated with this same model: an optimistic figure."
     else:
         note = (
-            f"# The truth was generated with {MODEL}; this session solves with another model:\n"
+            f"# The truth was generated with {GENERATOR_MODEL}; this session solves with another "
+            "model:\n"
             "# its keypoints are other joints' centres: its figures include the models' difference."
         )
     lines = [
@@ -115,7 +116,7 @@ def session_toml(subjects: Sequence[SubjectEntry], *, solve_model: str = MODEL) 
 
 
 def write_session_toml(
-    path: Path, subjects: Sequence[SubjectEntry], *, solve_model: str = MODEL
+    path: Path, subjects: Sequence[SubjectEntry], *, solve_model: str = GENERATOR_MODEL
 ) -> Path:
     """Write session.toml atomically; returns the path."""
     with atomic_path(path) as tmp:
