@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 
 from roofing_pipeline.ik import solver as solver_module
+from roofing_pipeline.ik import track_native
 from roofing_pipeline.ik import trial as trial_module
+from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import _unwrap_frame_by_frame, unwrap_columns
 from roofing_pipeline.ik.problem import build_ik_problem
-from roofing_pipeline.ik.track import _RunningMedian
+from roofing_pipeline.ik.track import ChunkResult
+from roofing_pipeline.ik.track_native import RmsHistory
 from roofing_pipeline.ik.trial import solve_trial
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.build import build_human_model
@@ -58,12 +61,58 @@ def test_c_loop_matches_the_numpy_loop(trial, monkeypatch):
         self._native = None
 
     monkeypatch.setattr(solver_module.FrameSolver, "__init__", numpy_loop)
+    monkeypatch.setattr(trial_module, "_TRACKER", [None, None])  # no tracker made before
     plain = solve_trial(problem, markers, workers=1).result
     # Only the order of the sums differs: measured 1.4e-14 rad on the 6000-frame OpenSim
     # bench trial, 6e-14 on scripts/bench_ik.py's.
     assert np.nanmax(np.abs(native.coordinates - plain.coordinates)) < 1e-10
     np.testing.assert_array_equal(native.iterations, plain.iterations)
     np.testing.assert_array_equal(native.flags, plain.flags)
+
+
+# Each case makes one of the C loop's tests decide often (re-solves by a jump of the angles,
+# by the RMS against its running median and its 1 cm floor, by outlying markers every
+# retry_every frames), so that a rule the C loop spells differently shows.
+TRACKING_CASES = {
+    "defaults": ({}, 0.0),
+    "angle jumps": ({"jump_deg": 7.0}, 0.0),
+    "rms jumps": ({"error_jump_factor": 1.1}, 0.007),
+    "outliers": ({"retry_every": 2, "high_error_m": 0.012, "restart_error_factor": 1.5}, 0.004),
+}
+
+
+@pytest.mark.parametrize("case", TRACKING_CASES)
+def test_c_tracking_equals_the_python_tracking(trial, case, monkeypatch):
+    """Warm frames solved in C give what TrialTracker's Python path gives, bit for bit; the
+    frames that need more (cold starts, re-solves) go back to Python."""
+    problem, markers = trial
+    overrides, noise_m = TRACKING_CASES[case]
+    settings = dataclasses.replace(problem.settings, cold_restarts=2, **overrides)
+    problem = dataclasses.replace(problem, settings=settings)
+    rng = np.random.default_rng(8)
+    positions = markers.positions_m + rng.normal(
+        scale=noise_m or 1e-9, size=markers.positions_m.shape
+    )
+    positions[[33, 47]] = positions[[33, 47]][:, [1, 0, *range(2, problem.n_markers)]]
+    positions[50:53, 7] += 0.3
+    markers = dataclasses.replace(markers, positions_m=positions)
+    warm = []
+    solve = track_native.NativeTracking.solve
+
+    def counted(self, *args):
+        found = solve(self, *args)
+        warm.append(found.done)
+        return found
+
+    monkeypatch.setattr(track_native.NativeTracking, "solve", counted)
+    in_c = solve_trial(problem, markers, workers=1).result
+    monkeypatch.setattr(track_native.NativeTracking, "bind", classmethod(lambda *a: None))
+    monkeypatch.setattr(trial_module, "_TRACKER", [None, None])
+    in_python = solve_trial(problem, markers, workers=1).result
+    resolved = (in_c.flags & FrameFlag.RESOLVED) > 0
+    assert resolved.sum() >= 2 and sum(warm) >= 10, (resolved.sum(), sum(warm))  # both paths
+    for name in ChunkResult.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(in_c, name), getattr(in_python, name), name)
 
 
 @pytest.mark.parametrize("workers", [2, 3])
@@ -96,7 +145,7 @@ def test_running_median_is_numpy_median_over_the_window():
     rng = np.random.default_rng(2)
     values = rng.choice([0.01, 0.02, 0.03], size=300) + rng.normal(scale=1e-3, size=300)
     values[[40, 41, 200]] = np.nan
-    running = _RunningMedian(25)
+    running = RmsHistory(25)
     for k, value in enumerate(values):
         running.append(float(value))
         window = values[max(0, k - 24) : k + 1]

@@ -161,11 +161,13 @@ class NativeLM:
             from roofing_pipeline.ik import lm_c
 
             library = build_library(lm_c.NAME, lm_c.SOURCE, function._library.parent, "-O3")
-            solve = ctypes.CDLL(str(library)).ik_lm_solve
-            solve.restype = ctypes.c_int
+            lib = ctypes.CDLL(str(library))
+            solve, track = lib.ik_lm_solve, lib.ik_track_warm
+            solve.restype = track.restype = ctypes.c_int
             solve.argtypes = [ctypes.c_void_p]
-            function._native = (solve, _jacobian_layout(function))
-        self._solve, layout = function._native
+            track.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            function._native = (solve, track, _jacobian_layout(function))
+        self._solve, self._track, layout = function._native
         self.function = function
         self.pose = [function._in[:3], [np.zeros_like(b) for b in function._in[:3]]]
         self.outputs = [function.raw[:3], [np.zeros_like(b) for b in function.raw[:3]]]
@@ -194,6 +196,16 @@ class NativeLM:
         pointers += [address(function._iw), function._w.ctypes.data]
         pointers += [a.ctypes.data for a in self._arrays]
         self._context = (ctypes.c_void_p * len(pointers))(*pointers)
+
+    def track(self, arrays, max_iterations: int) -> int:
+        """Warm frames in C from the pose in `arrays` (track_native.WarmArrays); returns
+        how many were solved before one needs Python."""
+        self.layout[2] = max_iterations
+        done = self._track(self._context, arrays.context)
+        if done < 0:
+            raise SolverError(f"{self.function.name}: evaluation failed")
+        self.function._sent[:5] = [None] * 5  # the pose, target and weight buffers
+        return done
 
     def run(self, max_iterations: int) -> int:
         """Solve from the pose in slot 0 (inputs loaded); returns the solution's slot, with

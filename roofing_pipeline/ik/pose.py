@@ -9,6 +9,8 @@ import pinocchio as pin
 
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.model.human import HumanModel
+from roofing_pipeline.model.kinematics import joint_placements_batch
+from roofing_pipeline.rotations import matrix_to_quat_wxyz
 
 
 @dataclass(frozen=True)
@@ -51,8 +53,7 @@ def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
     cmap = human.coordinate_map
     q[solved, :3] = chunk.p_lab_root_m[solved]
     q[solved, 7:] = cmap.joint_values(cmap.full(chunk.coordinates[solved]))
-    for f in solved:
-        q[f, 3:7] = pin.Quaternion(chunk.R_lab_root[f]).normalized().coeffs()
+    q[solved, 3:7] = matrix_to_quat_wxyz(chunk.R_lab_root[solved])[:, [1, 2, 3, 0]]  # xyzw
     return q
 
 
@@ -73,9 +74,10 @@ def pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
     kps = human.definition.keypoints
     bodies = sorted({b for kp in kps for b in (kp.parent_body, kp.child_body)} - {"world"})
     frame_ids = [human.joint_frame_id(kp.joint) for kp in kps]
-    placements = _placements(human, q[solved], frame_ids + [human.body_frame_id(b) for b in bodies])
-    keypoints[solved] = placements[:, :K, :3, 3]
-    R_lab = {b: placements[:, K + i, :3, :3] for i, b in enumerate(bodies)}
+    frame_ids += [human.body_frame_id(b) for b in bodies]
+    p_lab, R_lab_frame = _placements(human, _rows(chunk, solved), q[solved], frame_ids)
+    keypoints[solved] = p_lab[:, :K]
+    R_lab = {b: R_lab_frame[:, K + i] for i, b in enumerate(bodies)}
     R_lab["world"] = human.definition.R_model_lab.T  # the model world seen from the lab
     for k, kp in enumerate(kps):
         rotations[solved, k] = np.swapaxes(R_lab[kp.parent_body], -1, -2) @ R_lab[kp.child_body]
@@ -87,27 +89,19 @@ def pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
     )
 
 
-def _placements(human: HumanModel, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
-    """(F, len(frame_ids), 4, 4) lab placements of Pinocchio frames for configurations q.
-
-    Every access to Pinocchio is a Python call: per configuration, only the placements of
-    the frames' joints are fetched (a frame is its joint's placement times a constant one),
-    and the constant placements applied for the whole chunk at once."""
+def _placements(human: HumanModel, chunk: ChunkResult, q: np.ndarray, frame_ids: list[int]):
+    """Lab positions (F, len(frame_ids), 3) and rotations (F, len(frame_ids), 3, 3) of
+    Pinocchio frames for the chunk's rows (all solved) and their configurations q: their
+    joints' placements for all rows at once, times each frame's constant placement."""
     model = human.model
     parents = [model.frames[i].parentJoint for i in frame_ids]
-    joints = sorted(set(parents))
-    oMi = np.empty((len(q), len(joints), 4, 4))
-    data = model.createData()
-    for f in range(len(q)):
-        pin.forwardKinematics(model, data, q[f])
-        placements = data.oMi
-        oMi[f] = [placements[j].homogeneous for j in joints]
-    out = oMi[:, [joints.index(j) for j in parents]]
+    R, p = joint_placements_batch(model, chunk.p_lab_root_m, chunk.R_lab_root, q[:, 7:], parents)
     for k, i in enumerate(frame_ids):
         local = model.frames[i].placement
-        if not local.isIdentity():
-            out[:, k] = out[:, k] @ local.homogeneous  # as Pinocchio, to rounding
-    return out
+        if not local.isIdentity():  # as Pinocchio's frame placement, to rounding
+            p[:, k] = p[:, k] + R[:, k] @ local.translation
+            R[:, k] = R[:, k] @ local.rotation
+    return p, R
 
 
 def _rows(chunk: ChunkResult, mask: np.ndarray) -> ChunkResult:

@@ -166,6 +166,16 @@ class FrameSolver:
             pose=pose, model_points_m=points, cost=cost, iterations=iteration, converged=converged
         )
 
+    def prepare_native(self, sqrt_weights: np.ndarray) -> None:
+        """Load the constant inputs and the pulls of frames weighing `sqrt_weights` (M,)
+        into the compiled residual, for the C tracking loop (track_native)."""
+        prob = self.problem
+        self._set_pulls(sqrt_weights)
+        prob.residual.load(
+            None, None, None, None, None, prob.offsets_in_joint_m, prob.translations_m,
+            prob.drive_scales, *self._pulls,
+        )  # fmt: skip
+
     def _solve_native(self, targets_m, sqrt_weights, start: FramePose, max_iterations: int):
         prob, lm, f = self.problem, self._native, self.problem.residual
         self._set_pulls(sqrt_weights)

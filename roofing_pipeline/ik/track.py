@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +12,7 @@ from roofing_pipeline.ik.branches import canonical_branch
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.solver import FramePose, FrameSolution, FrameSolver
+from roofing_pipeline.ik.track_native import NativeTracking, RmsHistory, WarmFrames
 from roofing_pipeline.rotations import kabsch
 
 
@@ -93,43 +92,15 @@ class _SegmentCheck:
         self._markers = np.array([(segs == n) & weighted for n in names]).reshape(-1, len(segs))
         self._last: tuple[bytes, bool] = (b"", False)
 
+    def missing_rows(self, present: np.ndarray) -> np.ndarray:
+        """missing(row) of each row of present (F, M)."""
+        return ~(present[:, None, :] & self._markers[None]).any(axis=2).all(axis=1)
+
     def missing(self, present: np.ndarray) -> bool:
         key = present.tobytes()  # markers come and go rarely: remember the last answer
         if key != self._last[0]:
             self._last = (key, not (self._markers & present).any(axis=1).all())
         return self._last[1]
-
-
-class _RunningMedian:
-    """np.median of the last `size` values, kept sorted as they come (NaN-aware like it)."""
-
-    def __init__(self, size: int) -> None:
-        self._window: deque[float] = deque()
-        self._sorted: list[float] = []
-        self._size = size
-        self._nans = 0
-
-    def __len__(self) -> int:
-        return len(self._window)
-
-    def append(self, value: float) -> None:
-        if len(self._window) == self._size:
-            old = self._window.popleft()
-            if math.isnan(old):
-                self._nans -= 1
-            else:
-                del self._sorted[bisect.bisect_left(self._sorted, old)]
-        self._window.append(value)
-        if math.isnan(value):
-            self._nans += 1
-        else:
-            bisect.insort(self._sorted, value)
-
-    def median(self) -> float:
-        values, n = self._sorted, len(self._sorted)
-        if self._nans:
-            return math.nan
-        return values[n // 2] if n % 2 else (values[n // 2 - 1] + values[n // 2]) / 2
 
 
 class TrialTracker:
@@ -149,13 +120,19 @@ class TrialTracker:
         self.cold_solver = FrameSolver(ranged)
         self.previous: FramePose | None = None
         self.before_previous: FramePose | None = None
-        self._rms_history = _RunningMedian(25)
+        self._rms_history = RmsHistory(25)
         self._segments = _SegmentCheck(problem)
         self._rotational = np.flatnonzero(problem.rotational)
         self._rms_of: tuple[np.ndarray | None, float] = (None, 0.0)
         self._stages = list(problem.stages)
-        self._frames_since_retry = 0
+        self._native = NativeTracking.bind(problem, self.solver)
         self.restarts = 0  # random restarts tried for the frame being solved
+
+    def reset(self) -> None:
+        """Forget the previous frames: the next frame starts cold."""
+        self.previous = self.before_previous = None
+        self._rms_history = RmsHistory(len(self._rms_history.values))
+        self._rms_of = (None, 0.0)
 
     def cold_solve(self, targets, sqrt_w, present) -> FrameSolution | None:
         """Solve from scratch, proximal segments first, so distal markers cannot drag a limb
@@ -236,7 +213,7 @@ class TrialTracker:
         # A limb fitted far worse than the rest may be a wrong branch the warm start drifted
         # into; retry it, but not every frame (a truly bad marker would make that costly).
         odd = _outliers(errors, s.high_error_m, s.restart_error_factor).any()
-        return bool(odd and self._frames_since_retry >= s.retry_every)
+        return bool(odd and self._rms_history.frames_since_retry >= s.retry_every)
 
     def solve_frame(self, targets, sqrt_w, filled_any: bool):
         """One frame: returns (solution or None, errors (M,), flags, iterations).
@@ -291,10 +268,10 @@ class TrialTracker:
         )
         iterations = solution.iterations
         errors = _marker_errors(solution, targets, sqrt_w)
-        self._frames_since_retry += 1
+        self._rms_history.frames_since_retry += 1
         if not self._looks_like_local_minimum(solution, errors):
             return solution, errors, iterations, flags
-        self._frames_since_retry = 0
+        self._rms_history.frames_since_retry = 0
         flags |= FrameFlag.RESOLVED
         start = self._extrapolated()
         if start is not None:
@@ -312,7 +289,7 @@ class TrialTracker:
         return solution, errors, iterations, flags
 
     def solve_chunk(
-        self, targets_m: np.ndarray, sqrt_w: np.ndarray, filled: np.ndarray, progress=None
+        self, targets_m: np.ndarray, sqrt_w: np.ndarray, filled: np.ndarray
     ) -> ChunkResult:
         """Frames of a chunk in order. targets_m (F, M, 3) m; sqrt_w, filled (F, M)."""
         F, M = sqrt_w.shape
@@ -326,19 +303,60 @@ class TrialTracker:
             iterations=np.zeros(F, dtype=np.int32),
             restarts=np.zeros(F, dtype=np.int32),
         )
+        arrays = {
+            "targets_m": np.ascontiguousarray(targets_m, dtype=float),
+            "sqrt_w": np.ascontiguousarray(sqrt_w, dtype=float),
+            **{k: getattr(out, k) for k in ("p_lab_root_m", "R_lab_root", "coordinates")},
+            "marker_errors_m": out.marker_errors_m,
+        }
         filled_any = (filled & (sqrt_w > 0)).any(axis=1)
-        for f in range(F):
-            solution, errors, flags, iters = self.solve_frame(
-                targets_m[f], sqrt_w[f], bool(filled_any[f])
-            )
-            if solution is not None:
-                out.p_lab_root_m[f] = solution.pose.p_lab_root_m
-                out.R_lab_root[f] = solution.pose.R_lab_root
-                out.coordinates[f] = solution.pose.coordinates
-            out.marker_errors_m[f] = errors
-            out.flags[f] = int(flags)
-            out.iterations[f] = iters
-            out.restarts[f] = self.restarts
-            if progress is not None:
-                progress(1)
+        f = 0
+        while f < F:
+            if self._native is not None and self.previous is not None:
+                warm = self._native.solve(f, arrays, self.previous, self._rms_history)
+                self._take_warm(warm, out, filled_any, sqrt_w)
+                f += warm.done
+                if f == F:
+                    break
+                if warm.done and not np.array_equal(sqrt_w[f], sqrt_w[f - 1]):
+                    continue  # new weights (a marker came or went): a new C batch
+            self._solve_in_python(f, targets_m, sqrt_w, bool(filled_any[f]), out)
+            f += 1
         return out
+
+    def _solve_in_python(self, f: int, targets_m, sqrt_w, filled_any: bool, out) -> None:
+        solution, errors, flags, iters = self.solve_frame(targets_m[f], sqrt_w[f], filled_any)
+        if solution is not None:
+            out.p_lab_root_m[f] = solution.pose.p_lab_root_m
+            out.R_lab_root[f] = solution.pose.R_lab_root
+            out.coordinates[f] = solution.pose.coordinates
+        out.marker_errors_m[f] = errors
+        out.flags[f] = int(flags)
+        out.iterations[f] = iters
+        out.restarts[f] = self.restarts
+
+    def _take_warm(self, warm: WarmFrames, out: ChunkResult, filled_any, sqrt_w) -> None:
+        """Flags and tracker state after frames solved in C (their poses and errors are in
+        `out` already), as solve_frame sets them."""
+        if warm.done == 0:
+            return
+        rows = slice(warm.first, warm.first + warm.done)
+        errors = out.marker_errors_m[rows]
+        flags = np.where(filled_any[rows], int(FrameFlag.FILLED_MARKERS), 0)
+        flags |= np.where(warm.converged, 0, int(FrameFlag.NOT_CONVERGED))
+        high = np.fmax.reduce(errors, axis=1) > self.problem.settings.high_error_m
+        flags |= np.where(high, int(FrameFlag.HIGH_ERROR), 0)
+        missing = self._segments.missing_rows(sqrt_w[rows] > 0)
+        flags |= np.where(missing, int(FrameFlag.UNDERDETERMINED), 0)
+        out.flags[rows] = flags
+        out.iterations[rows] = warm.iterations
+        last = warm.first + warm.done - 1
+        poses = [self._pose_at(out, k) for k in (last - 1, last) if k >= warm.first]
+        self.before_previous = poses[0] if len(poses) == 2 else self.previous
+        self.previous = poses[-1]
+
+    @staticmethod
+    def _pose_at(out: ChunkResult, f: int) -> FramePose:
+        return FramePose(
+            out.p_lab_root_m[f].copy(), out.R_lab_root[f].copy(), out.coordinates[f].copy()
+        )

@@ -29,11 +29,24 @@ class ChunkInput:
     filled: np.ndarray
 
 
+# The last problem's tracker: made once per process (its solvers and their buffers take
+# milliseconds), reset for every chunk, since every chunk starts cold.
+_TRACKER: list = [None, None]
+
+
 def _solve(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
-    # The per-frame matrices are tiny: BLAS threads only contend with the other workers
-    # (two processes x two OpenBLAS threads on two cores ran 30x slower).
-    with threadpool_limits(limits=1, user_api="blas"):
-        return TrialTracker(problem).solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
+    if _TRACKER[0] is not problem:
+        _TRACKER[:] = [problem, TrialTracker(problem)]
+    tracker = _TRACKER[1]
+    tracker.reset()
+    return tracker.solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
+
+
+def _one_blas_thread():
+    """The per-frame matrices are tiny: BLAS threads only contend with the other workers
+    (two processes x two OpenBLAS threads on two cores ran 30x slower). Set once per process
+    or solve: finding the BLAS libraries takes 8 ms."""
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 # A worker process's copy of the problem, sent once when the process starts rather than with
@@ -44,7 +57,8 @@ _WORKER: dict[str, IKProblem] = {}
 
 def _start_worker(problem: IKProblem) -> None:
     _WORKER["problem"] = problem
-    TrialTracker(problem)  # loads the native solver while the pool starts
+    _one_blas_thread()  # for the life of the worker
+    _TRACKER[:] = [problem, TrialTracker(problem)]  # loads the native solver meanwhile
 
 
 def _solve_in_worker(chunk: ChunkInput):
@@ -104,15 +118,22 @@ def solve_chunks(
     chunks = iter_chunks(problem, markers)
     n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
     if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
-        for chunk in chunks:
-            yield _collect((chunk.start, _solve(problem, chunk)), on_frames)
+        with _one_blas_thread():
+            for chunk in chunks:
+                yield _collect((chunk.start, _solve(problem, chunk)), on_frames)
         return
     # This process solves chunks too (see _in_order): the pool has one process fewer.
     pool_size = min(workers - 1, n_chunks)
     context = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(
-        max_workers=pool_size, mp_context=context, initializer=_start_worker, initargs=(problem,)
-    ) as pool:
+    with (
+        cf.ProcessPoolExecutor(
+            max_workers=pool_size,
+            mp_context=context,
+            initializer=_start_worker,
+            initargs=(problem,),
+        ) as pool,
+        _one_blas_thread(),
+    ):
         # two chunks out per worker: one solving, one queued while this process is busy
         yield from _in_order(pool, problem, chunks, 2 * pool_size, on_frames)
 

@@ -128,3 +128,62 @@ def skew_sx(v: ca.SX) -> ca.SX:
     return ca.vertcat(
         ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0)
     )
+
+
+def joint_placements_batch(
+    model: pin.Model,
+    p_lab_root_m: np.ndarray,
+    R_lab_root: np.ndarray,
+    values: np.ndarray,
+    joint_ids: list[int],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lab placements of joints for F configurations at once, as Pinocchio's
+    forwardKinematics gives them one by one (oMi), to rounding.
+
+    p_lab_root_m (F, 3) m and R_lab_root (F, 3, 3): the free flyer's placement; values
+    (F, nq - 7): the joint values (rad or m) in q order; joint_ids: the joints wanted.
+    Returns R_lab_joint (F, J, 3, 3) and p_lab_joint_m (F, J, 3) in joint_ids' order.
+    """
+    if model.joints[1].shortname() != "JointModelFreeFlyer":
+        raise ModelError("the model's first joint must be a free flyer")
+    F = len(p_lab_root_m)
+    R = {0: np.broadcast_to(np.eye(3), (F, 3, 3)), 1: R_lab_root}
+    p = {0: np.zeros((F, 3)), 1: p_lab_root_m}
+    for j in sorted(_with_ancestors(model, joint_ids) - {0, 1}):  # parents before children
+        parent, M = model.parents[j], model.jointPlacements[j]
+        R_parent = R[parent]
+        # (F, 3, 3) @ (3, 3) as one (3F, 3) @ (3, 3) product
+        R_fixed = (R_parent.reshape(-1, 3) @ M.rotation).reshape(F, 3, 3)
+        p[j] = p[parent] + R_parent @ M.translation
+        value, axis = values[:, model.joints[j].idx_q - 7], joint_axis(model, j)
+        if is_prismatic(model, j):
+            R[j] = R_fixed
+            p[j] = p[j] + (R_fixed @ axis) * value[:, None]
+        else:
+            R[j] = _times_rotation_about(R_fixed, axis, value)
+    return np.stack([R[j] for j in joint_ids], axis=1), np.stack([p[j] for j in joint_ids], 1)
+
+
+def _with_ancestors(model: pin.Model, joint_ids: list[int]) -> set[int]:
+    found: set[int] = set()
+    for j in joint_ids:
+        while j not in found:
+            found.add(j)
+            j = model.parents[j] if j else 0
+    return found
+
+
+def _times_rotation_about(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """R (F, 3, 3) @ the rotations by angle (F,) rad about a unit axis (3,) (_rotation_about)."""
+    c, s = np.cos(angle), np.sin(angle)
+    if np.count_nonzero(axis) == 1:  # about a frame axis: two columns mix
+        k = int(np.flatnonzero(axis)[0])
+        s = s * float(np.sign(axis[k]))
+        i, j = (k + 1) % 3, (k + 2) % 3
+        out = R.copy()
+        out[:, :, i] = R[:, :, i] * c[:, None] + R[:, :, j] * s[:, None]
+        out[:, :, j] = R[:, :, j] * c[:, None] - R[:, :, i] * s[:, None]
+        return out
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    c, s = c[:, None, None], s[:, None, None]
+    return R @ (np.eye(3) + s * K + (1 - c) * (K @ K))
