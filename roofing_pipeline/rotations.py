@@ -10,7 +10,6 @@ Every function is vectorised over leading axes: matrices are (..., 3, 3).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def _flat(R: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -39,9 +38,12 @@ def matrix_to_zxy_deg(R: np.ndarray) -> np.ndarray:
 
 def zxy_deg_to_matrix(angles_deg: np.ndarray) -> np.ndarray:
     """(..., 3) intrinsic ZXY angles in degrees, order (z, x, y) -> (..., 3, 3) matrices."""
-    a = np.asarray(angles_deg, dtype=float)
-    R = Rotation.from_euler("ZXY", a.reshape(-1, 3), degrees=True).as_matrix()
-    return R.reshape(*a.shape[:-1], 3, 3)
+    z, x, y = np.moveaxis(np.radians(np.asarray(angles_deg, dtype=float)), -1, 0)
+    return (
+        axis_rotation(np.array([0.0, 0.0, 1.0]), z)
+        @ axis_rotation(np.array([1.0, 0.0, 0.0]), x)
+        @ axis_rotation(np.array([0.0, 1.0, 0.0]), y)
+    )
 
 
 def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import pickle
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -198,3 +201,22 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
     future.set_result(trial_module._solve_in_worker("C"))  # what the pool hands back
     with pytest.warns(UserWarning, match="chunk C of P"):
         assert trial_module._collect((7, future), None) == (7, "result")
+
+
+def test_a_worker_loads_no_heavy_module(trial, tmp_path):
+    """A pool worker unpickles the problem and starts solving without SciPy, CasADi or
+    Pinocchio (their imports were most of a worker's start-up, 0.6 s of 1 s)."""
+    problem, _ = trial
+    (tmp_path / "problem.pkl").write_bytes(pickle.dumps(problem))
+    script = (
+        "import pickle, sys\n"
+        "from roofing_pipeline.ik import trial\n"
+        f"problem = pickle.loads(open({str(tmp_path / 'problem.pkl')!r}, 'rb').read())\n"
+        "trial._start_worker(problem)\n"
+        "heavy = ('scipy', 'casadi', 'pinocchio', 'h5py', 'matplotlib', 'cv2')\n"
+        "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert done.stdout.strip() == "[]", done.stdout + done.stderr

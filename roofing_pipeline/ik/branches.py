@@ -11,15 +11,19 @@ which starts from the default pose and tracks continuously, reports them.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from roofing_pipeline.model.human import HumanModel
-from roofing_pipeline.model.kinematics import is_prismatic, joint_axis
+if TYPE_CHECKING:  # the tracker (in worker processes) needs only canonical_branch
+    from roofing_pipeline.model.human import HumanModel
 
 
 def euler_triples(human: HumanModel) -> tuple[tuple[int, int, int], ...]:
     """(i, j, k) free-coordinate indices of chains of three revolute joints with identity
     placements between them, orthogonal axes, each driven as is by its own free coordinate."""
+    from roofing_pipeline.model.kinematics import is_prismatic, joint_axis
+
     model, cmap = human.model, human.coordinate_map
     free = {int(c): k for k, c in enumerate(cmap.free_indices)}
     drive = {d.joint_id: d for d in human.drives}

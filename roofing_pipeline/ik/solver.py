@@ -6,7 +6,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik.compiled import CompiledFunction, NativeLM
@@ -124,6 +123,8 @@ class FrameSolver:
         """
         if self._native is not None:
             return self._solve_native(targets_m, sqrt_weights, start, max_iterations)
+        from scipy.linalg.lapack import dposv as _dposv  # the NumPy loop only (no compiler)
+
         targets = np.where(np.isfinite(targets_m), targets_m, 0.0).T
         tol = self.problem.settings.step_tolerance
         rel_tol = self.problem.settings.cost_tolerance

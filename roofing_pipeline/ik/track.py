@@ -261,7 +261,15 @@ class TrialTracker:
     def _warm(self, targets, sqrt_w, present, flags):
         """Solve from the previous frame; when that looks like a local minimum, solve again
         from the neighbours' motion, then from a cold start (its random limb restarts last):
-        (solution, its marker errors (M,), iterations, flags)."""
+        (solution, its marker errors (M,), iterations, flags).
+
+        A re-solve that outlying markers alone asked for stops after the neighbours' motion:
+        the retry counter is reset before the second test, so outliers do not ask again. A
+        marker that a model cannot follow (Plug-in Gait's shoulder markers on a model
+        without a shoulder girdle: every frame of the pycgm trial) would otherwise cost a
+        cold start with its random restarts every `retry_every` frames, for nothing; a
+        wrong branch shows as a jump of the angles or of the RMS, which do go on to a cold
+        start."""
         s = self.problem.settings
         solution = self.solver.solve(
             targets, sqrt_w, self.previous, max_iterations=s.max_iterations
