@@ -9,7 +9,8 @@ IK setup's; its L5_S1 coordinate task is left out, see tests/test_osim_ik.py).
 Prints both tools' frames/s (solve only, models loaded) and their ratio, our figure on 1 and 2
 processes, both tools' error against the truth (coordinates in degrees, keypoint joint centres
 in mm), and our frames/s on the real recordings (pycgm movement, ktk serve; Plug-in Gait set).
-Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--work DIR]
+Also our 1- and 2-process figures on a long trial (the trial --repeats times over).
+Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--repeats 8] [--work DIR]
 OpenSim runs in a child process (scripts/opensim_oracle.py).
 """
 
@@ -30,6 +31,10 @@ import numpy as np
 import osim_trials as ot
 import tomllib
 from opensim_oracle import call
+
+from roofing_pipeline.markers.io import read_markers
+from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.trc_io import write_trc
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO.parent / "shared" / "data" / "real"
@@ -138,6 +143,28 @@ def run_ours(work: Path, data: dict, workers: int) -> dict:
     }
 
 
+def long_trial_scaling(work: Path, data: dict, repeats: int) -> dict:
+    """Our frames/s on 1 and 2 processes on the trial played `repeats` times over (the
+    motion goes forth and back, so its copies join), and the largest difference between them."""
+    trial = read_markers(work / "trial_lab.trc")
+    positions = np.concatenate([trial.positions_m] * repeats)
+    long = MarkerTrajectories(trial.labels, positions, rate_hz=trial.rate_hz)
+    write_trc(long, work / "long_lab.trc")
+    out = {}
+    for workers in (1, 2):
+        target = work / f"long_{workers}"
+        if target.exists():
+            shutil.rmtree(target)
+        config = work / f"workers_{workers}.toml"
+        _cli("ik", str(work / "long_lab.trc"), "--subject", str(data["subject"]), "-o",
+             str(target), "--no-progress", "--config", str(config))  # fmt: skip
+        report = json.loads((target / "ik_report.json").read_text())
+        with h5py.File(target / "ik.h5") as h5:
+            out[workers] = (report["frames_per_second"], h5["coordinates"][:])
+    same = float(np.nanmax(np.abs(out[1][1] - out[2][1])))
+    return {"frames": len(positions), "fps": {w: v[0] for w, v in out.items()}, "same": same}
+
+
 def real_speed(work: Path) -> dict:
     out = {}
     for model in ("pose2sim", "human36"):
@@ -162,6 +189,7 @@ def real_speed(work: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--repeats", type=int, default=8, help="copies in the long trial")
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_vs_opensim_"))
@@ -189,6 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{ours[1]['restarts']}; flags {ours[1]['flags']}"
     )
     print(f"`ik` command, 1 process: {ours[1]['seconds_command']:.1f} s end to end")
+    long = long_trial_scaling(work, data, args.repeats)
+    fps = long["fps"]
+    print(f"long trial ({long['frames']} frames, the trial {args.repeats} times): 1 process "
+          f"{fps[1]:.0f} frames/s, 2 processes {fps[2]:.0f} ({fps[2] / fps[1]:.2f}x); "
+          f"coordinates equal to {long['same']:.1e}")  # fmt: skip
     for (model, label), (fps, rms) in real_speed(work).items():
         print(f"real {label} ({model}, Plug-in Gait): {fps:.0f} frames/s, marker RMS {rms:.1f} mm")
     if args.work is None:

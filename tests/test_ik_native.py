@@ -195,24 +195,27 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
         warnings.warn(f"chunk {chunk} of {problem}", UserWarning, stacklevel=1)
         return "result"
 
-    monkeypatch.setitem(trial_module._WORKER, "problem", "P")
+    monkeypatch.setattr(trial_module, "_WORKER", {"token": "T", "problem": "P"})
     monkeypatch.setattr(trial_module, "_solve", warns)
     future = cf.Future()
-    future.set_result(trial_module._solve_in_worker("C"))  # what the pool hands back
+    future.set_result(trial_module._solve_in_worker("T", b"", "C"))  # what the pool hands back
     with pytest.warns(UserWarning, match="chunk C of P"):
         assert trial_module._collect((7, future), None) == (7, "result")
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):
-    """A pool worker unpickles the problem and starts solving without SciPy, CasADi or
-    Pinocchio (their imports were most of a worker's start-up, 0.6 s of 1 s)."""
-    problem, _ = trial
-    (tmp_path / "problem.pkl").write_bytes(pickle.dumps(problem))
+    """A pool worker starts, unpickles the problem and solves a chunk without SciPy, CasADi
+    or Pinocchio (their imports were most of a worker's start-up, 0.6 s of 1 s)."""
+    problem, markers = trial
+    (tmp_path / "job.pkl").write_bytes(pickle.dumps((problem, markers)))
     script = (
         "import pickle, sys\n"
         "from roofing_pipeline.ik import trial\n"
-        f"problem = pickle.loads(open({str(tmp_path / 'problem.pkl')!r}, 'rb').read())\n"
-        "trial._start_worker(problem)\n"
+        f"problem, markers = pickle.loads(open({str(tmp_path / 'job.pkl')!r}, 'rb').read())\n"
+        "trial._start_worker()\n"
+        "chunk = next(trial.iter_chunks(problem, markers))\n"
+        "result, _ = trial._solve_in_worker('token', pickle.dumps(problem), chunk)\n"
+        "assert len(result.flags) == len(chunk.sqrt_w)\n"
         "heavy = ('scipy', 'casadi', 'pinocchio', 'h5py', 'matplotlib', 'cv2')\n"
         "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
     )

@@ -221,13 +221,13 @@ static double median_of(double *v, ll n) { /* sorts v (n small: insertion sort) 
    ref_w (M); root (M, bytes); rotational (n, bytes); start pose p (3), R (9, column-major),
    x (n); history (H) ring of RMS values and its [count, head, frames_since_retry]; then the
    outputs per frame: p (3), R (9, row-major), x (n), marker errors (M; NaN: unweighted),
-   iterations, converged; work (2 M doubles). */
+   iterations, converged; work (2 M doubles); the model's markers (M, 3). */
 int ik_track_warm(void *const *ctx, void *const *tr) {
     const ll *ints = tr[0];
     const double *reals = tr[1], *targets = tr[2], *sqrt_w = tr[3], *ref_w = tr[4];
     const unsigned char *root = tr[5], *rotational = tr[6];
     double *start = tr[7], *hist = tr[8], *p_out = tr[10], *R_out = tr[11], *x_out = tr[12];
-    double *err_out = tr[13], *work = tr[16];
+    double *err_out = tr[13], *work = tr[16], *points_out = tr[17];
     ll *hstate = tr[9], *it_out = tr[14], *conv_out = tr[15];
     ll F = ints[0], M = ints[1], n = ints[2], min_root = ints[3], retry_every = ints[4];
     ll H = ints[5];
@@ -295,6 +295,7 @@ int ik_track_warm(void *const *ctx, void *const *tr) {
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++) R_out[9 * f + 3 * i + j] = start[3 + i + 3 * j];
         memcpy(x_out + n * f, x, (size_t)n * sizeof(double));
+        memcpy(points_out + 3 * M * f, pts, (size_t)(3 * M) * sizeof(double)); /* (3, M) F */
         it_out[f] = (ll)out[1];
         conv_out[f] = (ll)out[2];
     }

@@ -23,6 +23,8 @@ class ChunkResult:
     p_lab_root_m: (F, 3); R_lab_root: (F, 3, 3); coordinates: (F, n) free coordinates (rad
     or m); NaN where not solved.
     marker_errors_m: (F, M) distance model-measured (m), NaN where the marker was missing.
+    model_markers_lab_m: (F, M, 3) the model's markers at the solution (lab, m), every
+        marker of the set, missing ones included; NaN where not solved.
     flags: (F,) FrameFlag bits; iterations: (F,) LM iterations spent (re-solves included).
     restarts: (F,) random limb restarts tried (the last resort of a cold start).
     """
@@ -31,6 +33,7 @@ class ChunkResult:
     R_lab_root: np.ndarray
     coordinates: np.ndarray
     marker_errors_m: np.ndarray
+    model_markers_lab_m: np.ndarray
     flags: np.ndarray
     iterations: np.ndarray
     restarts: np.ndarray
@@ -307,6 +310,7 @@ class TrialTracker:
             R_lab_root=np.full((F, 3, 3), np.nan),
             coordinates=np.full((F, n), np.nan),
             marker_errors_m=np.full((F, M), np.nan),
+            model_markers_lab_m=np.full((F, M, 3), np.nan),
             flags=np.zeros(F, dtype=np.uint16),
             iterations=np.zeros(F, dtype=np.int32),
             restarts=np.zeros(F, dtype=np.int32),
@@ -316,6 +320,7 @@ class TrialTracker:
             "sqrt_w": np.ascontiguousarray(sqrt_w, dtype=float),
             **{k: getattr(out, k) for k in ("p_lab_root_m", "R_lab_root", "coordinates")},
             "marker_errors_m": out.marker_errors_m,
+            "model_markers_lab_m": out.model_markers_lab_m,
         }
         filled_any = (filled & (sqrt_w > 0)).any(axis=1)
         f = 0
@@ -338,6 +343,7 @@ class TrialTracker:
             out.p_lab_root_m[f] = solution.pose.p_lab_root_m
             out.R_lab_root[f] = solution.pose.R_lab_root
             out.coordinates[f] = solution.pose.coordinates
+            out.model_markers_lab_m[f] = solution.model_points_m
         out.marker_errors_m[f] = errors
         out.flags[f] = int(flags)
         out.iterations[f] = iters

@@ -89,7 +89,7 @@ class NativeTracking:
 
         arrays: the chunk's inputs targets_m (F, M, 3), sqrt_w (F, M) and its outputs
         p_lab_root_m (F, 3), R_lab_root (F, 3, 3), coordinates (F, n), marker_errors_m (F, M),
-        all C-contiguous float64.
+        model_markers_lab_m (F, M, 3), all C-contiguous float64.
         """
         s, F = self.problem.settings, len(arrays["sqrt_w"])
         ref_w = np.ascontiguousarray(arrays["sqrt_w"][first])
@@ -108,7 +108,7 @@ class NativeTracking:
         pointers = [
             ints, self._reals, *rows, ref_w, self._root, self._rotational, self._start,
             history.values, history.counters, *outs, arrays["marker_errors_m"][first:],
-            iterations, converged, self._work,
+            iterations, converged, self._work, arrays["model_markers_lab_m"][first:],
         ]  # fmt: skip
         context = _Context(pointers)
         done = self._lm.track(context, s.max_iterations)

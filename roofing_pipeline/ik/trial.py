@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
+import pickle
 import time
+import uuid
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -49,21 +52,49 @@ def _one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-# A worker process's copy of the problem, sent once when the process starts rather than with
-# every chunk: unpickling reloads the compiled code and rebuilds the solver's layout (2 ms,
-# 7% of a 250-frame chunk's solve).
-_WORKER: dict[str, IKProblem] = {}
+# A worker process's copy of the problem, unpickled from the first chunk that brings it rather
+# than from every chunk: unpickling reloads the compiled code and rebuilds the solver's layout
+# (2 ms, 15% of a 250-frame chunk's solve). The pool starts before the problem exists (while
+# the trial is read), so the problem travels with the chunks, pickled once, 22 kB.
+_WORKER: dict = {}
 
 
-def _start_worker(problem: IKProblem) -> None:
-    _WORKER["problem"] = problem
+def _start_worker() -> None:
     _one_blas_thread()  # for the life of the worker
-    _TRACKER[:] = [problem, TrialTracker(problem)]  # loads the native solver meanwhile
 
 
-def _solve_in_worker(chunk: ChunkInput):
+def _solve_in_worker(token: str, problem_bytes: bytes, chunk: ChunkInput):
     """(result, warnings): a worker's warnings are raised again in the caller (_collect)."""
+    if _WORKER.get("token") != token:
+        _WORKER.update(token=token, problem=pickle.loads(problem_bytes))
     return recording_warnings(_solve, _WORKER["problem"], chunk)
+
+
+class ChunkPool:
+    """Worker processes for a trial's chunks, started ahead of the solve (by `ik` while it
+    reads and cleans the trial: a spawned worker takes 0.2-0.5 s to start). This process
+    solves chunks too, so the pool has `workers - 1` processes. A context manager."""
+
+    def __init__(self, workers: int) -> None:
+        self.size = max(workers - 1, 1)
+        self._pool = cf.ProcessPoolExecutor(
+            max_workers=self.size,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_start_worker,
+        )
+        self.started = [self._pool.submit(_worker_started) for _ in range(self.size)]
+
+    def submit(self, *args) -> cf.Future:
+        return self._pool.submit(*args)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> ChunkPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
@@ -108,13 +139,15 @@ def solve_chunks(
     *,
     workers: int | None = None,
     on_frames: Callable[[int], None] | None = None,
+    pool: ChunkPool | None = None,
 ) -> Iterator[tuple[int, ChunkResult]]:
     """Yield (first frame, result) per chunk, in frame order.
 
     workers: processes (default from the settings); 1 solves in this process.
     on_frames: called with the number of frames each time some are done (progress bars).
+    pool: workers started already (their number replaces `workers`); else made here.
     """
-    workers = problem.settings.workers if workers is None else workers
+    workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunks = iter_chunks(problem, markers)
     n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
     if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
@@ -122,36 +155,26 @@ def solve_chunks(
             for chunk in chunks:
                 yield _collect((chunk.start, _solve(problem, chunk)), on_frames)
         return
-    # This process solves chunks too (see _in_order): the pool has one process fewer.
-    pool_size = min(workers - 1, n_chunks)
-    context = multiprocessing.get_context("spawn")
-    with (
-        cf.ProcessPoolExecutor(
-            max_workers=pool_size,
-            mp_context=context,
-            initializer=_start_worker,
-            initargs=(problem,),
-        ) as pool,
-        _one_blas_thread(),
-    ):
-        # two chunks out per worker: one solving, one queued while this process is busy
-        yield from _in_order(pool, problem, chunks, 2 * pool_size, on_frames)
+    # a pool given to us stays open for its owner; ours is closed when the trial is done
+    owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
+    with _one_blas_thread(), owned as used:
+        yield from _in_order(used, problem, chunks, 2 * used.size, on_frames)
 
 
-def _in_order(pool, problem, chunks, window: int, on_frames):
+def _in_order(pool: ChunkPool, problem, chunks, window: int, on_frames):
     """Chunk results in frame order, `window` chunks in the pool at most. This process
-    solves the next chunk itself until a worker is up (they take half a second to start, the
-    time this process needs for thousands of frames) and whenever `window` are out. Every
+    solves the next chunk itself until a worker is up and whenever `window` are out. Every
     chunk starts cold, so who solves it does not change its result."""
-    started = pool.submit(_worker_started)
+    token, problem_bytes = uuid.uuid4().hex, pickle.dumps(problem)
     pending: deque[tuple[int, cf.Future | ChunkResult]] = deque()
     for chunk in chunks:
         # Results back are handed on (memory stays bounded on long trials).
         while pending and (len(pending) >= 4 * window or _done(pending[0][1])):
             yield _collect(pending.popleft(), on_frames)
         out = sum(isinstance(p, cf.Future) for _, p in pending)
-        if started.done() and out < window:
-            pending.append((chunk.start, pool.submit(_solve_in_worker, chunk)))
+        if any(f.done() for f in pool.started) and out < window:
+            task = pool.submit(_solve_in_worker, token, problem_bytes, chunk)
+            pending.append((chunk.start, task))
         else:
             pending.append((chunk.start, _solve(problem, chunk)))
     while pending:

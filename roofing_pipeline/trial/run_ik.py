@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -24,7 +25,7 @@ from roofing_pipeline.ik.pose import (
 )
 from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
-from roofing_pipeline.ik.trial import solve_chunks
+from roofing_pipeline.ik.trial import ChunkPool, solve_chunks
 from roofing_pipeline.markers.cleaning import (
     CleanSettings,
     clean_markers,
@@ -32,6 +33,7 @@ from roofing_pipeline.markers.cleaning import (
     write_report,
 )
 from roofing_pipeline.markers.io import read_markers
+from roofing_pipeline.markers.peek import frame_count_hint
 from roofing_pipeline.provenance import sha256_file, versions
 from roofing_pipeline.subject.folder import SubjectFolder, load_subject
 from roofing_pipeline.trial.stats import ErrorStats
@@ -91,6 +93,20 @@ def run_ik(
     """
     options = options or IKOptions()
     trial_path, out_dir = Path(trial_path), Path(out_dir)
+    with _early_pool(trial_path, options.ik) as pool:
+        return _run_ik(trial_path, subject_dir, out_dir, options, progress, cache_dir, pool)
+
+
+def _early_pool(trial_path: Path, settings: IKSettings):
+    """The chunk workers, started now when the trial will use them, so that they are up
+    once the trial is read and cleaned (a context manager; a null one otherwise)."""
+    frames = frame_count_hint(trial_path)
+    if settings.workers <= 1 or frames is None or frames < settings.min_parallel_frames:
+        return contextlib.nullcontext(None)
+    return ChunkPool(settings.workers)
+
+
+def _run_ik(trial_path, subject_dir, out_dir, options, progress, cache_dir, pool) -> dict:
     subject = load_subject(subject_dir)
     raw = read_markers(trial_path)
     ms = subject.markerset
@@ -141,7 +157,7 @@ def run_ik(
             mot.write(ik_io.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_io.marker_errors_header(trial_path.stem, markers.n_frames))
             angles, last = root_angle_columns(subject.human), None
-            for start, chunk in solve_chunks(problem, markers, on_frames=bar.update):
+            for start, chunk in solve_chunks(problem, markers, on_frames=bar.update, pool=pool):
                 t = time_s[start : start + len(chunk.flags)]
                 pose = pose_outputs(subject.human, chunk)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
