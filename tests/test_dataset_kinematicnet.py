@@ -50,7 +50,7 @@ def _export(folder, *, subjects=("S01", "S02"), trials=("T1",), settings=None, e
 def converted(tmp_path_factory):
     folder = tmp_path_factory.mktemp("kn")
     dataset, made = _export(folder)
-    summary = to_kinematicnet(dataset, folder / "kn", progress=False)
+    summary = to_kinematicnet(dataset, folder / "kn", rotations="full", progress=False)
     labels = np.load(folder / "kn" / "annotations.npy", allow_pickle=True).item()
     return dataset, folder / "kn", labels, summary, made
 
@@ -90,6 +90,22 @@ def test_table_is_in_millimetres_and_degrees(converted):
         np.testing.assert_allclose(
             labels["cameras"][1]["K"], h5["recordings/cameras/K_px"][1], rtol=1e-6
         )
+
+
+def test_seed_rotations_are_identity_for_ankles_and_wrists_only(converted, tmp_path):
+    dataset, _, full, _, _ = converted
+    to_kinematicnet(dataset, tmp_path / "kn", progress=False)  # seed is the default
+    seed = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()
+    assert seed["conversion"]["rotations"] == "seed"
+    identity = [
+        full["keypoint_names"].index(n) for n in ("r_ankle", "l_ankle", "r_wrist", "l_wrist")
+    ]
+    others = [k for k in range(14) if k not in identity]
+    assert np.all(seed["table"]["rotations"][:, identity] == 0.0)
+    assert np.abs(full["table"]["rotations"][:, identity]).max() > 5.0
+    np.testing.assert_array_equal(
+        seed["table"]["rotations"][:, others], full["table"]["rotations"][:, others]
+    )
 
 
 def test_full_frames_are_the_video_frames(converted):
@@ -194,8 +210,27 @@ def test_full_frames_need_the_exported_videos_unchanged(tmp_path):
 
 def test_command_line(converted, tmp_path, capsys):
     dataset = converted[0]
-    assert main(["to-kinematicnet", str(dataset), str(tmp_path / "kn"), "--no-progress"]) == 0
-    assert "annotations.npy" in capsys.readouterr().out
+    argv = ["to-kinematicnet", str(dataset), str(tmp_path / "kn"), "--no-progress"]
+    # S01/S02 are not in the training repository's lists: written, but the check fails.
+    assert main(argv) == 2
+    out = capsys.readouterr().out
+    assert "annotations.npy" in out and "error: subject S01 is not in the repository" in out
+    assert main([*argv, "--subject-map", "S01=S04,S02=S05"]) == 0
+    out = capsys.readouterr().out
+    # This standing figure's shoulders are 1.37 m above its left ankle: outside the cuboid,
+    # which only degrades training (a warning, exit 0).
+    assert "S05 cam_3: 12 views, keypoints inside boxes 100.00 %" in out
+    assert "verdict: 0 error(s), 1 warning(s)" in out and "(largest 1370 mm, r_shoulder)" in out
+    labels = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()
+    assert labels["subject_names"] == ["S04", "S05"]
+    assert labels["split"] == {"train": ["S04"], "test": ["S05"]}
+    assert (tmp_path / "kn" / "images" / "S05" / "T1" / "cam_1").is_dir()
+    assert main(["check-kinematicnet", str(tmp_path / "kn")]) == 0
+    capsys.readouterr()
+    for bad in ("S01=S04,S01=S05", "S09=S04", "S01", "S01=S02"):
+        assert main([*argv, "--subject-map", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("roofing-pipeline: error: --subject-map") and "\n" not in err
     assert main(["to-kinematicnet", str(tmp_path / "none.h5"), str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("roofing-pipeline: error:") and "none.h5" in err and "\n" not in err

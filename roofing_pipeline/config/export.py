@@ -27,3 +27,21 @@ class ExportSettings:
     black_threshold: float = 10.0
     frame_step: int = 1
     min_keypoints_in_image: int = 14
+
+
+@dataclass(frozen=True)
+class KinematicNetCheckSettings:
+    """Limits of `check-kinematicnet` (see docs/dataset_h5.md, "Checking a conversion").
+
+    cuboid_half_side_mm: half side of the training repository's cuboid around keypoint 6
+        (its 2500 mm cuboid: 1250); a sample with a joint outside it is warned about.
+    min_inside_fraction: per subject and camera, the least fraction (0-1) of keypoints of
+        visible views whose pinhole projection lies inside the box; less is an error.
+    max_distortion_px: the largest shift (px) the written cameras' dist makes at the
+        keypoints that is still a warning; more is an error (a pinhole trainer puts its
+        targets that far from what the images show). Any shift above 0.5 px is warned about.
+    """
+
+    cuboid_half_side_mm: float = 1250.0
+    min_inside_fraction: float = 0.99
+    max_distortion_px: float = 5.0
