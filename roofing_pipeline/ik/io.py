@@ -75,31 +75,39 @@ class IKH5Writer:
         R = pose.local_rotations
         solved = np.isfinite(pose.q[:, 0])
         R_safe = np.where(solved[:, None, None, None], R, np.eye(3))
+        quat = matrix_to_quat_wxyz(R_safe)
         values = {
             "time_s": time_s,
             "q": pose.q,
             "coordinates": pose.coordinates,
             "keypoints_lab_m": pose.keypoints_lab_m,
             "rotations/matrix": R,
-            "rotations/zxy_deg": matrix_to_zxy_deg(R_safe),
-            "rotations/quat_wxyz": matrix_to_quat_wxyz(R_safe),
+            "rotations/zxy_deg": keypoint_zxy_deg(R, solved=solved, hinge=self.hinge),
+            "rotations/quat_wxyz": np.where(solved[:, None, None], quat, np.nan),
             "rotations/6d": matrix_to_6d(R),
             "marker_errors_m": chunk.marker_errors_m,
             "flags": chunk.flags,
             "iterations": chunk.iterations,
             "restarts": chunk.restarts,
         }
-        solved = np.isfinite(pose.q[:, 0])
-        for name in ("rotations/zxy_deg", "rotations/quat_wxyz"):
-            values[name] = np.where(
-                solved.reshape(-1, *[1] * (values[name].ndim - 1)), values[name], np.nan
-            )
-        values["rotations/zxy_deg"][:, self.hinge, 1:] = 0.0  # hinges store [flexion, 0, 0]
         for name, value in values.items():
             ds = self._datasets[name]
             n0 = ds.shape[0]
             ds.resize(n0 + len(value), axis=0)
             ds[n0:] = value
+
+
+def keypoint_zxy_deg(local_rotations: np.ndarray, *, solved: np.ndarray, hinge: np.ndarray):
+    """(F, K, 3) the zxy_deg labels of (F, K, 3, 3) R_parent_child: intrinsic ZXY degrees
+    stored (z, x, y), NaN for frames not `solved` (F,), hinges (K,) [flexion, 0, 0].
+
+    z is the rotation about the parent body's lateral axis (+Z, to the subject's right, in
+    the Y-up model frames), right-handed: see README "Conventions" for each joint's sign.
+    """
+    R_safe = np.where(solved[:, None, None, None], local_rotations, np.eye(3))
+    zxy = np.where(solved[:, None, None], matrix_to_zxy_deg(R_safe), np.nan)
+    zxy[:, np.asarray(hinge, bool), 1:] = 0.0  # hinges store [flexion, 0, 0]
+    return zxy
 
 
 def mot_header(name: str, n_rows: int, names: tuple[str, ...]) -> str:
