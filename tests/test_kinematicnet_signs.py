@@ -150,3 +150,71 @@ def test_seed_labels_zero_ankles_and_wrists_only(human):
     seed = label_rotations(full[None], names, mode="seed")[0]
     assert np.all(seed[[3, 6, 10, 13]] == 0.0) and abs(full[3, 0]) > 29
     np.testing.assert_array_equal(seed[2], full[2])  # the knee keeps its -30
+
+
+# The default model (pose2sim, an imported OpenSim full-body model): each OpenSim coordinate
+# at +30 deg from the default pose, and the label's z change it gives. Its knee (walker
+# knee, knee_angle in [0, 155] deg) flexes positive, so z = -knee_angle there; the skewed
+# elbow axis and the ankle's oblique one give slightly less than 30 deg about the lateral
+# axis.
+POSE2SIM = [
+    ("r_hip", "hip_flexion_r", +1), ("l_hip", "hip_flexion_l", +1),
+    ("r_knee", "knee_angle_r", -1), ("l_knee", "knee_angle_l", -1),
+    ("r_ankle", "ankle_angle_r", +1), ("l_ankle", "ankle_angle_l", +1),
+    ("back", "L5_S1_Flex_Ext", +1),
+    ("r_shoulder", "arm_flex_r", +1), ("l_shoulder", "arm_flex_l", +1),
+    ("r_elbow", "elbow_flex_r", +1), ("l_elbow", "elbow_flex_l", +1),
+    ("r_wrist", "wrist_flex_r", +1), ("l_wrist", "wrist_flex_l", +1),
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def pose2sim():
+    from roofing_pipeline.ik.pose import pose_outputs
+    from roofing_pipeline.ik.track import ChunkResult
+    from roofing_pipeline.model.definition import load_model_definition
+
+    human = build_human_model(load_model_definition("pose2sim"))
+    q0 = human.neutral_q()
+    R0 = pin.Quaternion(q0[3:7]).toRotationMatrix()
+    hinge = np.array([k.hinge for k in human.definition.keypoints])
+    free = [c.name for c in human.free_coordinates]
+
+    def labels(changes: dict[str, float]):
+        values = human.free_defaults().copy()
+        for name, value in changes.items():
+            values[free.index(name)] += value
+        chunk = ChunkResult(
+            p_lab_root_m=q0[None, :3], R_lab_root=R0[None], coordinates=values[None],
+            marker_errors_m=np.zeros((1, 0)), flags=np.zeros(1, np.uint16),
+            iterations=np.zeros(1, np.int32), restarts=np.zeros(1, np.int32),
+        )  # fmt: skip
+        pose = pose_outputs(human, chunk)
+        zxy = keypoint_zxy_deg(pose.local_rotations, solved=np.ones(1, bool), hinge=hinge)
+        names = [k.name for k in human.definition.keypoints]
+        return label_rotations(zxy, names, mode="full")[0], pose.keypoints_lab_m[0]
+
+    return human, labels
+
+
+@pytest.mark.parametrize(("keypoint", "coordinate", "sign"), POSE2SIM)
+def test_default_model_labels_against_its_opensim_coordinates(pose2sim, keypoint, coordinate, sign):
+    human, labels = pose2sim
+    k = [kp.name for kp in human.definition.keypoints].index(keypoint)
+    before, _ = labels({})
+    after, _ = labels({coordinate: np.deg2rad(ANGLE_DEG)})
+    dz = after[k, 0] - before[k, 0]
+    assert sign * dz == pytest.approx(ANGLE_DEG, abs=1.0)
+    changed = np.abs(after - before).max(axis=1) > 1e-6
+    assert np.flatnonzero(changed).tolist() == [k]
+
+
+def test_default_model_knee_angle_is_flexion_and_lowers_z(pose2sim):
+    """OpenSim's knee_angle_r > 0 is flexion in this model (the ankle goes back), and the
+    label's z goes negative: the sign of gait2392's knee_angle, not of this model's."""
+    human, labels = pose2sim
+    R_model_lab = human.definition.R_model_lab
+    _, kp0 = labels({})
+    z, kp = labels({"knee_angle_r": np.deg2rad(ANGLE_DEG)})
+    assert (R_model_lab @ (kp[3] - kp0[3])) @ BACKWARD > 0.1
+    assert z[2, 0] < -29

@@ -144,7 +144,10 @@ def test_dataset_rotations_agree_with_their_matrices_and_the_ik_rows(synthetic_r
 
 def test_kinematicnet_rotations_are_the_zxy_angles_of_the_matrices(synthetic_run, tmp_path):
     with pytest.warns(UserWarning, match="crop: false"):  # stored crops: no video decoding
-        to_kinematicnet(synthetic_run.dataset, tmp_path / "kn", frames="crops", progress=False)
+        to_kinematicnet(
+            synthetic_run.dataset, tmp_path / "kn", frames="crops", rotations="full",
+            progress=False,
+        )  # fmt: skip
     table = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()["table"]
     with h5py.File(synthetic_run.dataset, "r") as h5:
         R, hinge = h5["samples/rotations/matrix"][()], h5["hinge"][()]

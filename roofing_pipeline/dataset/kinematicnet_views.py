@@ -19,7 +19,7 @@ import cv2
 import h5py
 import numpy as np
 
-from roofing_pipeline.cameras.projection import distort_normalized, project_points
+from roofing_pipeline.cameras.projection import distort_normalized
 from roofing_pipeline.cameras.rig import Camera
 from roofing_pipeline.dataset.samples import view_boxes
 
@@ -128,9 +128,3 @@ def image_distortion_px(
 def max_distortion_coefficient(cameras: Sequence[Camera]) -> float:
     """Largest |coefficient| of the cameras' (k1, k2, p1, p2, k3), for messages."""
     return float(max(np.abs(c.distortion).max() for c in cameras))
-
-
-def keypoint_pixels(camera: Camera, keypoints_lab_m: np.ndarray) -> np.ndarray:
-    """(F, K, 2) pixels of (F, K, 3) keypoints (lab, m) in `camera` (with its distortion)."""
-    F, K = keypoints_lab_m.shape[:2]
-    return project_points(camera, keypoints_lab_m.reshape(-1, 3)).points_px.reshape(F, K, 2)
