@@ -169,6 +169,15 @@ def test_check_finds_distorted_frames(lens, capsys):
     assert "error: S04 cam_" in capsys.readouterr().out
 
 
+def test_command_line_without_undistortion_warns_and_fails_the_check(lens, tmp_path, capfd):
+    dataset = lens[0]
+    argv = ["to-kinematicnet", str(dataset), str(tmp_path / "kn"), "--no-progress"]
+    with pytest.warns(UserWarning, match=r"lens distortion \(largest coefficient 0\.3, up to 165"):
+        assert main([*argv, "--no-undistort", "--rotations", "full"]) == 2
+    out = capfd.readouterr().out
+    assert "(as recorded)" in out and "rotations full" in out and "verdict: 7 error(s)" in out
+
+
 def test_check_finds_a_subject_name_the_repository_does_not_load(lens, tmp_path):
     dataset = lens[0]
     to_kinematicnet(dataset, tmp_path / "kn", subject_map={"S05": "P2"}, progress=False)

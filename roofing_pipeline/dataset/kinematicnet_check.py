@@ -93,11 +93,23 @@ def _inside(boxes: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     return (u >= left - 0.5) & (u <= right - 0.5) & (v >= top - 0.5) & (v <= bottom - 0.5)
 
 
-def _views(labels: dict, settings: KinematicNetCheckSettings, errors, warnings):
-    """Box and distortion figures per subject and camera; report lines."""
+@dataclass(frozen=True)
+class ViewFigures:
+    """One subject and camera: visible views, fraction of their keypoints inside the boxes,
+    largest shift (px) the written dist makes at a keypoint and at the image edge (NaN if
+    the image size is not recorded)."""
+
+    n_views: int
+    inside_fraction: float
+    keypoint_shift_px: float
+    edge_shift_px: float
+
+
+def view_figures(labels: dict) -> dict[tuple[str, str], ViewFigures]:
+    """{(subject, camera): ViewFigures} of an annotations dict, projected as the reader."""
     table, cams = labels["table"], labels["cameras"]
     sizes = labels.get("conversion", {}).get("image_size_px")
-    inside, shift, lines = {}, {}, ["per subject and camera (pinhole projection, as the reader):"]
+    out = {}
     for s, subject in enumerate(labels["subject_names"]):
         rows = table[table["subject_idx"] == s]
         for c, camera in enumerate(labels["camera_names"]):
@@ -105,41 +117,43 @@ def _views(labels: dict, settings: KinematicNetCheckSettings, errors, warnings):
             seen = boxes.any(axis=1)
             if not seen.any():
                 continue
+            K, dist = cams[s, c]["K"], cams[s, c]["dist"].astype(float)
             pixels = _pixels(cams[s, c], rows["keypoints"][seen].astype(float))
-            key = (subject, camera)
-            inside[key] = float(_inside(boxes[seen], pixels).mean())
-            dist = cams[s, c]["dist"].astype(float)
-            shift[key] = float(
-                distortion_shift_px(cams[s, c]["K"], dist, pixels.reshape(-1, 2)).max()
+            edge = np.nan if sizes is None else image_distortion_px(K, dist, tuple(sizes[s, c]))
+            out[subject, camera] = ViewFigures(
+                n_views=int(seen.sum()),
+                inside_fraction=float(_inside(boxes[seen], pixels).mean()),
+                keypoint_shift_px=float(distortion_shift_px(K, dist, pixels.reshape(-1, 2)).max()),
+                edge_shift_px=float(edge),
             )
-            edge = (
-                f", {image_distortion_px(cams[s, c]['K'], dist, tuple(sizes[s, c])):.1f} px at "
-                "the image edge"
-                if sizes is not None
-                else ""
+    return out
+
+
+def _judge_views(figures, settings: KinematicNetCheckSettings, errors, warnings) -> list[str]:
+    """Report lines of view_figures; appends its errors and warnings."""
+    lines = ["per subject and camera (pinhole projection, as the reader):"]
+    for (subject, camera), f in figures.items():
+        edge = "" if np.isnan(f.edge_shift_px) else f", {f.edge_shift_px:.1f} px at the image edge"
+        lines.append(
+            f"  {subject} {camera}: {f.n_views} views, keypoints inside boxes "
+            f"{100 * f.inside_fraction:.2f} %, distortion left {f.keypoint_shift_px:.2f} px at "
+            f"the keypoints{edge}"
+        )
+        if f.inside_fraction < settings.min_inside_fraction:
+            errors.append(
+                f"{subject} {camera}: only {100 * f.inside_fraction:.2f} % of keypoints inside "
+                f"their boxes (limit {100 * settings.min_inside_fraction:.2f} %)"
             )
-            lines.append(
-                f"  {subject} {camera}: {int(seen.sum())} views, keypoints inside boxes "
-                f"{100 * inside[key]:.2f} %, distortion left {shift[key]:.2f} px at the "
-                f"keypoints{edge}"
+        bent = f"{subject} {camera}: the images keep lens distortion of up to "
+        bent += f"{f.keypoint_shift_px:.1f} px at the keypoints"
+        if f.keypoint_shift_px > settings.max_distortion_px:
+            errors.append(
+                f"{bent} (limit {settings.max_distortion_px:g} px) and the reader ignores "
+                "dist: convert with --undistort"
             )
-            if inside[key] < settings.min_inside_fraction:
-                errors.append(
-                    f"{subject} {camera}: only {100 * inside[key]:.2f} % of keypoints inside "
-                    f"their boxes (limit {100 * settings.min_inside_fraction:.2f} %)"
-                )
-            if shift[key] > settings.max_distortion_px:
-                errors.append(
-                    f"{subject} {camera}: the images keep lens distortion of up to "
-                    f"{shift[key]:.1f} px at the keypoints (limit {settings.max_distortion_px} "
-                    "px) and the reader ignores dist: convert with --undistort"
-                )
-            elif shift[key] > _WARN_DISTORTION_PX:
-                warnings.append(
-                    f"{subject} {camera}: the images keep lens distortion of up to "
-                    f"{shift[key]:.1f} px at the keypoints; convert with --undistort"
-                )
-    return inside, shift, lines
+        elif f.keypoint_shift_px > _WARN_DISTORTION_PX:
+            warnings.append(f"{bent}; convert with --undistort")
+    return lines
 
 
 def _cuboid(labels: dict, half_side_mm: float, warnings) -> tuple[float, float, str]:
@@ -220,7 +234,8 @@ def check_kinematicnet(
         f"{'undistorted' if conversion.get('undistorted') else 'as recorded'}, rotations "
         f"{conversion.get('rotations', 'unknown')}"
     ]
-    inside, shift, view_lines = _views(labels, settings, errors, warnings)
+    figures = view_figures(labels)
+    view_lines = _judge_views(figures, settings, errors, warnings)
     fraction, largest, cuboid_line = _cuboid(labels, settings.cuboid_half_side_mm, warnings)
     split_samples, split_lines = _subjects_and_splits(labels, errors, warnings)
     missing = _missing_images(out_dir, labels)
@@ -230,9 +245,9 @@ def check_kinematicnet(
         lines=tuple([*lines, *view_lines, cuboid_line, *split_lines]),
         errors=tuple(errors),
         warnings=tuple(warnings),
-        inside_fraction=inside,
+        inside_fraction={k: f.inside_fraction for k, f in figures.items()},
         outside_cuboid_fraction=fraction,
         largest_offset_mm=largest,
-        distortion_px=shift,
+        distortion_px={k: f.keypoint_shift_px for k, f in figures.items()},
         split_samples=split_samples,
     )
