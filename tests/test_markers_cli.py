@@ -26,7 +26,8 @@ def test_inspect_prints_rate_frames_units_markers_gaps_and_dropped(real_data, ca
     assert "markers (39):" in out
     assert "dropped points (140):" in out
     assert "unlabelled (38):" in out and "*115" in out
-    assert "Plug-in Gait virtual point (76):" in out and "PELO" in out
+    assert "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES" in out
+    assert "POINT:ANGLES (76):" in out and "PELO" in out
     assert "model output (26):" in out and "LHipAngles" in out
 
 

@@ -30,11 +30,14 @@ def make_c3d(
     first_frame: int = 1,
     point_groups: dict[str, list[str]] | None = None,
     subjects: list[str] | None = None,
+    descriptions: list[str] | None = None,
+    analog_per_frame: int = 0,
 ) -> Path:
     """Write a C3D through ezc3d: xyz (frames, points, 3) in `units`; residuals (frames, points).
 
     units "" writes an empty POINT:UNITS (ezc3d writes "mm" when the parameter is absent);
-    point_groups adds POINT parameters such as ANGLES.
+    point_groups adds POINT parameters such as ANGLES; descriptions sets POINT:DESCRIPTIONS.
+    analog_per_frame: samples per frame of one analog channel (constant 5000), 0 for none.
     first_frame is the frame number stored in the header (1-based).
     """
     c = ezc3d.c3d()
@@ -46,6 +49,12 @@ def make_c3d(
         c.add_parameter("POINT", name, list(values))
     if subjects:
         c.add_parameter("SUBJECTS", "NAMES", list(subjects))
+    if descriptions is not None:
+        c.add_parameter("POINT", "DESCRIPTIONS", list(descriptions))
+    if analog_per_frame:
+        c["parameters"]["ANALOG"]["RATE"]["value"] = [rate_hz * analog_per_frame]
+        c["parameters"]["ANALOG"]["LABELS"]["value"] = ["F1"]
+        c["data"]["analogs"] = np.full((1, 1, len(xyz) * analog_per_frame), 5000.0)
     data = np.ones((4, len(labels), len(xyz)))
     data[:3] = np.asarray(xyz, dtype=float).transpose(2, 1, 0)
     c["data"]["points"] = data

@@ -38,7 +38,10 @@ def test_pycgm_model_outputs_and_unlabelled_are_dropped_and_reported(real_data):
     m = read_markers(real_data / "pycgm" / "Movement_trial.c3d")
     dropped = dict(zip(m.metadata.dropped_points, m.metadata.dropped_reasons, strict=True))
     assert len(dropped) == 239 - 39
-    assert dropped["PELO"] == dropped["LFEO"] == "Plug-in Gait virtual point"
+    assert dropped["PELO"] == dropped["LFEO"] == (
+        "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES, "
+        "POINT:FORCES, POINT:MOMENTS, POINT:POWERS, POINT:MODELED_MARKERS"
+    )
     assert dropped["LHipAngles"] == dropped["LHipPower"] == "model output"
     assert dropped["CentreOfMass"] == "model output"  # listed in POINT:MODELED_MARKERS
     assert dropped["*115"] == dropped["*156"] == "unlabelled"
@@ -137,7 +140,8 @@ def test_model_output_groups_are_dropped(tmp_path):
         "model output",
         "model output",
         "model output",
-        "Plug-in Gait virtual point",
+        "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES, "
+        "POINT:MOMENTS, POINT:SCALARS",
     )
 
 
@@ -188,7 +192,12 @@ def test_c3d_without_markers_is_an_error(tmp_path):
     path = make_c3d(tmp_path / "none.c3d", [], np.zeros((10, 0, 3)))
     with pytest.raises(InputFileError, match="no marker points"):
         read_markers(path)
-    only_outputs = make_c3d(tmp_path / "outputs.c3d", ["PELO", "*1"], smooth_xyz(5, 2))
+    only_outputs = make_c3d(
+        tmp_path / "outputs.c3d",
+        ["PELO", "*1"],
+        smooth_xyz(5, 2),
+        point_groups={"ANGLES": ["LHipAngles"]},
+    )
     with pytest.raises(InputFileError, match="no markers among its 2 points"):
         read_markers(only_outputs)
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import struct
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,24 +17,41 @@ import numpy as np
 
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.errors import InputFileError, MarkerError
+from roofing_pipeline.markers.c3d_bytes import (
+    BLOCK,
+    INTEL,
+    PROCESSOR_ENDIAN,
+    FrameLayout,
+    decode_points,
+    fits,
+    swap_byte_order,
+)
 from roofing_pipeline.markers.labels import MODEL_OUTPUT_GROUPS, RAISE, select_markers
 from roofing_pipeline.markers.trajectories import MarkerTrajectories, TrajectoryMetadata
 from roofing_pipeline.markers.units import metres_per_unit
 
 C3D_KEY_BYTE = 0x50  # second byte of every C3D file
-_BLOCK = 512
-_PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian words), MIPS
+_BLOCK = BLOCK
 _SATURATED_FRAME = 65535  # header frame fields are 16-bit; longer files rely on parameters
 
 
 @dataclass(frozen=True)
 class C3dHeader:
-    """The header fields checked before ezc3d opens the file; frames as stored (1-based)."""
+    """The header fields checked before ezc3d opens the file; frames as stored (1-based).
+
+    endian: the file's byte order ("<" Intel/DEC, ">" MIPS/SGI).
+    analog_words: analog samples per 3D frame, all channels (header word 3).
+    scale: point scale (negative: float storage). size_bytes: the file's size.
+    """
 
     n_points: int
     first_frame: int
     last_frame: int
     data_start_block: int
+    endian: str = "<"
+    analog_words: int = 0
+    scale: float = -1.0
+    size_bytes: int = 0
 
 
 def read_c3d_header(path: str | Path) -> C3dHeader:
@@ -56,27 +74,43 @@ def read_c3d_header(path: str | Path) -> C3dHeader:
         raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from exc
     if head[0] < 2 or len(param_head) < 4:
         raise InputFileError(path, "truncated or corrupt C3D: no parameter section")
-    endian = _PROCESSORS.get(param_head[3])
+    endian = PROCESSOR_ENDIAN.get(param_head[3])
     if endian is None:
         raise InputFileError(path, f"not a C3D file (unknown processor type {param_head[3]})")
-    n_points, _, first, last = struct.unpack(endian + "4H", head[2:10])
+    n_points, analog_words, first, last = struct.unpack(endian + "4H", head[2:10])
+    (scale,) = struct.unpack(endian + "f", head[12:16])
     (data_start,) = struct.unpack(endian + "H", head[16:18])
     needed = max(param_start + param_head[2] * _BLOCK, (data_start - 1) * _BLOCK)
     if size < needed:
         raise InputFileError(
             path, f"truncated C3D: {size} bytes, header and parameters need {needed}"
         )
-    return C3dHeader(n_points, first, last, data_start)
+    return C3dHeader(n_points, first, last, data_start, endian, analog_words, scale, size)
 
 
-def _open_ezc3d(path: Path):
+def _open_ezc3d(path: Path, *, named: Path | None = None):
+    """ezc3d's reading of `path`; errors name `named` (the user's file) when given."""
     import ezc3d
 
     try:
         return ezc3d.c3d(str(path))
     except Exception as exc:  # SWIG raises OSError, RuntimeError or others from C++
         problem = str(exc).replace(": iostream error", "").strip() or type(exc).__name__
-        raise InputFileError(path, f"ezc3d cannot read it: {problem}") from exc
+        raise InputFileError(named or path, f"ezc3d cannot read it: {problem}") from exc
+
+
+def _open_big_endian(path: Path):
+    """ezc3d reads only little-endian files: a MIPS/SGI file is byte-swapped into a
+    temporary Intel-order copy first (ezc3d loads it whole, so the copy is deleted after)."""
+    blob = path.read_bytes()
+    try:
+        swapped = swap_byte_order(blob, source_endian=">", processor=INTEL)
+    except (struct.error, ValueError, IndexError) as exc:
+        raise InputFileError(path, f"corrupt big-endian (MIPS) C3D: {exc}") from exc
+    with tempfile.TemporaryDirectory(prefix="roofing-c3d-") as folder:
+        copy = Path(folder) / "little_endian.c3d"
+        copy.write_bytes(swapped)
+        return _open_ezc3d(copy, named=path), swapped
 
 
 def _param(group: dict, name: str) -> list:
@@ -122,11 +156,14 @@ def _expected_frames(header: C3dHeader, params) -> int | None:
 
 
 def _check_points(path: Path, shape: tuple, n_labels: int, expected: int | None) -> None:
-    """Errors for a file without points or frames, or holding fewer frames than it says."""
+    """Errors for a file without points or frames, or holding fewer frames than it says.
+
+    More POINT:LABELS than points is valid C3D (the first POINT:USED labels name the points).
+    """
     _, n_points, n_frames = shape
     if n_points == 0:
         raise InputFileError(path, "no marker points in the file (POINT:USED is 0)")
-    if n_labels != n_points:
+    if n_labels < n_points:
         raise InputFileError(path, f"{n_labels} POINT:LABELS for {n_points} points in the data")
     if n_frames == 0:
         raise InputFileError(path, "no frames in the file")
@@ -134,6 +171,57 @@ def _check_points(path: Path, shape: tuple, n_labels: int, expected: int | None)
         raise InputFileError(
             path, f"truncated C3D: header gives {expected} frames, data holds {n_frames}"
         )
+
+
+def _parameter_layout(params) -> FrameLayout:
+    point, analog = params.get("POINT", {}), params.get("ANALOG", {})
+    used = _param(point, "USED")
+    channels = _param(analog, "USED")
+    point_rate, analog_rate = _param(point, "RATE"), _param(analog, "RATE")
+    per_frame = 1
+    if point_rate and analog_rate and float(point_rate[0]) > 0:
+        per_frame = round(float(analog_rate[0]) / float(point_rate[0]))
+    n_channels = int(channels[0]) if channels else 0
+    return FrameLayout(int(used[0]) if used else 0, n_channels * per_frame)
+
+
+def _point_data(path: Path, header: C3dHeader, c3d, blob: bytes | None):
+    """(points, residuals) as ezc3d arrays: ezc3d's own when the header and parameters agree
+    on the frame layout, else decoded with the one layout that fits the data size."""
+    params = c3d["parameters"]
+    points = c3d["data"]["points"]
+    residuals = c3d["data"]["meta_points"]["residuals"]
+    from_header = FrameLayout(header.n_points, header.analog_words)
+    from_params = _parameter_layout(params)
+    if from_header == from_params:
+        return points, residuals
+    n_frames = _expected_frames(header, params) or np.shape(points)[2]
+    word_bytes = 4 if header.scale < 0 else 2
+    data_offset = (header.data_start_block - 1) * _BLOCK
+    data_bytes = header.size_bytes - data_offset
+    fitting = [
+        layout
+        for layout in (from_header, from_params)
+        if fits(layout, data_bytes=data_bytes, n_frames=n_frames, word_bytes=word_bytes)
+    ]
+    if len(fitting) != 1:
+        raise InputFileError(
+            path,
+            f"header gives {from_header.n_points} points and {from_header.analog_words} "
+            f"analog words per frame, parameters {from_params.n_points} and "
+            f"{from_params.analog_words} (POINT:USED, ANALOG:USED x rate ratio), and the "
+            f"{data_bytes}-byte data fits {'both' if fitting else 'neither'}",
+        )
+    if blob is None:
+        blob = path.read_bytes()
+    return decode_points(
+        blob,
+        endian="<",
+        layout=fitting[0],
+        data_offset=data_offset,
+        n_frames=n_frames,
+        scale=header.scale,
+    )
 
 
 @dataclass(frozen=True)
@@ -145,14 +233,20 @@ class C3dPoints:
     header: C3dHeader
     c3d: Any
     point: dict
+    coordinates: np.ndarray  # (4, points, frames) as stored, ezc3d's layout
+    residuals: np.ndarray  # (1, points, frames), negative for an invalid sample
 
     def param(self, name: str) -> list:
         """A POINT parameter's value as a list, [] when absent."""
         return _param(self.point, name)
 
     def labels(self, name: str = "LABELS") -> list[str]:
-        """POINT:LABELS (or another label list, e.g. ANGLES), continuations merged."""
-        return _merged(self.point, name)
+        """POINT:LABELS (or another label list, e.g. ANGLES), continuations merged; LABELS
+        and DESCRIPTIONS cut to the points in the data (the format allows more entries)."""
+        values = _merged(self.point, name)
+        if name in ("LABELS", "DESCRIPTIONS"):
+            values = values[: np.shape(self.coordinates)[1]]
+        return values
 
     def metres_per_unit(self) -> float:
         """Metres per stored unit, from POINT:UNITS (InputFileError when unknown)."""
@@ -167,9 +261,9 @@ class C3dPoints:
         """(frames, len(columns), 3) times `scale`, NaN where missing (residual < 0, or
         exactly (0, 0, 0))."""
         cols = list(columns)
-        xyz = np.asarray(self.c3d["data"]["points"], dtype=np.float64)[:3, cols, :]
+        xyz = np.asarray(self.coordinates, dtype=np.float64)[:3, cols, :]
         xyz = xyz.transpose(2, 1, 0)
-        residuals = np.asarray(self.c3d["data"]["meta_points"]["residuals"], dtype=np.float64)
+        residuals = np.asarray(self.residuals, dtype=np.float64)
         missing = residuals[0, cols, :].T < 0
         missing |= np.all(xyz == 0.0, axis=2)
         xyz = xyz * scale
@@ -182,12 +276,16 @@ def open_c3d_points(path: str | Path) -> C3dPoints:
     points or frames, or holding fewer frames than its header says."""
     path = Path(path)
     header = read_c3d_header(path)
-    c3d = _open_ezc3d(path)
+    if header.endian == ">":
+        c3d, blob = _open_big_endian(path)
+    else:
+        c3d, blob = _open_ezc3d(path), None
     params = c3d["parameters"]
     point = params.get("POINT", {})
-    shape = np.shape(c3d["data"]["points"])
+    coordinates, residuals = _point_data(path, header, c3d, blob)
+    shape = np.shape(coordinates)
     _check_points(path, shape, len(_merged(point, "LABELS")), _expected_frames(header, params))
-    return C3dPoints(path, header, c3d, point)
+    return C3dPoints(path, header, c3d, point, coordinates, residuals)
 
 
 def read_c3d(
@@ -205,6 +303,9 @@ def read_c3d(
     scale = opened.metres_per_unit()
     units = opened.param("UNITS")
     model_outputs = [x for g in MODEL_OUTPUT_GROUPS for x in _merged(point, g)]
+    output_groups = [
+        g for g in MODEL_OUTPUT_GROUPS if any(str(x).strip() for x in _merged(point, g))
+    ]
     subjects = params.get("SUBJECTS", {})
     selection = select_markers(
         path,
@@ -213,6 +314,8 @@ def read_c3d(
         subject=subject,
         file_subjects=[str(s).strip() for s in _param(subjects, "NAMES")],
         duplicates=duplicates,
+        descriptions=opened.labels("DESCRIPTIONS"),
+        output_groups=output_groups,
     )
     positions = opened.points(selection.columns, scale=scale)
     metadata = TrajectoryMetadata(

@@ -71,16 +71,40 @@ def is_unlabelled(name: str) -> bool:
     return name == "" or name.startswith("*")
 
 
-def _classify(raw: str, model_outputs: frozenset[str]) -> tuple[str, str, str]:
-    """(subject, name, reason) where reason is "" for a marker candidate."""
+def _classify(
+    raw: str, model_outputs: frozenset[str], description: str, virtual_reason: str
+) -> tuple[str, str, str]:
+    """(subject, name, reason) where reason is "" for a marker candidate.
+
+    virtual_reason: why a point named like a Plug-in Gait virtual point is one in this file
+        ("" when the file shows no Plug-in Gait outputs: such names are then markers).
+    """
     subject, name = split_subject(raw)
     if is_unlabelled(name):
         return subject, name, "unlabelled"
     if raw.strip() in model_outputs or name in model_outputs:
         return subject, name, "model output"
-    if name in PLUG_IN_GAIT_VIRTUAL_POINTS:
-        return subject, name, "Plug-in Gait virtual point"
+    if name in PLUG_IN_GAIT_VIRTUAL_POINTS and virtual_reason and not _says_marker(description):
+        return subject, name, virtual_reason
     return subject, name, ""
+
+
+def _says_marker(description: str) -> bool:
+    """A POINT:DESCRIPTIONS entry that calls the point a marker (e.g. "Right foot marker")."""
+    return "marker" in description.lower()
+
+
+def virtual_point_reason(output_groups: Sequence[str]) -> str:
+    """The drop reason of Plug-in Gait virtual points in a file whose POINT groups
+    `output_groups` (e.g. ["ANGLES", "POWERS"]) list model outputs; "" when none do.
+
+    Nexus writes the PiG segment points (PELO, LFEO, ...) only beside the PiG outputs it
+    lists in these groups; without them a point named LFOO is a marker someone named so.
+    """
+    if not output_groups:
+        return ""
+    listed = ", ".join(f"POINT:{g}" for g in output_groups)
+    return f"Plug-in Gait virtual point: the file lists model outputs in {listed}"
 
 
 def _choose_subject(
@@ -110,6 +134,8 @@ def select_markers(
     subject: str | None = None,
     file_subjects: Sequence[str] = (),
     duplicates: str = RAISE,
+    descriptions: Sequence[str] = (),
+    output_groups: Sequence[str] = (),
 ) -> LabelSelection:
     """Sort the POINT labels of `path` into kept markers and dropped points.
 
@@ -118,12 +144,21 @@ def select_markers(
     file_subjects: subject names the file declares (C3D SUBJECTS:NAMES), used when
         markers carry no prefix.
     duplicates: "error" raises on a repeated marker name; "first" keeps the first and warns.
+    descriptions: POINT:DESCRIPTIONS, one per label (missing entries count as "").
+    output_groups: the POINT groups of the file that list model outputs (MODEL_OUTPUT_GROUPS
+        that are present and non-empty); names of Plug-in Gait virtual points are dropped
+        only when there are some, and only when their description does not call them markers.
     """
     if duplicates not in DUPLICATE_POLICIES:
         raise ValueError(f"duplicates must be one of {DUPLICATE_POLICIES}, got {duplicates!r}")
     outputs = frozenset(x.strip() for x in model_outputs)
     outputs |= {split_subject(x)[1] for x in outputs}
-    classified = [_classify(raw, outputs) for raw in raw_labels]
+    virtual = virtual_point_reason(output_groups)
+    texts = [*descriptions, *[""] * (len(raw_labels) - len(descriptions))]
+    classified = [
+        _classify(raw, outputs, str(text), virtual)
+        for raw, text in zip(raw_labels, texts, strict=False)
+    ]
     prefixes = [s for s, _, reason in classified if not reason]
     chosen = _choose_subject(path, prefixes, subject, file_subjects)
     columns: list[int] = []
@@ -157,7 +192,10 @@ def _check_duplicates(
         return
     names = ", ".join(dupes)
     if policy == RAISE:
-        raise InputFileError(path, f"duplicate marker labels: {names}")
+        raise InputFileError(
+            path,
+            f"duplicate marker labels: {names}; keep the first of each with --duplicates first",
+        )
     warnings.warn(
         f"{path}: duplicate marker labels {names}: kept the first of each, dropped the others",
         stacklevel=3,

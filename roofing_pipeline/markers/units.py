@@ -8,19 +8,41 @@ from roofing_pipeline.errors import InputFileError
 
 # Metres per stored unit. Names are matched after stripping and lower-casing.
 METRES_PER_UNIT = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+# Spelled-out names; a truncation of one of them (C3D systems write 4-character fields, e.g.
+# "mete") is accepted when it is at least _MIN_TRUNCATED long and all names it starts agree.
+_SPELLED = {
+    f"{prefix}{stem}{plural}": scale
+    for prefix, scale in (("", 1.0), ("centi", 1e-2), ("milli", 1e-3))
+    for stem in ("meter", "metre")
+    for plural in ("", "s")
+}
+_MIN_TRUNCATED = 4
+
+
+def _scale_of(key: str) -> float | None:
+    if key in METRES_PER_UNIT:
+        return METRES_PER_UNIT[key]
+    if len(key) < _MIN_TRUNCATED:
+        return None
+    scales = {scale for name, scale in _SPELLED.items() if name.startswith(key)}
+    return scales.pop() if len(scales) == 1 else None
 
 
 def metres_per_unit(path: Path, units: str | None, *, where: str) -> float:
-    """Scale from the stored unit to metres; InputFileError when missing or unknown.
+    """Scale from the stored unit to metres; InputFileError when missing, unknown or ambiguous.
 
+    Accepts mm, cm, m, their spelled-out names (metres, millimeters, ...) and truncations of
+    those of 4 or more characters ("mete", "mill").
     where: the field the unit came from (e.g. "POINT:UNITS"), named in the error.
     """
     if units is None or not units.strip():
         raise InputFileError(path, f"{where} missing: cannot tell millimetres from metres")
-    key = units.strip().lower()
-    if key not in METRES_PER_UNIT:
+    scale = _scale_of(units.strip().lower())
+    if scale is None:
         known = ", ".join(METRES_PER_UNIT)
         raise InputFileError(
-            path, f"unknown length unit {units.strip()!r} in {where} (known: {known})"
+            path,
+            f"unknown length unit {units.strip()!r} in {where} (known: {known}, or a spelled-out "
+            "name such as metres)",
         )
-    return METRES_PER_UNIT[key]
+    return scale
