@@ -44,3 +44,13 @@ class VideoError(RoofingError):
 
 class SolverError(RoofingError):
     """An optimisation that cannot be set up (too few markers, no overlap with the set)."""
+
+
+class OutputError(RoofingError):
+    """An output that cannot be written there: a folder where a file goes, a file where a
+    folder goes, a folder without write permission."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")

@@ -113,6 +113,75 @@ def test_atomic_dir_killed_between_its_renames_leaves_the_old_folder_recoverable
     assert _texts(target) == NEW and sorted(p.name for p in tmp_path.iterdir()) == ["step"]
 
 
+# Like KILLED_WRITER, for a pair of files written by atomic_files (markers and report).
+KILLED_PAIR_WRITER = r"""
+import os, signal, sys
+from pathlib import Path
+from roofing_pipeline.atomic import atomic_files
+
+folder, kill_at, tag = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+calls = 0
+
+def counted(fn):
+    def call(*args, **kwargs):
+        global calls
+        calls += 1
+        if calls == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return fn(*args, **kwargs)
+    return call
+
+for name in ("mkdir", "rename", "replace", "unlink", "rmdir", "chmod"):
+    setattr(os, name, counted(getattr(os, name)))
+with atomic_files(folder / "walk.trc", folder / "walk.clean.json") as (trc, report):
+    trc.write_text(tag + " markers")
+    report.write_text(tag + " report")
+print(calls)
+"""
+PAIR = ("walk.trc", "walk.clean.json")
+
+
+def _pair(folder: Path) -> list[str]:
+    return [(folder / name).read_text().split()[0] for name in PAIR]
+
+
+def _killed_pair_writer(folder: Path, kill_at: int, tag: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-c", KILLED_PAIR_WRITER, str(folder), str(kill_at), tag]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def test_atomic_files_killed_at_any_call_leaves_both_old_or_both_new(tmp_path):
+    from roofing_pipeline.atomic import atomic_files
+
+    folder = tmp_path / "out"
+
+    def prepare():
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir()
+        for name in PAIR:
+            (folder / name).write_text(f"old {name}")
+
+    prepare()
+    done = _killed_pair_writer(folder, 0, "new")
+    assert done.returncode == 0 and _pair(folder) == ["new", "new"]
+    calls = int(done.stdout)
+    outcomes = set()
+    for kill_at in range(1, calls + 1):
+        prepare()
+        killed = _killed_pair_writer(folder, kill_at, "new")
+        assert killed.returncode == -signal.SIGKILL, killed.stderr
+        # The next run of the same outputs first finishes or discards what the kill left.
+        with atomic_files(folder / PAIR[0], folder / PAIR[1]) as temps:
+            left = sorted(p.name for p in folder.iterdir())
+            outcomes.add(tuple(_pair(folder)))
+            assert _pair(folder) in (["old", "old"], ["new", "new"]), kill_at
+            for tmp, name in zip(temps, PAIR, strict=True):
+                tmp.write_text(f"next {name}")
+        assert [p.name for p in folder.iterdir() if p.name.startswith(".")] == [], left
+        assert _pair(folder) == ["next", "next"]
+    assert outcomes == {("old", "old"), ("new", "new")}  # kills before and after the commit
+
+
 # --- the standalone commands -------------------------------------------------------------
 
 
@@ -200,13 +269,16 @@ def test_killed_markers_clean_leaves_old_or_new_files(synthetic_session, tmp_pat
             path.write_bytes(data)
 
     def check() -> str:
-        # Each file is whole; the markers are renamed in before their report.
+        # The pair is one commit: after the recovery the next run makes (it finishes the
+        # renames a kill interrupted), both files are old or both new, and nothing is left.
+        remove_stale_temporaries(out)
         states = [
             "new" if p.read_bytes() == new[p] else "old" if p.read_bytes() == old[p] else "?"
             for p in (target, report)
         ]
-        assert "?" not in states and states != ["old", "new"], states
-        return "+".join(states)
+        assert states in (["old", "old"], ["new", "new"]), states
+        assert sorted(p.name for p in out.iterdir()) == sorted([target.name, report.name])
+        return states[0]
 
     _kill_repeatedly(cmd, out, writing_s, seed=11, kills=4, prepare=prepare, check=check)
 

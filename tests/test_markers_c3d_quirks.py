@@ -17,7 +17,8 @@ from roofing_pipeline.markers.io import read_markers
 
 
 def _record(blob: bytes, group: str, name: str):
-    (found,) = [r for r in parameter_records(blob, endian="<") if (r.group, r.name) == (group, name)]
+    records = parameter_records(blob, endian="<")
+    (found,) = [r for r in records if (r.group, r.name) == (group, name)]
     return found
 
 
@@ -76,7 +77,7 @@ def test_header_analog_words_fitting_neither_layout_is_refused(tmp_path):
     blob[4:6] = struct.pack("<H", 40)
     path = tmp_path / "neither.c3d"
     path.write_bytes(bytes(blob))
-    with pytest.raises(InputFileError, match="40 analog words per frame.*fits neither") as err:
+    with pytest.raises(InputFileError, match=r"40 analog words per frame.*fits neither") as err:
         read_markers(path)
     assert "\n" not in str(err.value)
 

@@ -38,10 +38,11 @@ def test_pycgm_model_outputs_and_unlabelled_are_dropped_and_reported(real_data):
     m = read_markers(real_data / "pycgm" / "Movement_trial.c3d")
     dropped = dict(zip(m.metadata.dropped_points, m.metadata.dropped_reasons, strict=True))
     assert len(dropped) == 239 - 39
-    assert dropped["PELO"] == dropped["LFEO"] == (
+    virtual = (
         "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES, "
         "POINT:FORCES, POINT:MOMENTS, POINT:POWERS, POINT:MODELED_MARKERS"
     )
+    assert dropped["PELO"] == dropped["LFEO"] == virtual
     assert dropped["LHipAngles"] == dropped["LHipPower"] == "model output"
     assert dropped["CentreOfMass"] == "model output"  # listed in POINT:MODELED_MARKERS
     assert dropped["*115"] == dropped["*156"] == "unlabelled"

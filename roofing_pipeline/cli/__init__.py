@@ -47,6 +47,11 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
     return f"roofing-pipeline: warning: {message}\n"
 
 
+def _os_problem(exc: OSError) -> str:
+    problem = exc.strerror or str(exc) or type(exc).__name__
+    return f"{exc.filename}: {problem}" if exc.filename else problem
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     parser = build_parser()
@@ -59,6 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except RoofingError as exc:
         print(f"roofing-pipeline: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # The file system refused (permissions, a full disk, a path that is no folder) where
+        # no check named it first: still one line naming the file, not a traceback.
+        print(f"roofing-pipeline: error: {_os_problem(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("roofing-pipeline: interrupted", file=sys.stderr)

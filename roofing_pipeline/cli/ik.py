@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from roofing_pipeline.cli.arguments import non_negative, positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("ik", help="inverse kinematics of a trial on a scaled subject")
@@ -14,13 +16,18 @@ def register(subparsers) -> None:
     p.add_argument(
         "--config", type=Path, help="settings TOML ([settings.clean], [settings.ik] tables)"
     )
-    p.add_argument("--workers", type=int, help="processes solving chunks (default 2)")
-    p.add_argument("--max-gap-s", type=float, help="longest spline-filled gap (s, default 0.2)")
+    p.add_argument("--workers", type=positive_int, help="processes solving chunks (default 2)")
+    p.add_argument(
+        "--max-gap-s", type=non_negative, help="longest spline-filled gap (s, default 0.2)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from roofing_pipeline.atomic import prepare_output
+
+    prepare_output(args.output, folder=True)  # a bad output path fails before the work
     import dataclasses
 
     from roofing_pipeline.trial.run_ik import IKOptions, run_ik

@@ -133,7 +133,7 @@ def _summary_lines(result, output: Path, report_path: Path) -> list[str]:
 
 
 def run_clean(args: argparse.Namespace) -> int:
-    from roofing_pipeline.atomic import atomic_path
+    from roofing_pipeline.atomic import atomic_files, prepare_output
     from roofing_pipeline.markers.cleaning import (
         CleanSettings,
         clean_markers,
@@ -145,18 +145,23 @@ def run_clean(args: argparse.Namespace) -> int:
 
     output = check_output_suffix(args.output)
     report_path = args.report or report_path_for(output)
+    for path in (output, report_path):  # before the work: a bad path fails fast
+        prepare_output(path, folder=False)
     clusters, source = _clusters(args)
     markers = _read(args, args.input)
     lowpass = None if args.no_lowpass else (args.lowpass_hz or CleanSettings().lowpass_hz)
     settings = CleanSettings(max_gap_s=args.max_gap_s, lowpass_hz=lowpass)
     result = clean_markers(markers, settings=settings, clusters=clusters, clusters_source=source)
     data = report_dict(result.report, result.markers, output=str(output))
-    # Report first into a temporary file, renamed only once the markers are written, so a
-    # failure leaves neither file behind.
-    with atomic_path(report_path) as tmp:
-        tmp.write_text(report_text(data), encoding="utf-8")
+    # Both written to temporaries, then renamed in as one commit (a kill between the
+    # renames is finished by the next run): never markers without their report.
+    with atomic_files(output, report_path) as (tmp_output, tmp_report):
         write_markers(
-            result.markers, output, trc_units=args.trc_units, subject_prefix=args.subject_prefix
+            result.markers,
+            tmp_output,
+            trc_units=args.trc_units,
+            subject_prefix=args.subject_prefix,
         )
+        tmp_report.write_text(report_text(data), encoding="utf-8")
     print("\n".join(_summary_lines(result, output, report_path)))
     return 0

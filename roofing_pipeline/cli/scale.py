@@ -64,6 +64,9 @@ def _manual(pairs: list[str]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from roofing_pipeline.atomic import prepare_output
+
+    prepare_output(args.output, folder=True)  # a bad output path fails before the work
     from roofing_pipeline.errors import ConfigError
     from roofing_pipeline.markers.io import read_markers
     from roofing_pipeline.model.build import build_human_model

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from roofing_pipeline.atomic import prepare_output
+from roofing_pipeline.cli.arguments import positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("run", help="scale, IK and export a whole session (resumable)")
@@ -28,7 +31,9 @@ def register(subparsers) -> None:
         "demo", help="generate a synthetic roofing session, run it, print the accuracy"
     )
     p.add_argument("-o", "--output", type=Path, required=True, help="demo folder")
-    p.add_argument("--subjects", type=int, default=2, help="synthetic subjects (default 2)")
+    p.add_argument(
+        "--subjects", type=positive_int, default=2, help="synthetic subjects (default 2)"
+    )
     p.add_argument("--duration-s", type=float, default=4.0, help="task trial length (s)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the generator")
     _add_common(p)
@@ -49,7 +54,7 @@ def run_settings(args: argparse.Namespace) -> int:
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--workers", type=positive_int, default=2, help="parallel processes (default 2)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run steps on a Dask scheduler")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -58,6 +63,7 @@ def run_run(args: argparse.Namespace) -> int:
     from roofing_pipeline.config.session import load_session
     from roofing_pipeline.session.runner import run_session, summary_table
 
+    prepare_output(args.output, folder=True)  # a bad output path fails before the work
     session = load_session(args.session)
     summary = run_session(
         session,
@@ -86,8 +92,10 @@ def run_export(args: argparse.Namespace) -> int:
     from roofing_pipeline.config.session import load_session
     from roofing_pipeline.session.runner import run_session, summary_table
 
+    prepare_output(args.output, folder=False)  # a bad output path fails before the work
     session = load_session(args.session)
     work = args.work_dir or args.output.with_name(args.output.stem + "_work")
+    prepare_output(work, folder=True)
     summary = run_session(
         session,
         work,
@@ -105,6 +113,7 @@ def run_export(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     from roofing_pipeline.demo import run_demo as demo
 
+    prepare_output(args.output, folder=True)
     result = demo(
         args.output,
         n_subjects=args.subjects,

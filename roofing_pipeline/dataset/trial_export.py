@@ -203,12 +203,15 @@ class _SampleSink:
             self.seconds_write += time.perf_counter() - t
 
 
-def _decode_into(sink: _SampleSink, *, progress: bool, where: str) -> float:
-    """Feed the planned frames of every video to the sink; returns seconds waiting on decode."""
+def _decode_into(sink: _SampleSink, *, progress: bool, label: str) -> float:
+    """Feed the planned frames of every video to the sink; returns seconds waiting on decode.
+
+    label: the progress bar's label ("S1 shingles_01": subject and trial, no paths).
+    """
     plan = sink.inputs.plan
     stream = synced_frames([v.path for v in sink.inputs.videos.videos], plan.frame_idx.tolist())
     waited = 0.0
-    with tqdm(total=len(plan.frame_idx), unit="frame", desc=where, disable=not progress) as bar:
+    with tqdm(total=len(plan.frame_idx), unit="frame", desc=label, disable=not progress) as bar:
         while True:
             t = time.perf_counter()
             item = next(stream, None)
@@ -246,7 +249,8 @@ def export_trial(
     )
     t_inputs = time.perf_counter() - t0
     sink = _SampleSink(writer, inputs, ids, settings)
-    t_decode = _decode_into(sink, progress=progress, where=where)
+    label = f"{job.subject} {job.trial.name}"
+    t_decode = _decode_into(sink, progress=progress, label=label)
     result = TrialExport(
         subject=job.subject,
         trial=job.trial.name,

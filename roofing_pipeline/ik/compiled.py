@@ -32,6 +32,29 @@ def default_cache_dir() -> Path:
     return Path(root) / "roofing-pipeline" / "ik"
 
 
+def writable_cache_dir(cache_dir: Path) -> Path:
+    """`cache_dir` if a library can be written there, else a temporary cache (with a
+    warning): a read-only home or $ROOFING_PIPELINE_CACHE costs a compile per run, not a run."""
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=".tmp", dir=cache_dir)
+    except OSError as exc:
+        fallback = Path(tempfile.gettempdir()) / f"roofing-pipeline-ik-{os.getuid()}"
+        if fallback.resolve() == cache_dir.resolve():
+            raise SolverError(
+                f"{cache_dir}: cannot write compiled IK code: {exc.strerror}"
+            ) from exc
+        warnings.warn(
+            f"IK cache folder {cache_dir} is not writable ({exc.strerror or exc}); compiled "
+            f"code goes to the temporary cache {fallback} (set ROOFING_PIPELINE_CACHE)",
+            stacklevel=3,
+        )
+        return writable_cache_dir(fallback)
+    os.close(fd)
+    os.unlink(probe)
+    return cache_dir
+
+
 def _compile(function, cache_dir: Path) -> Path:
     import casadi as ca
 
@@ -55,7 +78,9 @@ def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2"
     compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
     if compiler is None:
         raise SolverError("no C compiler found (set CC)")
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    writable = writable_cache_dir(cache_dir)
+    if writable != cache_dir:
+        return build_library(name, source, writable, optimise)
     partial = library.with_suffix(f".{os.getpid()}.tmp")
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp, f"{name}.c")

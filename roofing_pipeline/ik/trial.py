@@ -79,6 +79,23 @@ def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
     return targets, frame_weights(problem, valid, filled), filled
 
 
+def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> str:
+    """Why tracking solved no frame of `markers`, from the root markers the frames hold."""
+    _, sqrt_w, _ = trial_arrays(problem, markers)
+    mask = problem.root_marker_mask
+    names = ", ".join(n for n, r in zip(problem.marker_names, mask, strict=True) if r)
+    most = int(np.count_nonzero((sqrt_w > 0) & mask, axis=1).max())
+    warm = problem.settings.min_root_markers
+    cold = max(warm, 3)
+    source = markers.metadata.source_file or "trial"
+    if most < cold:
+        return (
+            f"{source}: IK solved no frame: every frame misses root markers (at most {most} "
+            f"of {names} present in a frame; the first frame solved needs {cold})"
+        )
+    return f"{source}: IK solved no frame, although frames hold {most} root markers ({names})"
+
+
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
     """The trial cut into chunks of `settings.chunk_frames` frames."""
     targets, sqrt_w, filled = trial_arrays(problem, markers)

@@ -98,6 +98,7 @@ def _data(path: Path, lines: list[str], n_markers: int) -> tuple[np.ndarray, int
     width = 2 + 3 * n_markers
     # Filled row by row: a list of Python floats would cost ~4x the array on long trials.
     table = np.empty((len(lines) - 5, width))
+    line_numbers = np.empty(len(lines) - 5, dtype=np.int64)
     n_rows = 0
     for line_no, line in enumerate(lines[5:], start=6):
         if not line.strip():
@@ -110,12 +111,30 @@ def _data(path: Path, lines: list[str], n_markers: int) -> tuple[np.ndarray, int
                 f"X Y Z of {n_markers} markers)",
             )
         table[n_rows] = [_number(path, f, line_no) for f in fields[:width]]
+        line_numbers[n_rows] = line_no
         n_rows += 1
     if not n_rows:
         raise InputFileError(path, "TRC has no data rows")
     table = table[:n_rows]
+    _check_frames_increase(path, table[:, 0], line_numbers[:n_rows])
     first = table[0, 0]
     return table, int(first) if np.isfinite(first) else 1
+
+
+def _check_frames_increase(path: Path, frames: np.ndarray, line_numbers: np.ndarray) -> None:
+    """InputFileError at the first Frame# not above the one before (a repeated or
+    reordered frame would be read as an extra sample a period later)."""
+    numbered = np.flatnonzero(np.isfinite(frames))
+    steps = np.diff(frames[numbered])
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        before, row = numbered[bad[0]], numbered[bad[0] + 1]
+        what = "repeats" if frames[row] == frames[before] else "goes back from"
+        raise InputFileError(
+            path,
+            f"line {line_numbers[row]}: Frame# {frames[row]:g} {what} frame "
+            f"{frames[before]:g} of line {line_numbers[before]}; frames must increase",
+        )
 
 
 def _check_counts(path: Path, header: dict[str, str], n_rows: int, n_markers: int) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
 from roofing_pipeline.model.build import build_human_model
@@ -51,6 +52,8 @@ def scale_subject(
     """Scale the generic model (default: the default definition's) to the static trial and
     place the marker set on it."""
     options = options or ScaleOptions()
+    if not static.valid.any():
+        raise MarkerError(f"{static.metadata.source_file}: every marker is missing in every frame")
     generic = generic or build_human_model(load_model_definition())
     definition = generic.definition
     if definition.kind == "osim":

@@ -27,9 +27,18 @@ class StaticWindow:
     worst_marker: str
 
 
+# Speed given to a frame pair without any marker in both: no window prefers it, and unlike
+# inf it keeps the running sums finite (inf - inf would make argmin pick a NaN window).
+_NO_SPEED_M_S = 1e6
+
+
 def _speeds(markers: MarkerTrajectories) -> np.ndarray:
+    """Mean marker speed between consecutive frames (m/s), NaN where no marker is in both."""
     v = np.linalg.norm(np.diff(markers.positions_m, axis=0), axis=2) * markers.rate_hz
-    return np.nanmean(np.where(np.isfinite(v), v, np.nan), axis=1)
+    valid = np.isfinite(v)
+    count = valid.sum(axis=1)
+    total = np.where(valid, v, 0.0).sum(axis=1)
+    return np.divide(total, count, out=np.full(len(v), np.nan), where=count > 0)
 
 
 def find_static_window(
@@ -50,7 +59,7 @@ def find_static_window(
             )
     else:
         n = min(F, max(2, round(window_s * markers.rate_hz)))
-        speed = np.nan_to_num(_speeds(markers), nan=np.inf) if F > 1 else np.zeros(1)
+        speed = np.nan_to_num(_speeds(markers), nan=_NO_SPEED_M_S) if F > 1 else np.zeros(1)
         if F <= n:
             start = 0
         else:

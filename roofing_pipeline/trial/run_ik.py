@@ -13,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from roofing_pipeline.atomic import atomic_dir
+from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
@@ -24,7 +25,7 @@ from roofing_pipeline.ik.pose import (
 )
 from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
-from roofing_pipeline.ik.trial import solve_chunks
+from roofing_pipeline.ik.trial import no_frame_solved_reason, solve_chunks
 from roofing_pipeline.markers.cleaning import (
     CleanSettings,
     clean_markers,
@@ -152,6 +153,8 @@ def run_ik(
                 solved = np.isfinite(pose.q[:, 0])
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
             seconds = time.perf_counter() - t0
+            if not stats.solved:  # outputs of nothing are an error, not a result
+                raise SolverError(no_frame_solved_reason(problem, markers))
             for key, mask in masks.items():
                 ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
                 ds.attrs["marker_order"] = "marker_names"
