@@ -4,6 +4,7 @@ Plug-in Gait outputs in files without any. Each file is built here with ezc3d, t
 
 from __future__ import annotations
 
+import json
 import struct
 
 import ezc3d
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 from test_markers_helpers import make_c3d, smooth_xyz
 
+from roofing_pipeline.cli import main
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.markers.c3d_bytes import MIPS, parameter_records, swap_byte_order
 from roofing_pipeline.markers.io import read_markers
@@ -104,6 +106,48 @@ def test_big_endian_file_reads_as_its_little_endian_twin(tmp_path):
     np.testing.assert_array_equal(b.positions_m, a.positions_m)
 
 
+def _int16_copy(blob: bytes, *, scale: float) -> bytes:
+    """The float-stored C3D `blob` (ezc3d writes only float) stored as int16 times `scale`."""
+    out = bytearray(blob)
+    out[12:16] = struct.pack("<f", scale)
+    record = _record(blob, "POINT", "SCALE")
+    out[record.data_offset : record.data_offset + 4] = struct.pack("<f", scale)
+    (n_points,) = struct.unpack("<H", blob[2:4])
+    (data_start,) = struct.unpack("<H", blob[16:18])
+    offset = (data_start - 1) * 512
+    values = np.frombuffer(blob, dtype="<f4", offset=offset).reshape(-1, n_points, 4)
+    words = np.zeros(values.shape, dtype="<i2")
+    words[..., :3] = np.round(values[..., :3] / scale)
+    words[..., 3] = np.where(values[..., 3] < 0, -1, 0)
+    data = words.tobytes()
+    return bytes(out[:offset]) + data + bytes(-len(data) % 512)
+
+
+def test_big_endian_int16_file_reads_as_its_little_endian_twin(tmp_path):
+    xyz = smooth_xyz(9, 2, seed=10, scale=1000)
+    residuals = np.zeros((9, 2))
+    residuals[3, 1] = -1.0
+    blob = make_c3d(tmp_path / "f.c3d", ["A", "B"], xyz, residuals=residuals).read_bytes()
+    little = tmp_path / "int_le.c3d"
+    little.write_bytes(_int16_copy(blob, scale=0.1))
+    big = tmp_path / "int_be.c3d"
+    big.write_bytes(swap_byte_order(little.read_bytes(), source_endian="<", processor=MIPS))
+    a, b = read_markers(little), read_markers(big)
+    expected = xyz / 1000
+    expected[3, 1] = np.nan
+    np.testing.assert_allclose(a.positions_m, expected, atol=0.06e-3)  # 0.1 mm steps
+    np.testing.assert_array_equal(b.positions_m, a.positions_m)
+
+
+def test_header_disagreeing_with_parameters_that_fit_is_decoded_with_the_parameters(tmp_path):
+    xyz = smooth_xyz(30, 2, seed=11, scale=1000)
+    blob = _analog_file(tmp_path, xyz)
+    blob[4:6] = struct.pack("<H", 40)  # the header is wrong, the parameters right
+    path = tmp_path / "header40.c3d"
+    path.write_bytes(bytes(blob))
+    np.testing.assert_allclose(read_markers(path).positions_m, xyz / 1000, rtol=1e-6)
+
+
 @pytest.mark.parametrize(("units", "scale"), [("mete", 1.0), ("metres", 1.0), ("mill", 1e-3)])
 def test_truncated_and_spelled_out_units_read(tmp_path, units, scale):
     xyz = smooth_xyz(6, 2, seed=9)
@@ -128,7 +172,7 @@ def test_pig_named_markers_are_kept_in_a_file_without_pig_outputs(tmp_path):
 
 
 def test_pig_virtual_points_dropped_only_beside_pig_outputs_unless_described_as_markers(
-    tmp_path,
+    tmp_path, capsys
 ):
     labels = ["LASI", "PELO", "LFOO", "LHipAngles"]
     descriptions = ["", "", "Left foot marker", ""]
@@ -142,10 +186,18 @@ def test_pig_virtual_points_dropped_only_beside_pig_outputs_unless_described_as_
     m = read_markers(path)
     assert m.labels == ("LASI", "LFOO")
     dropped = dict(zip(m.metadata.dropped_points, m.metadata.dropped_reasons, strict=True))
-    assert dropped == {
-        "PELO": "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES",
-        "LHipAngles": "model output",
-    }
+    why = "Plug-in Gait virtual point: the file lists model outputs in POINT:ANGLES"
+    assert dropped == {"PELO": why, "LHipAngles": "model output"}
+    # Reported by `markers inspect` and in the clean report, each point with its reason.
+    assert main(["markers", "inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"  {why} (1):\n    PELO\n" in out and "  model output (1):\n    LHipAngles" in out
+    assert main(["markers", "clean", str(path), "-o", str(tmp_path / "c.trc")]) == 0
+    report = json.loads((tmp_path / "c.clean.json").read_text())
+    assert report["dropped_points"] == [
+        {"label": "PELO", "reason": why},
+        {"label": "LHipAngles", "reason": "model output"},
+    ]
 
 
 def test_duplicate_labels_error_names_the_flag(tmp_path):
