@@ -1,4 +1,4 @@
-"""The raw C3D layout that ezc3d does not check: parameter records, byte order, frame stride.
+"""The raw C3D layout that ezc3d does not check: header, parameter records, byte order, stride.
 
 Layout (C3D user guide): a 512-byte header of 16-bit words (floats at words 7-8, 11-12 and
 153-188, characters at 189-197 and 199-234); a parameter section of records starting with a
@@ -11,16 +11,73 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from roofing_pipeline.errors import InputFileError
+
 BLOCK = 512
+C3D_KEY_BYTE = 0x50  # second byte of every C3D file
 INTEL, DEC, MIPS = 84, 85, 86
 PROCESSOR_ENDIAN = {INTEL: "<", DEC: "<", MIPS: ">"}  # DEC words are little-endian
 # Header byte ranges by kind; everything else in the header is 16-bit words.
 _HEADER_FLOATS = ((12, 16), (20, 24), (304, 376))
 _HEADER_BYTES = ((0, 2), (376, 394), (396, 468))
 _WORD_BYTES = {-1: 1, 1: 1, 2: 2, 4: 4}  # parameter type code -> bytes per element
+
+
+@dataclass(frozen=True)
+class C3dHeader:
+    """The header fields checked before ezc3d opens the file; frames as stored (1-based).
+
+    endian: the file's byte order ("<" Intel/DEC, ">" MIPS/SGI).
+    analog_words: analog samples per 3D frame, all channels (header word 3).
+    scale: point scale (negative: float storage). size_bytes: the file's size.
+    """
+
+    n_points: int
+    first_frame: int
+    last_frame: int
+    data_start_block: int
+    endian: str = "<"
+    analog_words: int = 0
+    scale: float = -1.0
+    size_bytes: int = 0
+
+
+def read_c3d_header(path: str | Path) -> C3dHeader:
+    """Read and sanity-check the C3D header and parameter-section extent of `path`."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(BLOCK)
+            if size == 0:
+                raise InputFileError(path, "empty file (0 bytes)")
+            if len(head) < 2 or head[1] != C3D_KEY_BYTE:
+                raise InputFileError(path, "not a C3D file (byte 2 is not 0x50)")
+            if len(head) < BLOCK:
+                raise InputFileError(path, f"truncated C3D: {size} bytes, header needs 512")
+            param_start = (head[0] - 1) * BLOCK
+            f.seek(max(param_start, 0))
+            param_head = f.read(4)
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from exc
+    if head[0] < 2 or len(param_head) < 4:
+        raise InputFileError(path, "truncated or corrupt C3D: no parameter section")
+    endian = PROCESSOR_ENDIAN.get(param_head[3])
+    if endian is None:
+        raise InputFileError(path, f"not a C3D file (unknown processor type {param_head[3]})")
+    n_points, analog_words, first, last = struct.unpack(endian + "4H", head[2:10])
+    (scale,) = struct.unpack(endian + "f", head[12:16])
+    (data_start,) = struct.unpack(endian + "H", head[16:18])
+    needed = max(param_start + param_head[2] * BLOCK, (data_start - 1) * BLOCK)
+    if size < needed:
+        raise InputFileError(
+            path, f"truncated C3D: {size} bytes, header and parameters need {needed}"
+        )
+    return C3dHeader(n_points, first, last, data_start, endian, analog_words, scale, size)
 
 
 @dataclass(frozen=True)

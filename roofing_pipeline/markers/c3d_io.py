@@ -2,6 +2,9 @@
 
 ezc3d hangs on a file cut inside its parameter section and silently returns fewer frames for a
 file cut inside its data, so the header is read here first and the frame count checked after.
+It reads only little-endian files (big-endian ones are byte-swapped into a temporary copy), and
+reads frames with the parameters' stride even where the header disagrees (the frame layout is
+then chosen by the data size, c3d_bytes).
 """
 
 from __future__ import annotations
@@ -20,72 +23,19 @@ from roofing_pipeline.errors import InputFileError, MarkerError
 from roofing_pipeline.markers.c3d_bytes import (
     BLOCK,
     INTEL,
-    PROCESSOR_ENDIAN,
+    C3dHeader,
     FrameLayout,
     decode_points,
     fits,
+    read_c3d_header,
     swap_byte_order,
 )
 from roofing_pipeline.markers.labels import MODEL_OUTPUT_GROUPS, RAISE, select_markers
 from roofing_pipeline.markers.trajectories import MarkerTrajectories, TrajectoryMetadata
 from roofing_pipeline.markers.units import metres_per_unit
 
-C3D_KEY_BYTE = 0x50  # second byte of every C3D file
 _BLOCK = BLOCK
 _SATURATED_FRAME = 65535  # header frame fields are 16-bit; longer files rely on parameters
-
-
-@dataclass(frozen=True)
-class C3dHeader:
-    """The header fields checked before ezc3d opens the file; frames as stored (1-based).
-
-    endian: the file's byte order ("<" Intel/DEC, ">" MIPS/SGI).
-    analog_words: analog samples per 3D frame, all channels (header word 3).
-    scale: point scale (negative: float storage). size_bytes: the file's size.
-    """
-
-    n_points: int
-    first_frame: int
-    last_frame: int
-    data_start_block: int
-    endian: str = "<"
-    analog_words: int = 0
-    scale: float = -1.0
-    size_bytes: int = 0
-
-
-def read_c3d_header(path: str | Path) -> C3dHeader:
-    """Read and sanity-check the C3D header and parameter-section extent of `path`."""
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-        with path.open("rb") as f:
-            head = f.read(_BLOCK)
-            if size == 0:
-                raise InputFileError(path, "empty file (0 bytes)")
-            if len(head) < 2 or head[1] != C3D_KEY_BYTE:
-                raise InputFileError(path, "not a C3D file (byte 2 is not 0x50)")
-            if len(head) < _BLOCK:
-                raise InputFileError(path, f"truncated C3D: {size} bytes, header needs 512")
-            param_start = (head[0] - 1) * _BLOCK
-            f.seek(max(param_start, 0))
-            param_head = f.read(4)
-    except OSError as exc:
-        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from exc
-    if head[0] < 2 or len(param_head) < 4:
-        raise InputFileError(path, "truncated or corrupt C3D: no parameter section")
-    endian = PROCESSOR_ENDIAN.get(param_head[3])
-    if endian is None:
-        raise InputFileError(path, f"not a C3D file (unknown processor type {param_head[3]})")
-    n_points, analog_words, first, last = struct.unpack(endian + "4H", head[2:10])
-    (scale,) = struct.unpack(endian + "f", head[12:16])
-    (data_start,) = struct.unpack(endian + "H", head[16:18])
-    needed = max(param_start + param_head[2] * _BLOCK, (data_start - 1) * _BLOCK)
-    if size < needed:
-        raise InputFileError(
-            path, f"truncated C3D: {size} bytes, header and parameters need {needed}"
-        )
-    return C3dHeader(n_points, first, last, data_start, endian, analog_words, scale, size)
 
 
 def _open_ezc3d(path: Path, *, named: Path | None = None):
