@@ -186,7 +186,8 @@ def pose2sim():
             values[free.index(name)] += value
         chunk = ChunkResult(
             p_lab_root_m=q0[None, :3], R_lab_root=R0[None], coordinates=values[None],
-            marker_errors_m=np.zeros((1, 0)), flags=np.zeros(1, np.uint16),
+            marker_errors_m=np.zeros((1, 0)), model_markers_lab_m=np.zeros((1, 0, 3)),
+            flags=np.zeros(1, np.uint16),
             iterations=np.zeros(1, np.int32), restarts=np.zeros(1, np.int32),
         )  # fmt: skip
         pose = pose_outputs(human, chunk)
