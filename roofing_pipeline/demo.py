@@ -123,13 +123,15 @@ def _cross_model(session, out_dir: Path, truth_h5: dict, *, workers: int, progre
 
 
 def verdict_lines(verdicts_json: Path) -> str:
-    """One line per trial: the report's verdict, failed checks and the markers named."""
+    """One line per trial: the report's verdict, failed checks, the markers named and the
+    samples filled from the solved pose."""
     lines = ["quality verdicts (thresholds: docs/report.md)"]
     for v in json.loads(verdicts_json.read_text()):
         why = ""
         if v["failed_checks"]:
             why = f": {', '.join(v['failed_checks'])} ({', '.join(v['markers']) or '-'})"
-        lines.append(f"  {v['subject']}/{v['trial']}: {v['verdict']}{why}")
+        model = f" ({v.get('model_filled_samples', 0)} model-filled samples)"
+        lines.append(f"  {v['subject']}/{v['trial']}: {v['verdict']}{why}{model}")
     return "\n".join(lines)
 
 

@@ -98,8 +98,8 @@ def test_ik_config_file_sets_the_options(tmp_path, monkeypatch):
 
     seen = {}
 
-    def fake_run_ik(trial, subject, out, options, progress):
-        seen["options"] = options
+    def fake_run_ik(trial, subject, out, options, progress, lab_up):
+        seen["options"], seen["lab_up"] = options, lab_up
         return {
             "frames": 1,
             "frames_solved": 1,
@@ -117,6 +117,9 @@ def test_ik_config_file_sets_the_options(tmp_path, monkeypatch):
     assert main(args) == 0
     assert seen["options"].ik.max_iterations == 7 and seen["options"].ik.workers == 1
     assert seen["options"].clean.max_gap_s == 0.1
+    assert seen["lab_up"] is None
+    assert main([*args, "--lab-up", "y"]) == 0
+    assert seen["lab_up"] == "Y"
 
 
 @pytest.mark.parametrize("content", [b"\xff\xfe\x00binary", b"[session\nname = 1"])

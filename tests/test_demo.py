@@ -30,6 +30,7 @@ def test_demo_prints_the_accuracy_table_and_writes_the_report(tmp_path, capsys):
     for piece in ("MPJAE", "r_hip", "l_elbow", "MPJPE mm", "unsolved", "scale factors"):
         assert piece in text
     assert "quality verdicts" in text
+    _check_verdicts_and_model_fills(out, text)
     accuracy = json.loads((out / "accuracy.json").read_text())
     assert len(accuracy["trials"]) == 2
     for trial in accuracy["trials"]:
@@ -49,6 +50,42 @@ def test_demo_prints_the_accuracy_table_and_writes_the_report(tmp_path, capsys):
         assert 20 < trial["mpjpe_mm"] < 80
         assert trial["table_mean_mpjae_deg"] < 8
     assert not (out / "run_pose2sim" / "dataset.h5").exists()
+
+
+# Measured (2 subjects, 2 s, seed 0): S1's R.ASIS is missing for 75 samples while crouching;
+# filled from the solved pose, 7.7 mm (mean) from the true rigid marker, 12.4 mm at most (the
+# pelvis then rests on two markers and the hips). Where recorded, R.ASIS fits to 1.8 mm.
+MODEL_FILL_MEAN_MM = 12.0
+
+
+def _check_verdicts_and_model_fills(out: Path, text: str) -> None:
+    """The demo's trials pass their verdict once the ASIS gaps (occluded while crouching,
+    too long for the spline, the pelvis cluster short of a marker) are filled from the
+    solved pose, and the model fills lie near the truth's markers."""
+    verdicts = json.loads((out / "run" / "report" / "verdicts.json").read_text())
+    assert [v["verdict"] for v in verdicts] == ["pass", "pass"]
+    assert sum(v["model_filled_samples"] for v in verdicts) > 0
+    errors = []
+    for v in verdicts:
+        assert (
+            f"{v['subject']}/{v['trial']}: pass ({v['model_filled_samples']} model-filled" in text
+        )
+        folder = out / "run" / "trials" / v["subject"] / v["trial"]
+        clean = json.loads((folder / "markers.clean.json").read_text())
+        assert clean["gap_summary"]["none"] == 0
+        assert clean["gap_summary"]["model_filled_samples"] == v["model_filled_samples"]
+        truth = out / "session" / "truth" / f"{v['subject']}_{v['trial']}.h5"
+        with h5py.File(folder / "ik.h5", "r") as ik, h5py.File(truth, "r") as tr:
+            names = [n.decode() for n in ik["marker_names"][()]]
+            labels = [n.decode() if isinstance(n, bytes) else n for n in tr["markers/labels"][()]]
+            frames, cols = np.nonzero(ik["markers/model_filled"][()])
+            assert len(frames) == v["model_filled_samples"]
+            # The occlusions are kept: model-filled samples were missing in the file.
+            assert not ik["markers/present"][()][frames, cols].any()
+            filled = ik["markers/positions_m"][()][frames, cols]
+            true = tr["markers/true_m"][()][frames, [labels.index(names[k]) for k in cols]]
+        errors.append(np.linalg.norm(filled - true, axis=1))
+    assert np.concatenate(errors).mean() * 1000 < MODEL_FILL_MEAN_MM
 
 
 def _rewrite(source: Path, target: Path, edit) -> Path:

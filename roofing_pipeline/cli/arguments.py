@@ -26,3 +26,14 @@ def non_negative(text: str) -> float:
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"must be zero or positive, got {text}")
     return value
+
+
+def add_lab_up(p: argparse.ArgumentParser) -> None:
+    """--lab-up Z|Y: the marker file's up axis (default: what the file declares, else Z)."""
+    p.add_argument(
+        "--lab-up",
+        type=str.upper,
+        choices=("Z", "Y"),
+        help="up axis of the marker file's lab (default: the file's POINT:Y_SCREEN, else Z; "
+        "OpenSim TRC files are usually Y up)",
+    )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from roofing_pipeline.cli.arguments import add_lab_up
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("ik", help="inverse kinematics of a trial on a scaled subject")
@@ -17,6 +19,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, help="processes solving chunks (default 2)")
     p.add_argument("--max-gap-s", type=float, help="longest spline-filled gap (s, default 0.2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_lab_up(p)
     p.set_defaults(run=run)
 
 
@@ -39,7 +42,14 @@ def run(args: argparse.Namespace) -> int:
         options = dataclasses.replace(
             options, clean=dataclasses.replace(options.clean, max_gap_s=args.max_gap_s)
         )
-    report = run_ik(args.trial, args.subject, args.output, options, progress=not args.no_progress)
+    report = run_ik(
+        args.trial,
+        args.subject,
+        args.output,
+        options,
+        progress=not args.no_progress,
+        lab_up=args.lab_up,
+    )
     print(format_ik_summary(report))
     print(f"wrote {args.output}/ (ik.h5, ik.mot, marker_errors.sto, ik_report.json)")
     return 0

@@ -7,7 +7,7 @@ import textwrap
 from collections import defaultdict
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import non_negative, positive
+from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive
 from roofing_pipeline.markers.labels import DUPLICATE_POLICIES, RAISE
 
 _WIDTH = 96
@@ -49,12 +49,13 @@ def _add_read_options(p: argparse.ArgumentParser) -> None:
         default=RAISE,
         help="repeated marker label: stop with an error, or keep the first (warning)",
     )
+    add_lab_up(p)
 
 
 def _read(args: argparse.Namespace, path: Path):
     from roofing_pipeline.markers.io import read_markers
 
-    return read_markers(path, subject=args.subject, duplicates=args.duplicates)
+    return read_markers(path, subject=args.subject, duplicates=args.duplicates, lab_up=args.lab_up)
 
 
 def _wrapped(names, indent: str = "  ") -> list[str]:
@@ -77,6 +78,7 @@ def inspect_lines(markers) -> list[str]:
         f"frames: {markers.n_frames} (first frame {markers.first_frame}, "
         f"{markers.n_frames / rate:.3f} s)",
         f"units as stored: {meta.original_units}",
+        f"lab up axis: {meta.lab_up} ({meta.lab_up_source}; read into the Z-up lab frame)",
         f"markers ({markers.n_markers}):",
         *_wrapped(markers.labels),
         f"{'marker':<12}{'missing':>8}{'gaps':>6}  longest gap",
@@ -141,7 +143,7 @@ def run_clean(args: argparse.Namespace) -> int:
         report_path_for,
         report_text,
     )
-    from roofing_pipeline.markers.io import check_output_suffix, write_markers
+    from roofing_pipeline.markers.io import check_output_suffix, in_file_axes, write_markers
 
     output = check_output_suffix(args.output)
     report_path = args.report or report_path_for(output)
@@ -155,8 +157,12 @@ def run_clean(args: argparse.Namespace) -> int:
     # failure leaves neither file behind.
     with atomic_path(report_path) as tmp:
         tmp.write_text(report_text(data), encoding="utf-8")
+        # Written in the input's axes: a Y-up TRC cleaned stays a Y-up TRC.
         write_markers(
-            result.markers, output, trc_units=args.trc_units, subject_prefix=args.subject_prefix
+            in_file_axes(result.markers),
+            output,
+            trc_units=args.trc_units,
+            subject_prefix=args.subject_prefix,
         )
     print("\n".join(_summary_lines(result, output, report_path)))
     return 0

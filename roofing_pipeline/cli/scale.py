@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from roofing_pipeline.cli.arguments import add_lab_up
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -46,6 +48,7 @@ def register(subparsers) -> None:
         "pose2sim, chosen by measurement: README)",
     )
     p.add_argument("--subject", help="subject prefix to keep when the file has several")
+    add_lab_up(p)
     p.add_argument("-o", "--output", type=Path, required=True, help="subject folder to write")
     p.set_defaults(run=run)
 
@@ -78,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
     generic = build_human_model(load_model_definition(args.model or DEFAULT_MODEL))
     markerset = markerset_for(args.markerset, generic)
-    static = read_markers(args.static, subject=args.subject)
+    static = read_markers(args.static, subject=args.subject, lab_up=args.lab_up)
     options = ScaleOptions(
         mass_kg=args.mass,
         time_range_s=tuple(args.time_range) if args.time_range else None,

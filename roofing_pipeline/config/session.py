@@ -19,6 +19,7 @@ from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings
+from roofing_pipeline.markers.lab_frame import lab_up_setting
 from roofing_pipeline.model.definition import DEFAULT_MODEL
 
 
@@ -44,6 +45,9 @@ class TrialConfig:
 
     sync_offset_s: time of video frame 0 on the mocap clock (s).
     rate_ratio: mocap samples per video frame.
+    lab_up: the up axis of the trial's file and calibration ("Z", "Y"); None: the file's
+        declaration, else Z (markers.lab_frame). `lab_up` of the trial, else of its subject,
+        else of [session].
     """
 
     name: str
@@ -52,15 +56,20 @@ class TrialConfig:
     videos: dict[str, Path]
     sync_offset_s: float = 0.0
     rate_ratio: float = 1.0
+    lab_up: str | None = None
 
 
 @dataclass(frozen=True)
 class SubjectConfig:
+    """A subject: static trial, mass, task trials; lab_up: the static file's up axis (the
+    subject's `lab_up`, else [session]'s; None: the file's declaration, else Z)."""
+
     name: str
     static: Path
     mass_kg: float | None
     trials: tuple[TrialConfig, ...]
     time_range_s: tuple[float, float] | None = None
+    lab_up: str | None = None
 
 
 @dataclass(frozen=True)
@@ -144,7 +153,13 @@ def _file(base: Path, value: str, where: str, path: Path) -> Path:
     return resolved
 
 
-def _trial(raw: dict, where: str, base: Path, path: Path) -> TrialConfig:
+def _lab_up(raw: dict, where: str, path: Path, inherited: str | None) -> str | None:
+    if "lab_up" not in raw:
+        return inherited
+    return lab_up_setting(raw["lab_up"], where=f"{path}: {where}.lab_up")
+
+
+def _trial(raw: dict, where: str, base: Path, path: Path, lab_up: str | None) -> TrialConfig:
     calibration = raw.get("calibration")
     return TrialConfig(
         name=str(_need(raw, "name", where, path)),
@@ -156,14 +171,18 @@ def _trial(raw: dict, where: str, base: Path, path: Path) -> TrialConfig:
         },
         sync_offset_s=float(raw.get("sync_offset_s", 0.0)),
         rate_ratio=float(raw.get("rate_ratio", 1.0)),
+        lab_up=_lab_up(raw, where, path, lab_up),
     )
 
 
-def _subject(raw: dict, index: int, base: Path, path: Path) -> SubjectConfig:
+def _subject(
+    raw: dict, index: int, base: Path, path: Path, session_up: str | None
+) -> SubjectConfig:
     where = f"subjects[{index}]"
     name = str(_need(raw, "name", where, path))
+    lab_up = _lab_up(raw, f"subject {name}", path, session_up)
     trials = tuple(
-        _trial(t, f"subject {name} trials[{k}]", base, path)
+        _trial(t, f"subject {name} trials[{k}]", base, path, lab_up)
         for k, t in enumerate(raw.get("trials", []))
     )
     mass = raw.get("mass_kg")
@@ -176,6 +195,7 @@ def _subject(raw: dict, index: int, base: Path, path: Path) -> SubjectConfig:
         mass_kg=None if mass is None else float(mass),
         trials=trials,
         time_range_s=tuple(window) if window else None,
+        lab_up=lab_up,
     )
 
 
@@ -226,8 +246,9 @@ def load_session(path: str | Path) -> SessionConfig:
         raise ConfigError(f"{path}: session file not found")
     raw = tomllib.read_toml(path, ConfigError)
     session = raw.get("session", {})
+    session_up = _lab_up(session, "session", path, None)
     subjects = tuple(
-        _subject(s, i, path.parent, path) for i, s in enumerate(raw.get("subjects", []))
+        _subject(s, i, path.parent, path, session_up) for i, s in enumerate(raw.get("subjects", []))
     )
     if not subjects:
         raise ConfigError(f"{path}: no [[subjects]]")

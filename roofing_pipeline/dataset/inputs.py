@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -46,6 +46,8 @@ class IKTrial:
     keypoints_lab_m: (F, K, 3) m, lab frame; rotation_*: (F, K, ...) local rotations as in
     ik.h5 (matrix, ZXY degrees (z, x, y), quaternion wxyz, 6D); flags: (F,) FrameFlag bits;
     marker_rms_m, marker_max_m: (F,) over the markers present; NaN rows where not solved.
+    R_lab_file: (3, 3) rotation the trial's marker file was read with (v_lab = R_lab_file
+        v_file; identity for a Z-up lab): the calibration of a Y-up lab needs it too.
     """
 
     path: Path
@@ -62,6 +64,7 @@ class IKTrial:
     hinge: np.ndarray
     flag_bits: dict
     input_sha256: str
+    R_lab_file: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     @property
     def n_samples(self) -> int:
@@ -106,6 +109,9 @@ def read_ik_h5(path: str | Path) -> IKTrial:
             hinge=h5["hinge"][()].astype(bool),
             flag_bits=json.loads(h5.attrs["flag_bits"]),
             input_sha256=str(h5.attrs.get("input_sha256", "")),
+            R_lab_file=np.array(
+                json.loads(h5.attrs.get("R_lab_file", "[[1,0,0],[0,1,0],[0,0,1]]"))
+            ),
         )
 
 
@@ -123,8 +129,28 @@ class TrialVideos:
         return min(v.frame_count for v in self.videos)
 
 
-def trial_videos(trial: TrialConfig, camera_names: tuple[str, ...], *, where: str) -> TrialVideos:
-    """Read the trial's calibration and probe its videos; check names and image sizes."""
+def cameras_in_lab(cameras: tuple[Camera, ...], R_lab_file: np.ndarray) -> tuple[Camera, ...]:
+    """Cameras calibrated in a marker file's axes, seeing the lab frame the markers were
+    rotated into (v_lab = R_lab_file v_file): R_cam_lab = R_cam_file R_lab_file^T."""
+    if np.allclose(R_lab_file, np.eye(3)):
+        return cameras
+    return tuple(c.replace(R_cam_world=c.R_cam_world @ R_lab_file.T) for c in cameras)
+
+
+def trial_videos(
+    trial: TrialConfig,
+    camera_names: tuple[str, ...],
+    *,
+    where: str,
+    R_lab_file: np.ndarray | None = None,
+) -> TrialVideos:
+    """Read the trial's calibration and probe its videos; check names and image sizes.
+
+    R_lab_file: the rotation the trial's markers were read with (IKTrial.R_lab_file); the
+    extrinsics, calibrated in the same lab as the marker file, get it too, so that the
+    cameras see the lab-frame keypoints as they saw the markers (x_cam = R R_lab_file^T
+    x_lab + t).
+    """
     if trial.calibration is None:
         raise ConfigError(f"{where}: the trial has no calibration")
     if set(trial.videos) != set(camera_names):
@@ -140,6 +166,8 @@ def trial_videos(trial: TrialConfig, camera_names: tuple[str, ...], *, where: st
             f"{len(camera_names)} videos of {where}; no camera {', '.join(missing)}"
         )
     cameras = tuple(rig[n] for n in camera_names)
+    if R_lab_file is not None:
+        cameras = cameras_in_lab(cameras, R_lab_file)
     videos = tuple(probe_video(trial.videos[n]) for n in camera_names)
     for camera, video in zip(cameras, videos, strict=True):
         if video.image_size_px != camera.image_size_px:

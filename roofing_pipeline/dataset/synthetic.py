@@ -104,6 +104,7 @@ def write_ik_h5(
         R_lab_root=rotations[:, 0],
         coordinates=np.zeros((F, 0)),
         marker_errors_m=errors,
+        model_markers_m=np.full((F, len(MARKERS), 3), np.nan),
         flags=flags,
         iterations=np.ones(F, np.int32),
         restarts=np.zeros(F, np.int32),

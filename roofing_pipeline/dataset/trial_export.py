@@ -98,7 +98,7 @@ def prepare_trial(job: TrialJob, camera_names: tuple[str, ...], settings: Export
     ik = read_ik_h5(job.ik_h5)
     if not np.array_equal(hinge, ik.hinge):
         raise InputFileError(ik.path, "hinge differs from the dataset's (another model?)")
-    videos = trial_videos(job.trial, camera_names, where=where)
+    videos = trial_videos(job.trial, camera_names, where=where, R_lab_file=ik.R_lab_file)
     sync = VideoSync(job.trial.sync_offset_s, ik.rate_hz, job.trial.rate_ratio)
     warn_unlikely_rate_ratio(videos, sync)  # first: it may explain the error that follows
     check_video_lengths(videos, sync, n_mocap_samples=ik.n_samples)

@@ -129,6 +129,7 @@ def chunk_from_q(human: HumanModel, q: np.ndarray) -> ChunkResult:
         R_lab_root=R,
         coordinates=q[:, 7:],
         marker_errors_m=np.full((F, 0), np.nan),
+        model_markers_m=np.full((F, 0, 3), np.nan),
         flags=np.zeros(F, dtype=np.uint16),
         iterations=np.zeros(F, dtype=np.int32),
         restarts=np.zeros(F, dtype=np.int32),

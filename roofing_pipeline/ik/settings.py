@@ -33,6 +33,10 @@ class IKSettings:
     workers: processes solving chunks in parallel (1 = in process).
     min_parallel_frames: trials shorter than this are solved in process: starting worker
         processes costs about a second, more than one core needs for a few thousand frames.
+    model_fill: after the IK, place markers that cleaning left missing where the solved pose
+        puts them, in frames whose segment is measured by other markers (trial.model_fill).
+    model_fill_min_segment_markers: present weighted markers of the marker's segment that
+        such a frame needs besides the missing one.
     """
 
     max_iterations: int = 25
@@ -52,3 +56,5 @@ class IKSettings:
     restart_error_factor: float = 3.0
     workers: int = 2
     min_parallel_frames: int = 5000
+    model_fill: bool = True
+    model_fill_min_segment_markers: int = 2

@@ -24,6 +24,8 @@ class ChunkResult:
     p_lab_root_m: (F, 3); R_lab_root: (F, 3, 3); coordinates: (F, n) free coordinates (rad
     or m); NaN where not solved.
     marker_errors_m: (F, M) distance model-measured (m), NaN where the marker was missing.
+    model_markers_m: (F, M, 3) model marker positions at the solved pose, in the lab (m),
+        missing markers included (what predicts them); NaN where not solved.
     flags: (F,) FrameFlag bits; iterations: (F,) LM iterations spent (re-solves included).
     restarts: (F,) random limb restarts tried (the last resort of a cold start).
     """
@@ -32,6 +34,7 @@ class ChunkResult:
     R_lab_root: np.ndarray
     coordinates: np.ndarray
     marker_errors_m: np.ndarray
+    model_markers_m: np.ndarray
     flags: np.ndarray
     iterations: np.ndarray
     restarts: np.ndarray
@@ -322,6 +325,7 @@ class TrialTracker:
             R_lab_root=np.full((F, 3, 3), np.nan),
             coordinates=np.full((F, n), np.nan),
             marker_errors_m=np.full((F, M), np.nan),
+            model_markers_m=np.full((F, M, 3), np.nan),
             flags=np.zeros(F, dtype=np.uint16),
             iterations=np.zeros(F, dtype=np.int32),
             restarts=np.zeros(F, dtype=np.int32),
@@ -335,6 +339,7 @@ class TrialTracker:
                 out.p_lab_root_m[f] = solution.pose.p_lab_root_m
                 out.R_lab_root[f] = solution.pose.R_lab_root
                 out.coordinates[f] = solution.pose.coordinates
+                out.model_markers_m[f] = solution.model_points_m
             out.marker_errors_m[f] = errors
             out.flags[f] = int(flags)
             out.iterations[f] = iters

@@ -16,6 +16,7 @@ import numpy as np
 
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.errors import InputFileError, MarkerError
+from roofing_pipeline.markers.lab_frame import declared_up
 from roofing_pipeline.markers.labels import MODEL_OUTPUT_GROUPS, RAISE, select_markers
 from roofing_pipeline.markers.trajectories import MarkerTrajectories, TrajectoryMetadata
 from roofing_pipeline.markers.units import metres_per_unit
@@ -222,6 +223,7 @@ def read_c3d(
         manufacturer=_manufacturer(params),
         dropped_points=selection.dropped,
         dropped_reasons=selection.dropped_reasons,
+        declared_up=_declared_up(opened),
     )
     return MarkerTrajectories(
         labels=selection.labels,
@@ -230,6 +232,12 @@ def read_c3d(
         first_frame=opened.header.first_frame,
         metadata=metadata,
     )
+
+
+def _declared_up(opened: C3dPoints) -> str:
+    """The up axis POINT:Y_SCREEN declares (markers.lab_frame), "" when none."""
+    y_screen = opened.param("Y_SCREEN")
+    return declared_up(str(y_screen[0]) if y_screen else "", source=str(opened.path))
 
 
 def write_c3d(

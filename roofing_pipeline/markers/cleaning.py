@@ -17,7 +17,7 @@ from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.markers.checks import DataWarning, check_markers
 from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
 from roofing_pipeline.markers.filtering import lowpass, short_runs
-from roofing_pipeline.markers.gaps import NONE, RIGID_BODY, SPLINE, GapFill, fill_gaps
+from roofing_pipeline.markers.gaps import MODEL, NONE, RIGID_BODY, SPLINE, GapFill, fill_gaps
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 
 REPORT_SUFFIX = ".clean.json"
@@ -59,6 +59,8 @@ class CleanReport:
 
     clusters_source: where the rigid clusters came from ("built-in Plug-in Gait" or the
         marker set given); unfiltered_runs: present-sample runs too short to low-pass.
+    model_filled: samples filled after the IK from the solved pose (trial.model_fill; 0 when
+        cleaning ran alone).
     """
 
     settings: CleanSettings
@@ -69,9 +71,10 @@ class CleanReport:
     unfiltered_runs: int
     missing_before: int
     missing_after: int
+    model_filled: int = 0
 
     def count(self, method: str) -> int:
-        """Number of gaps handled by `method` ("spline", "rigid_body" or "none")."""
+        """Number of gaps handled by `method` ("spline", "rigid_body", "model" or "none")."""
         return sum(g.method == method for g in self.gaps)
 
 
@@ -177,10 +180,12 @@ def report_dict(
             "gaps": len(report.gaps),
             SPLINE: report.count(SPLINE),
             RIGID_BODY: report.count(RIGID_BODY),
+            MODEL: report.count(MODEL),
             NONE: report.count(NONE),
             "missing_samples_before": report.missing_before,
             "missing_samples_after": report.missing_after,
             "filled_samples": int(markers.filled.sum()),
+            "model_filled_samples": report.model_filled,
         },
         "gaps": [dataclasses.asdict(g) for g in report.gaps],
         "lowpass": None

@@ -22,6 +22,8 @@ from roofing_pipeline.markers.trajectories import MarkerTrajectories
 SPLINE = "spline"
 RIGID_BODY = "rigid_body"
 NONE = "none"
+# Set after the IK (trial.model_fill): predicted from the solved pose of the marker's segment.
+MODEL = "model"
 # Recorded samples taken on each side of a gap for the spline (at least min_support): a few
 # are enough, more only add far-away motion (measured on the ktk tennis serve).
 _SPLINE_CONTEXT = 5
@@ -45,7 +47,8 @@ class GapFill:
     """How one gap was handled, for the cleaning report.
 
     start_frame: frame number of the first missing sample as stored (first_frame + index).
-    method: "spline", "rigid_body" or "none"; detail: cluster used or why nothing was done.
+    method: "spline", "rigid_body", "none", or "model" (filled after the IK from the solved
+        pose); detail: cluster used or why nothing was done.
     residual_m, disagreement_m: for rigid_body, see rigid.RigidFill (None otherwise).
     """
 

@@ -21,6 +21,9 @@ class TrajectoryMetadata:
     dropped_points: POINT labels that were not kept (model outputs, unlabelled, other subjects).
     dropped_reasons: why each of dropped_points was dropped ("model output", "unlabelled",
         "Plug-in Gait virtual point", "other subject", "duplicate"); empty when not recorded.
+    declared_up: the up axis the file declares ("Z", "Y"; C3D POINT:Y_SCREEN), "" if none.
+    lab_up: the file's up axis the positions were rotated from into the lab frame (Z up;
+        markers.lab_frame); lab_up_source: "setting", "file" or "default".
     """
 
     subject: str = ""
@@ -29,6 +32,9 @@ class TrajectoryMetadata:
     manufacturer: str = ""
     dropped_points: tuple[str, ...] = ()
     dropped_reasons: tuple[str, ...] = ()
+    declared_up: str = ""
+    lab_up: str = "Z"
+    lab_up_source: str = "default"
 
 
 @dataclass(frozen=True)

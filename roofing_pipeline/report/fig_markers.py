@@ -24,8 +24,9 @@ GAP_CLASSES = {
     2: ("filled: spline", "tab:blue"),
     3: ("filled: rigid body", "tab:orange"),
     4: ("filled: other", "tab:purple"),
+    5: ("filled: model (solved pose)", "tab:green"),
 }
-_METHOD_CODE = {"spline": 2, "rigid_body": 3}
+_METHOD_CODE = {"spline": 2, "rigid_body": 3, "model": 5}
 
 
 Guides = Sequence[tuple[float, str]]

@@ -63,12 +63,16 @@ class Check:
 
 @dataclass(frozen=True)
 class Verdict:
+    """The checks of one trial; model_filled_samples: marker samples placed from the solved
+    pose after the IK (markers.clean.json), which the gap check counts as filled."""
+
     subject: str
     trial: str
     checks: tuple[Check, ...]
     thresholds: Thresholds
     rate_hz: float
     first_frame: int
+    model_filled_samples: int = 0
 
     @property
     def passed(self) -> bool:
@@ -150,7 +154,8 @@ def max_check(trial: TrialData, t: Thresholds) -> Check:
 
 
 def unfilled_gap_check(trial: TrialData, t: Thresholds) -> Check:
-    """Gaps of the IK's markers that cleaning could not fill (from markers.clean.json)."""
+    """Gaps of the IK's markers left missing (from markers.clean.json): neither cleaning
+    (spline, rigid cluster) nor the solved pose (model fill) filled them."""
     first = int(trial.clean.get("first_frame", trial.first_frame))
     used = set(trial.marker_names)
     ranges = []
@@ -199,7 +204,8 @@ def evaluate(trial: TrialData, thresholds: Thresholds | None = None) -> Verdict:
     """The verdict of a trial against thresholds (defaults: Thresholds())."""
     t = thresholds or Thresholds()
     checks = tuple(f(trial, t) for f in (rms_check, max_check, unfilled_gap_check, flagged_check))
-    return Verdict(trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame)
+    model = int(trial.clean.get("gap_summary", {}).get("model_filled_samples", 0))
+    return Verdict(trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model)
 
 
 def check_dict(check: Check, *, rate_hz: float, first_frame: int) -> dict:
@@ -229,6 +235,7 @@ def verdict_dict(verdict: Verdict) -> dict:
         "passed": verdict.passed,
         "failed_checks": [c.name for c in verdict.failed],
         "markers": list(verdict.markers),
+        "model_filled_samples": verdict.model_filled_samples,
         "frame_numbering": "index: 0-based sample; frame: as stored (first_frame + index)",
         "thresholds": dataclasses.asdict(verdict.thresholds),
         "checks": [check_dict(c, **kw) for c in verdict.checks],

@@ -58,6 +58,7 @@ def scale_jobs(session: SessionConfig, out_dir: Path) -> list[ScaleJob]:
             refine_iterations=s.scale.refine_iterations,
             folder=subject_folder(out_dir, sub.name),
             ik_settings=dataclasses.asdict(s.ik),
+            lab_up=sub.lab_up,
         )
         for sub in session.subjects
     ]
@@ -76,6 +77,7 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
             folder=trial_folder(out_dir, sub.name, trial.name),
             clean_settings=dataclasses.asdict(s.clean),
             ik_settings=ik,
+            lab_up=trial.lab_up,
         )
         for sub in session.subjects
         for trial in sub.trials

@@ -63,6 +63,7 @@ class ScaleJob:
     refine_iterations: int
     folder: Path
     ik_settings: dict
+    lab_up: str | None = None
 
     def input_hash(self) -> str:
         from roofing_pipeline.model.definition import load_model_definition
@@ -90,10 +91,12 @@ class IKJob:
     folder: Path
     clean_settings: dict
     ik_settings: dict
+    lab_up: str | None = None
 
     def input_hash(self) -> str:
         fields = {
             "subject_hash": self.subject_hash,
+            "lab_up": self.lab_up,
             "clean": self.clean_settings,
             "ik": {k: v for k, v in self.ik_settings.items() if k != "workers"},
         }
@@ -133,7 +136,11 @@ def run_scale_job(job: ScaleJob) -> StepResult:
         ik=IKSettings(**job.ik_settings),
     )
     subject = scale_subject(
-        read_markers(job.static), markerset, options, generic=generic, subject_dir=job.folder
+        read_markers(job.static, lab_up=job.lab_up),
+        markerset,
+        options,
+        generic=generic,
+        subject_dir=job.folder,
     )
     report = scale_report(
         subject, static_file=str(job.static), static_sha256=sha256_file(job.static)
@@ -157,7 +164,9 @@ def run_ik_job(job: IKJob, progress: bool = False) -> StepResult:
 
     t0 = time.perf_counter()
     options = IKOptions(clean=CleanSettings(**job.clean_settings), ik=IKSettings(**job.ik_settings))
-    report = run_ik(job.c3d, job.subject_folder, job.folder, options, progress=progress)
+    report = run_ik(
+        job.c3d, job.subject_folder, job.folder, options, progress=progress, lab_up=job.lab_up
+    )
     seconds = time.perf_counter() - t0
     _write_step(job.folder, job_hash, seconds)
     return StepResult("ik", key, job.folder, job_hash, seconds, False, report)

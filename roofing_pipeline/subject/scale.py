@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from roofing_pipeline.markers.lab_frame import check_static_up
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
 from roofing_pipeline.model.build import build_human_model
@@ -53,6 +54,13 @@ def scale_subject(
     options = options or ScaleOptions()
     generic = generic or build_human_model(load_model_definition())
     definition = generic.definition
+    meta = static.metadata
+    check_static_up(
+        static.positions_m,
+        up=meta.lab_up,
+        up_source=meta.lab_up_source,
+        source=meta.source_file or "static trial",
+    )
     if definition.kind == "osim":
         return scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
     window = find_static_window(static, time_range_s=options.time_range_s)

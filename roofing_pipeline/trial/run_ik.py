@@ -32,8 +32,10 @@ from roofing_pipeline.markers.cleaning import (
     write_report,
 )
 from roofing_pipeline.markers.io import read_markers
+from roofing_pipeline.markers.lab_frame import R_LAB_FILE
 from roofing_pipeline.provenance import sha256_file, versions
 from roofing_pipeline.subject.folder import SubjectFolder, load_subject
+from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
 from roofing_pipeline.trial.stats import ErrorStats
 
 IK_H5, MOT, STO, REPORT, CLEAN_REPORT = (
@@ -83,8 +85,11 @@ def run_ik(
     *,
     progress: bool = True,
     cache_dir: Path | None = None,
+    lab_up: str | None = None,
 ) -> dict:
     """Solve a trial and write ik.h5, ik.mot, marker_errors.sto and ik_report.json to out_dir.
+
+    lab_up: the trial file's up axis ("Z", "Y"; None: the file's declaration, else Z).
 
     Returns the report (also written as ik_report.json). The folder appears only when all
     outputs are complete.
@@ -92,15 +97,16 @@ def run_ik(
     options = options or IKOptions()
     trial_path, out_dir = Path(trial_path), Path(out_dir)
     subject = load_subject(subject_dir)
-    raw = read_markers(trial_path)
+    raw = read_markers(trial_path, lab_up=lab_up)
     ms = subject.markerset
     cleaned = clean_markers(
         raw, settings=options.clean, clusters=ms.clusters, clusters_source=f"marker set {ms.name}"
     )
     markers = cleaned.markers
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
-    masks = _masks(problem.marker_names, raw, markers)
+    masks = _masks(problem.marker_names, raw)
     subject_name, input_sha256 = raw.metadata.subject, sha256_file(trial_path)
+    file_up, file_up_source = raw.metadata.lab_up, raw.metadata.lab_up_source
     del raw  # long trials: keep one copy of the positions, the cleaned one
     names = coordinate_names(subject.human)
     rotational = coordinate_rotational(subject.human)
@@ -108,7 +114,10 @@ def run_ik(
     undetermined = undetermined_coordinates(problem, free_names)
     attrs = {
         "units": "SI: metres, radians, seconds (rotations/zxy_deg in degrees)",
-        "lab_frame": "lab frame of the C3D (Z up for VICON); model world = R_model_lab @ lab",
+        "lab_frame": "lab frame, Z up: the file's axes rotated by R_lab_file (v_lab = "
+        "R_lab_file @ v_file; identity for a Z-up file); model world = R_model_lab @ lab",
+        "lab_up": f"{file_up} ({file_up_source})",
+        "R_lab_file": R_LAB_FILE[file_up].tolist(),
         "R_model_lab": subject.human.definition.R_model_lab.tolist(),
         "model": subject.human.definition.name,
         "model_kind": subject.human.definition.kind,
@@ -126,6 +135,9 @@ def run_ik(
         "undetermined_coordinates": list(undetermined),
     }
     stats = ErrorStats(problem.marker_names)
+    filler = ModelFiller(
+        problem, markers, min_segment_markers=options.ik.model_fill_min_segment_markers
+    )
     time_s = markers.time_s
     t0 = time.perf_counter()
     with atomic_dir(out_dir) as tmp:
@@ -151,26 +163,59 @@ def run_ik(
                 ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
                 solved = np.isfinite(pose.q[:, 0])
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
+                if options.ik.model_fill:
+                    filler.add(start, chunk)
             seconds = time.perf_counter() - t0
+            fill = filler.result(cleaned.report.gaps)
+            masks.update(_model_masks(problem.marker_names, fill))
             for key, mask in masks.items():
                 ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
                 ds.attrs["marker_order"] = "marker_names"
+            h5["markers/positions_m"].attrs["units"] = "m"
+            h5["markers/positions_m"].attrs["convention"] = (
+                "cleaned markers in the lab frame (gap fills and model fills included)"
+            )
         report = _report(stats, seconds, trial_path, attrs)
+        report["model_filled_samples"] = fill.samples
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
-        clean = report_dict(cleaned.report, markers, source=str(trial_path))
+        clean_report = dataclasses.replace(
+            cleaned.report,
+            gaps=fill.gaps,
+            missing_after=int((~fill.markers.valid).sum()),
+            model_filled=fill.samples,
+        )
+        clean = report_dict(clean_report, fill.markers, source=str(trial_path))
         write_report(clean, tmp / CLEAN_REPORT)
     return report
 
 
-def _masks(names: tuple[str, ...], raw, cleaned) -> dict[str, np.ndarray]:
-    """(F, M) masks in marker-set order: present in the file, and filled by cleaning."""
-    F, valid = raw.n_frames, raw.valid  # `valid` is derived: compute it once
-    present, filled = np.zeros((F, len(names)), bool), np.zeros((F, len(names)), bool)
+def _masks(names: tuple[str, ...], raw) -> dict[str, np.ndarray]:
+    """(F, M) mask in marker-set order: present in the file."""
+    valid = raw.valid  # `valid` is derived: compute it once
+    present = np.zeros((raw.n_frames, len(names)), bool)
     for k, name in enumerate(names):
         if name in raw.labels:
             present[:, k] = valid[:, raw.index(name)]
-            filled[:, k] = cleaned.filled[:, cleaned.index(name)]
-    return {"markers/present": present, "markers/filled": filled}
+    return {"markers/present": present}
+
+
+def _model_masks(names: tuple[str, ...], fill: ModelFillResult) -> dict[str, np.ndarray]:
+    """In marker-set order: (F, M) filled by any method, filled by the model, and the
+    (F, M, 3) cleaned positions in the lab (m, float32; NaN where missing)."""
+    markers = fill.markers
+    filled = np.zeros((markers.n_frames, len(names)), bool)
+    model = np.zeros_like(filled)
+    positions = np.full((markers.n_frames, len(names), 3), np.nan, np.float32)
+    for k, name in enumerate(names):
+        if name in markers.labels:
+            j = markers.index(name)
+            filled[:, k], model[:, k] = markers.filled[:, j], fill.model_filled[:, j]
+            positions[:, k] = markers.positions_m[:, j]
+    return {
+        "markers/filled": filled,
+        "markers/model_filled": model,
+        "markers/positions_m": positions,
+    }
 
 
 def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) -> dict:
