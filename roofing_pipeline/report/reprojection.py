@@ -18,6 +18,7 @@ from roofing_pipeline.cameras import project_points, read_rig
 from roofing_pipeline.cameras.rig import Camera
 from roofing_pipeline.cameras.sync import VideoSync, frames_with_mocap
 from roofing_pipeline.cameras.video import VideoReader
+from roofing_pipeline.dataset.inputs import cameras_in_lab
 from roofing_pipeline.errors import RoofingError
 from roofing_pipeline.report.references import TruthData
 from roofing_pipeline.report.trial_data import TrialData
@@ -158,10 +159,13 @@ def reprojection_views(
         return Reprojection((), (str(exc),))
     views: list[ReprojectionView] = []
     notes: list[str] = []
+    # A Y-up lab's calibration sees the lab-frame keypoints once turned as its markers were.
+    R_lab_file = np.asarray(trial.attrs.get("R_lab_file", np.eye(3)), dtype=np.float64)
     for name, path in videos.videos.items():
         truth_px = truth.video.keypoints_px.get(name) if truth and truth.video else None
         try:
-            found = _camera_views(rig.camera(name), Path(path), trial, sync, truth_px,
+            (camera,) = cameras_in_lab((rig.camera(name),), R_lab_file)
+            found = _camera_views(camera, Path(path), trial, sync, truth_px,
                                   count=frames_per_camera, width_px=width_px)  # fmt: skip
         except RoofingError as exc:
             notes.append(f"camera {name}: {exc}")
