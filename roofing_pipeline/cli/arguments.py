@@ -37,3 +37,14 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be 1 or more, got {text}")
     return value
+
+
+def add_lab_up(p: argparse.ArgumentParser) -> None:
+    """--lab-up Z|Y: the marker file's up axis (default: what the file declares, else Z)."""
+    p.add_argument(
+        "--lab-up",
+        type=str.upper,
+        choices=("Z", "Y"),
+        help="up axis of the marker file's lab (default: the file's POINT:Y_SCREEN, else Z; "
+        "OpenSim TRC files are usually Y up)",
+    )
