@@ -159,6 +159,29 @@ def test_workers_must_be_a_whole_number_of_at_least_one(tmp_path, capsys, worker
         assert "--workers" in err and ("must be 1 or more" in err or "not a whole number" in err)
 
 
+@pytest.mark.parametrize(
+    ("line", "named"),
+    [
+        ("workers = 0", "settings.ik.workers must be a whole number >= 1, got 0"),
+        ("workers = -3", "settings.ik.workers must be a whole number >= 1, got -3"),
+        ('workers = "two"', "settings.ik.workers must be int like its default 2, got 'two'"),
+        ("chunk_frames = 2.5", "settings.ik.chunk_frames must be int"),
+        ("model_fill = 1", "settings.ik.model_fill must be bool"),
+    ],
+)
+def test_settings_files_are_checked_like_flags(tmp_path, trial_c3d, capsys, line, named):
+    config = tmp_path / "settings.toml"
+    config.write_text(f"[settings.ik]\n{line}\n")
+    code, _, err = _run(
+        ["ik", str(trial_c3d), "--subject", str(tmp_path), "-o", str(tmp_path / "o"),
+         "--config", str(config)], capsys,
+    )  # fmt: skip
+    assert code == 2
+    message = _one_error_line(err)
+    assert str(config) in message and named in message, message
+    assert not (tmp_path / "o").exists()
+
+
 def test_trc_with_a_repeated_frame_is_refused(tmp_path, trial_c3d):
     path = write_markers(read_markers(trial_c3d), tmp_path / "walk.trc")
     lines = path.read_text().splitlines()

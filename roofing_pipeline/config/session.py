@@ -94,7 +94,32 @@ def _override(cls, table: dict[str, Any], where: str, path: Path):
     unknown = sorted(set(table) - set(known))
     if unknown:
         raise ConfigError(f"{path}: unknown key {where}.{unknown[0]} (known: {', '.join(known)})")
-    return cls(**table)
+    defaults = cls()
+    for key, value in table.items():
+        default = getattr(defaults, key)
+        if not _same_kind(value, default):
+            raise ConfigError(
+                f"{path}: {where}.{key} must be {type(default).__name__} like its default "
+                f"{default!r}, got {value!r}"
+            )
+    try:
+        return cls(**table)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def _same_kind(value: Any, default: Any) -> bool:
+    """A TOML value fits a setting whose default is `default` (None: anything; an int
+    stands for a float, never a bool for a number)."""
+    if default is None:
+        return True
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(default, bool)
+    if isinstance(default, float):
+        return isinstance(value, int | float)
+    if isinstance(default, tuple):
+        return isinstance(value, list | tuple)
+    return isinstance(value, type(default))
 
 
 SETTINGS_OWNERS = {

@@ -4,6 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from roofing_pipeline.errors import ConfigError
+
+# counts that must be at least 1, and at least 0
+_AT_LEAST_ONE = (
+    "max_iterations", "first_frame_iterations", "min_root_markers", "chunk_frames",
+    "retry_every", "workers", "model_fill_min_segment_markers",
+)  # fmt: skip
+_AT_LEAST_ZERO = ("cold_restarts", "min_parallel_frames")
+
 
 @dataclass(frozen=True)
 class IKSettings:
@@ -58,3 +67,16 @@ class IKSettings:
     min_parallel_frames: int = 5000
     model_fill: bool = True
     model_fill_min_segment_markers: int = 2
+
+    def __post_init__(self) -> None:
+        for name, least in [(n, 1) for n in _AT_LEAST_ONE] + [(n, 0) for n in _AT_LEAST_ZERO]:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ConfigError(
+                    f"settings.ik.{name} must be a whole number >= {least}, got {value!r}"
+                )
+        if not 0.0 <= self.filled_weight_factor <= 1.0:
+            raise ConfigError(
+                f"settings.ik.filled_weight_factor must be in [0, 1], "
+                f"got {self.filled_weight_factor!r}"
+            )
