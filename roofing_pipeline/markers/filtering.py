@@ -8,7 +8,6 @@ are (counted by `short_runs`).
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.gaps import runs
@@ -29,6 +28,8 @@ def _coefficients(rate_hz: float, cutoff_hz: float, order: int) -> tuple[np.ndar
         )
     if order < 1:
         raise ValueError(f"order must be positive, got {order}")
+    from scipy.signal import butter  # scipy.signal takes 0.3 s to import: only when filtering
+
     b, a = butter(order, cutoff_hz / nyquist)
     return b, a
 
@@ -40,6 +41,8 @@ def lowpass(markers: MarkerTrajectories, *, cutoff_hz: float, order: int = 4) ->
     order: Butterworth design order (scipy butter); the forward-backward passes double it.
     Missing samples stay missing; the filled mask is kept.
     """
+    from scipy.signal import filtfilt
+
     b, a = _coefficients(markers.rate_hz, cutoff_hz, order)
     shortest = min_run_length(order)
     positions = markers.positions_m.copy()

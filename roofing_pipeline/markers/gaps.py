@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
 from roofing_pipeline.markers.rigid import RigidFill, rigid_fill
@@ -108,6 +107,8 @@ def _spline_support(valid: np.ndarray, gap: Gap, min_support: int) -> np.ndarray
 
 
 def _spline(positions: np.ndarray, support: np.ndarray, gap: Gap) -> np.ndarray:
+    from scipy.interpolate import CubicSpline  # a 0.3 s import: only when a gap is filled
+
     spline = CubicSpline(support, positions[support], axis=0)
     return spline(np.arange(gap.start, gap.stop))
 
