@@ -41,6 +41,7 @@ class IKH5Writer:
             "rotations/quat_wxyz": ((K, 4), "f4", "1", "scalar first, w >= 0"),
             "rotations/6d": ((K, 6), "f4", "1", "first two matrix columns"),
             "marker_errors_m": ((M,), "f4", "m", "model-measured distance, NaN if missing"),
+            "markers/model_lab_m": ((M, 3), "f4", "m", "model markers in the lab frame"),
             "flags": ((), "u2", "1", "FrameFlag bits, see attribute flag_bits"),
             "iterations": ((), "i4", "1", "Levenberg-Marquardt iterations"),
             "restarts": ((), "i4", "1", "random limb restarts (the last resort)"),
@@ -71,8 +72,19 @@ class IKH5Writer:
         for key, value in attrs.items():
             h5.attrs[key] = value if isinstance(value, str | int | float) else json.dumps(value)
 
-    def append(self, time_s: np.ndarray, pose: PoseOutputs, chunk: ChunkResult) -> None:
+    def append(
+        self,
+        time_s: np.ndarray,
+        pose: PoseOutputs,
+        chunk: ChunkResult,
+        *,
+        model_markers_lab_m: np.ndarray | None = None,
+    ) -> None:
+        """Append a chunk; model_markers_lab_m: (F, M, 3) model markers (lab, m), NaN if None."""
         R = pose.local_rotations
+        F, M = chunk.marker_errors_m.shape
+        if model_markers_lab_m is None:
+            model_markers_lab_m = np.full((F, M, 3), np.nan)
         solved = np.isfinite(pose.q[:, 0])
         R_safe = np.where(solved[:, None, None, None], R, np.eye(3))
         values = {
@@ -85,6 +97,7 @@ class IKH5Writer:
             "rotations/quat_wxyz": matrix_to_quat_wxyz(R_safe),
             "rotations/6d": matrix_to_6d(R),
             "marker_errors_m": chunk.marker_errors_m,
+            "markers/model_lab_m": model_markers_lab_m,
             "flags": chunk.flags,
             "iterations": chunk.iterations,
             "restarts": chunk.restarts,

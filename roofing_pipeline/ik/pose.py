@@ -187,3 +187,23 @@ def _unwrap_frame_by_frame(coordinates, columns, previous):
             out[f, columns] = row
         last = row
     return out, last
+
+
+def model_markers_lab_m(
+    human: HumanModel, q: np.ndarray, *, joint_ids: np.ndarray, offsets_in_joint_m: np.ndarray
+) -> np.ndarray:
+    """(F, M, 3) lab positions (m) of markers fixed to joints, for configurations q (F, nq).
+
+    joint_ids: (M,) Pinocchio joint of each marker; offsets_in_joint_m: (3, M) in that joint's
+    frame (IKProblem's fields). Rows of unsolved frames (NaN q) are NaN.
+    """
+    model, data = human.model, human.model.createData()
+    joints = sorted(set(int(j) for j in joint_ids))
+    column = np.array([joints.index(int(j)) for j in joint_ids], dtype=int)
+    out = np.full((len(q), len(column), 3), np.nan)
+    offsets = np.asarray(offsets_in_joint_m, float).T  # (M, 3)
+    for f in np.flatnonzero(np.isfinite(q[:, 0])):
+        pin.forwardKinematics(model, data, q[f])
+        H = np.array([data.oMi[j].homogeneous for j in joints])[column]  # (M, 4, 4)
+        out[f] = np.einsum("mij,mj->mi", H[:, :3, :3], offsets) + H[:, :3, 3]
+    return out

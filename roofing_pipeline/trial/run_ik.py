@@ -18,6 +18,7 @@ from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
     coordinate_rotational,
+    model_markers_lab_m,
     pose_outputs,
     root_angle_columns,
     unwrap_columns,
@@ -146,15 +147,24 @@ def run_ik(
                 pose = pose_outputs(subject.human, chunk)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
                 pose = dataclasses.replace(pose, coordinates=coordinates)
-                writer.append(t, pose, chunk)
+                model_markers = model_markers_lab_m(
+                    subject.human, pose.q, joint_ids=problem.marker_joint_ids,
+                    offsets_in_joint_m=problem.offsets_in_joint_m,
+                )  # fmt: skip
+                writer.append(t, pose, chunk, model_markers_lab_m=model_markers)
                 ik_io.append_rows(mot, ik_io.mot_rows(t, rotational, pose.coordinates))
                 ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
                 solved = np.isfinite(pose.q[:, 0])
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
             seconds = time.perf_counter() - t0
-            for key, mask in masks.items():
-                ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
+            for key, values in masks.items():
+                ds = h5.create_dataset(key, data=values, **ik_io.COMPRESSION)
                 ds.attrs["marker_order"] = "marker_names"
+            h5["markers/measured_lab_m"].attrs["units"] = "m"
+            h5["markers/measured_lab_m"].attrs["convention"] = (
+                "the IK targets: cleaned markers in the lab frame, gap-filled samples included "
+                "(see markers/filled), NaN where missing"
+            )
         report = _report(stats, seconds, trial_path, attrs)
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
         clean = report_dict(cleaned.report, markers, source=str(trial_path))
@@ -163,14 +173,19 @@ def run_ik(
 
 
 def _masks(names: tuple[str, ...], raw, cleaned) -> dict[str, np.ndarray]:
-    """(F, M) masks in marker-set order: present in the file, and filled by cleaning."""
+    """In marker-set order: (F, M) present in the file and filled by cleaning, and the
+    cleaned positions (F, M, 3) (lab, m; NaN where missing)."""
     F, valid = raw.n_frames, raw.valid  # `valid` is derived: compute it once
     present, filled = np.zeros((F, len(names)), bool), np.zeros((F, len(names)), bool)
+    measured = np.full((F, len(names), 3), np.nan, np.float32)
     for k, name in enumerate(names):
         if name in raw.labels:
             present[:, k] = valid[:, raw.index(name)]
             filled[:, k] = cleaned.filled[:, cleaned.index(name)]
-    return {"markers/present": present, "markers/filled": filled}
+        if name in cleaned.labels:
+            measured[:, k] = cleaned.positions_m[:, cleaned.index(name)]
+    return {"markers/present": present, "markers/filled": filled,
+            "markers/measured_lab_m": measured}  # fmt: skip
 
 
 def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) -> dict:
