@@ -4,16 +4,22 @@ Chromium."""
 
 from __future__ import annotations
 
-import html
 import json
-import re
 import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
+import h5py
 import numpy as np
 import pytest
+from browser import (
+    CHROMIUM,
+    console_problems,
+    external_references,
+    open_in_browser,
+    screenshot,
+)
 
 from roofing_pipeline.cli import main
 from roofing_pipeline.config.session import load_session
@@ -23,9 +29,10 @@ from roofing_pipeline.report.references import read_mot, read_truth
 from roofing_pipeline.report.session import find_session_file, write_run_report
 from roofing_pipeline.report.trial_data import read_trial
 from roofing_pipeline.report.trial_page import build_trial_page, find_subject_dir
+from roofing_pipeline.report.verdict import Thresholds
+from roofing_pipeline.report.viewer import flagged_samples, viewer_frames, viewer_payload
 from roofing_pipeline.trial.run_ik import IKOptions, run_ik
 
-CHROMIUM = Path("/usr/bin/chromium")
 SWAPPED = ("R.Knee.Lat", "L.Knee.Lat")
 SWAP_FRAMES = (50, 150)  # sample indices [start, stop): one second at 100 Hz, to the end
 
@@ -158,35 +165,6 @@ def test_session_pointer_in_the_run_folder(run, tmp_path):
 
 # --- the pages in a real browser -------------------------------------------------------------
 
-# Injected at the top of a copy of each page: records script errors, failed resources and
-# console errors, then writes them with every image's naturalWidth into the DOM.
-PROBE = """<script>
-window.__errors = [];
-window.addEventListener("error", function (e) {
-  var t = e.target || {};
-  window.__errors.push("error: " + (e.message || t.src || t.href || "unknown"));
-}, true);
-window.addEventListener("unhandledrejection", function (e) {
-  window.__errors.push("rejection: " + e.reason);
-});
-["error", "warn"].forEach(function (level) {
-  var original = console[level];
-  console[level] = function () {
-    window.__errors.push("console." + level + ": " + Array.prototype.join.call(arguments, " "));
-    original.apply(console, arguments);
-  };
-});
-window.addEventListener("load", function () {
-  var images = Array.prototype.map.call(document.images, function (i) {
-    return {alt: i.alt, width: i.naturalWidth};
-  });
-  var out = document.createElement("pre");
-  out.id = "__probe";
-  out.textContent = JSON.stringify({errors: window.__errors, images: images});
-  document.body.appendChild(out);
-});
-</script>"""
-
 
 @pytest.fixture(scope="module")
 def chromium() -> Path:
@@ -195,46 +173,86 @@ def chromium() -> Path:
     return CHROMIUM
 
 
-def open_in_browser(browser: Path, page: Path, profile: Path) -> dict:
-    """Load a probed copy of the page headless; its errors, console lines and image widths."""
-    probed = page.with_name(f".probe_{page.name}")
-    probed.write_text(page.read_text().replace("<head>", "<head>\n" + PROBE, 1))
-    cmd = [
-        str(browser), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-        "--no-first-run", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
-        "--dump-dom", probed.as_uri(),
-    ]  # fmt: skip
-    try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
-    finally:
-        probed.unlink()
-    found = re.search(r'<pre id="__probe">(.*?)</pre>', done.stdout, re.S)
-    assert found, f"the probe did not run in {page}:\n{done.stderr[-2000:]}"
-    result = json.loads(html.unescape(found.group(1)))
-    result["console"] = [line for line in done.stderr.splitlines() if ":CONSOLE" in line]
-    return result
+def _trial_page(run: Run, trial: str) -> Path:
+    return run.index.parent / "trials" / "S1" / trial / "report.html"
 
 
 def test_browser_probe_sees_errors(chromium, tmp_path):
     page = tmp_path / "broken.html"
     page.write_text(
         "<!DOCTYPE html><html><head><title>x</title></head><body>"
-        '<img src="missing.png" alt="gone"><script>console.error("boom")</script></body></html>'
+        '<img src="missing.png" alt="gone"><script>console.error("boom")</script>'
+        '<img src="https://example.org/x.png" alt="online"></body></html>'
     )
     result = open_in_browser(chromium, page, tmp_path / "profile")
-    assert result["images"] == [{"alt": "gone", "width": 0}]
+    assert [i["width"] for i in result["images"]] == [0, 0]  # offline: the remote one fails too
     assert any("boom" in e for e in result["errors"]) and result["console"]
+    assert "https://example.org/x.png" in result["resources"]
+    assert external_references(page.read_text()) == ['src="https://']
 
 
 def test_pages_load_in_chromium_without_errors(run, chromium, tmp_path):
     pages = [run.index, *sorted((run.index.parent / "trials").glob("*/*/report.html"))]
     assert len(pages) == 3
     for k, page in enumerate(pages):
+        text = page.read_text()
+        assert external_references(text) == [], page  # no CDN, nothing from the network
         result = open_in_browser(chromium, page, tmp_path / f"profile{k}")
-        assert result["errors"] == [] and result["console"] == [], (page, result)
-        widths = [i["width"] for i in result["images"]]
-        assert len(widths) == page.read_text().count("<img "), page
+        assert result["errors"] == [] and console_problems(result) == [], (page, result)
+        assert result["resources"] == [], page
+        widths = [i["width"] for i in result["images"] if not i["viewer"]]
+        assert len(widths) == text.count("<img "), page
         assert all(w > 0 for w in widths), (page, result["images"])
-    synthetic = pages[1] if run.trial_dir.name in str(pages[1]) else pages[2]
-    assert synthetic.read_text().count("<img ") == 7 + 9  # figures, 3 views x 3 cameras
+    synthetic = _trial_page(run, run.trial_dir.name).read_text()
+    assert synthetic.count("<img ") == 4 + 9  # static figures, 3 views x 3 cameras
+
+
+def test_viewer_draws_and_steps_in_chromium(run, chromium, tmp_path):
+    """The viewer renders the skeleton, and moving the slider's frame redraws it."""
+    page = _trial_page(run, run.trial_dir.name)
+    result = open_in_browser(chromium, page, tmp_path / "profile", viewer=True, budget_ms=30000)
+    assert result["errors"] == [], result["errors"]
+    assert console_problems(result) == [], result["console"]
+    viewer = result["viewer"]
+    assert "error" not in viewer, viewer
+    frames = read_trial(run.trial_dir).n_frames
+    assert viewer["frames"] == frames and viewer["canvases"] >= 1  # 150 frames: none dropped
+    assert viewer["coloured_pixels"] > 500, viewer  # bones, markers, error lines
+    middle = frames // 2
+    assert viewer["current"] == middle and viewer["slider"] == str(middle)
+    first = read_trial(run.trial_dir).first_frame
+    assert viewer["label"].startswith(f"frame {middle + first} ")
+    assert viewer["first_label"].startswith(f"frame {first} ")
+    assert viewer["changed_pixels"] > 200, viewer
+    assert viewer["video_width"] == 256  # the chosen camera's thumbnail is shown
+
+
+def test_viewer_screenshot_shows_the_skeleton(run, chromium, tmp_path):
+    """What the screen shows (composited WebGL canvas): right bones in their orange and left
+    in their blue, both present in the viewer area at the top of the page."""
+    page = _trial_page(run, run.trial_dir.name)
+    png = screenshot(chromium, page, tmp_path / "shot.png", tmp_path / "profile", budget_ms=15000)
+    rgb = cv2.imread(str(png))[..., ::-1].astype(int)
+    for colour in ((0xE6, 0x9F, 0x00), (0x00, 0x72, 0xB2)):  # SIDE r and l in viewer.js
+        near = (np.abs(rgb - np.array(colour)).sum(axis=2) < 40).sum()
+        assert near > 100, (colour, near)
+
+
+def test_viewer_data_holds_markers_and_flags(run):
+    """The page's viewer data: measured and model markers that ik.h5 stores, |model -
+    measured| equal to the stored marker errors, and the verdict's flagged frames."""
+    trial = read_trial(run.swapped_dir)
+    with h5py.File(run.swapped_dir / "ik.h5") as h5:
+        model = h5["markers/model_lab_m"][()]
+        measured = h5["markers/measured_lab_m"][()]
+    present = np.isfinite(trial.errors_m)
+    distance = np.linalg.norm(model - measured, axis=2)
+    np.testing.assert_allclose(distance[present], trial.errors_m[present], atol=1e-6)
+    payload = viewer_payload(trial, Thresholds(), frames=viewer_frames(trial.n_frames))
+    a = trial.marker_names.index(SWAPPED[0])
+    start, stop = SWAP_FRAMES
+    errors = np.array(payload["markers"]["errors_tenth_mm"], float)[:, a] / 1e4
+    assert np.all(errors[start + 1 : stop - 1] > 0.04) and np.all(errors[: start - 2] < 0.04)
+    flagged = flagged_samples(trial, Thresholds())
+    assert {f["sample"] for f in flagged} >= set(range(start + 2, stop - 2))
+    assert all("HIGH_ERROR" in f["flags"] for f in flagged if start + 2 <= f["sample"] < stop - 2)

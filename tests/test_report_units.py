@@ -175,9 +175,15 @@ def test_keypoint_panels_hinges_have_flexion_only():
     assert [len(r) for r in rows] == [3, 1, 3]
     assert rows[1][0].title == "r_knee flexion (Z)"
     image = fig_trajectories.keypoint_angle_figure(trial)
-    assert image.png.startswith(PNG_MAGIC)
     assert all(labels == ("IK",) for labels in image.series.values())
     assert len(image.series) == 7
+    traces, layout = image.spec["data"], image.spec["layout"]
+    assert len(traces) == 7 and "yaxis7" in layout and "yaxis8" not in layout
+    assert [t.get("yaxis", "y") for t in traces][:2] == ["y", "y2"]  # one axes per dof
+    knee = traces[3]  # r_knee flexion: the fourth panel
+    np.testing.assert_allclose(knee["y"], np.round(trial.zxy_deg[:, 1, 0], 2))  # 0.01 deg
+    assert [a["text"] for a in layout["annotations"]][3] == "r_knee flexion (Z)"
+    assert json.dumps(image.spec, allow_nan=False)  # NaN-free JSON for plotly.js
 
 
 def write_mot(path: Path, names, rows, *, in_degrees=True) -> Path:
@@ -215,9 +221,12 @@ def test_marker_figures_render():
     trial = make_trial(swap_errors())
     t = Thresholds()
     image = fig_markers.marker_error_figure(trial, t)
-    assert image.png.startswith(PNG_MAGIC)
     labels = image.series["marker error per frame"]
     assert "2 cm RMS guideline" in labels and "4 cm max guideline" in labels
+    guides = [s["y0"] for s in image.spec["layout"]["shapes"] if s["type"] == "line"]
+    assert guides == pytest.approx([20.0, 40.0])  # mm
+    peak = image.spec["data"][1]["y"]
+    assert max(peak) == pytest.approx(trial.frame_max_m.max() * 1000, abs=0.005)  # 0.01 mm
     bars = fig_markers.marker_bar_figure(
         trial.per_marker_rms_m(), fig_markers.trial_guides(t), title="rms", xlabel="mm"
     )

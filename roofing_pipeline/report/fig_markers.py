@@ -12,6 +12,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
 from roofing_pipeline.report.figures import GUIDE_COLOURS, FigureImage, new_figure, render
+from roofing_pipeline.report.interactive import InteractiveFigure, line, subsample_step
 from roofing_pipeline.report.ranges import runs
 from roofing_pipeline.report.trial_data import TrialData
 from roofing_pipeline.report.verdict import Thresholds
@@ -26,6 +27,7 @@ GAP_CLASSES = {
     4: ("filled: other", "tab:purple"),
 }
 _METHOD_CODE = {"spline": 2, "rigid_body": 3}
+GUIDE_HEX = ("#ff7f0e", "#d62728")  # GUIDE_COLOURS (tab:orange, tab:red) for plotly.js
 
 
 Guides = Sequence[tuple[float, str]]
@@ -46,24 +48,49 @@ def draw_guides(ax, guides: Guides, *, vertical: bool = False) -> None:
         draw(value * MM, color=colour, ls="--", lw=1, label=label)
 
 
-def marker_error_figure(trial: TrialData, thresholds: Thresholds) -> FigureImage:
-    """Per-frame RMS and max marker error (mm) against time, unsolved frames shaded."""
-    fig = new_figure(width_in=11, height_in=3.6)
-    ax = fig.subplots()
-    ax.plot(trial.time_s, trial.frame_rms_m * MM, lw=1.2, label="RMS over markers")
-    ax.plot(trial.time_s, trial.frame_max_m * MM, lw=1.0, color="tab:gray", label="max marker")
-    draw_guides(ax, trial_guides(thresholds))
+def marker_error_figure(trial: TrialData, thresholds: Thresholds) -> InteractiveFigure:
+    """Per-frame RMS and max marker error (mm) against time with the guidelines (dashed) and
+    unsolved frames shaded; interactive (zoom, hover values)."""
+    step = subsample_step(trial.n_frames)
+    traces = [
+        line("RMS over markers", trial.time_s, trial.frame_rms_m * MM, step=step, digits=2),
+        line("max marker", trial.time_s, trial.frame_max_m * MM, step=step, digits=2),
+    ]
+    traces[1]["line"]["color"] = "#7f7f7f"
+    shapes, labels = [], ["RMS over markers", "max marker"]
+    for (value, label), colour in zip(trial_guides(thresholds), GUIDE_HEX, strict=False):
+        shapes.append(
+            {
+                "type": "line",
+                "xref": "paper",
+                "x0": 0,
+                "x1": 1,
+                "y0": value * MM,
+                "y1": value * MM,
+                "line": {"dash": "dash", "width": 1, "color": colour},
+            }
+        )
+        # a legend entry for the guideline: an invisible point of its colour
+        traces.append({"type": "scatter", "mode": "lines", "name": label, "x": [None],
+                       "y": [None], "line": {"dash": "dash", "color": colour}})  # fmt: skip
+        labels.append(label)
     dt = 1.0 / trial.rate_hz
-    for k, (a, b) in enumerate(runs(~trial.solved)):
-        ax.axvspan(a * dt - dt / 2, (b - 1) * dt + dt / 2, color="tab:red", alpha=0.15,
-                   label="not solved" if k == 0 else "_")  # fmt: skip
-    ax.set_title("marker error per frame")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("marker error (mm)")
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    return render(fig, alt="marker error per frame (mm): RMS and max, 2 and 4 cm guidelines")
+    for a, b in runs(~trial.solved):
+        shapes.append({"type": "rect", "yref": "paper", "x0": a * dt - dt / 2,
+                       "x1": (b - 1) * dt + dt / 2, "y0": 0, "y1": 1, "line": {"width": 0},
+                       "fillcolor": "rgba(214,39,40,0.15)"})  # fmt: skip
+    if (~trial.solved).any():
+        labels.append("not solved")
+    layout = {
+        "height": 300, "margin": {"l": 55, "r": 10, "t": 35, "b": 40}, "shapes": shapes,
+        "title": {"text": "marker error per frame", "font": {"size": 13}},
+        "xaxis": {"title": {"text": "time (s)"}},
+        "yaxis": {"title": {"text": "marker error (mm)"}, "rangemode": "tozero"},
+        "hovermode": "x unified",
+    }  # fmt: skip
+    alt = "marker error per frame (mm): RMS and max, 2 and 4 cm guidelines"
+    return InteractiveFigure({"data": traces, "layout": layout}, alt,
+                             {"marker error per frame": tuple(labels)}, step)  # fmt: skip
 
 
 def marker_bar_figure(

@@ -22,6 +22,12 @@ figcaption { color: #555; font-size: 0.9em; }
 .views { display: flex; flex-wrap: wrap; gap: 0.5em; }
 .views figure { margin: 0; }
 nav a { margin-right: 1em; }
+.viewer-controls { display: flex; gap: 0.6em; align-items: center; margin: 0.3em 0; }
+.viewer-controls input[type=range] { flex: 1; }
+.viewer-label { font-variant-numeric: tabular-nums; min-width: 16em; }
+.viewer-panes { display: flex; flex-wrap: wrap; gap: 0.5em; }
+.viewer-3d { flex: 1 1 640px; height: 560px; border: 1px solid #ddd; }
+.viewer-side { flex: 0 0 330px; } .viewer-side img { width: 100%; height: auto; display: block; }
 """
 
 
@@ -73,13 +79,14 @@ def paragraph(text: str, *, css: str = "") -> str:
     return f"<p{cls}>{esc(text)}</p>"
 
 
-def page(title: str, body: str) -> str:
-    """A complete HTML5 document with the report stylesheet inline."""
+def page(title: str, body: str, *, head: str = "") -> str:
+    """A complete HTML5 document with the report stylesheet inline; head: extra <head> markup
+    (inline scripts the body needs first)."""
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         '<link rel="icon" href="data:,">\n'
-        f"<title>{esc(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
+        f"<title>{esc(title)}</title>\n<style>{CSS}</style>\n{head}</head>\n<body>\n"
         f"{body}\n</body>\n</html>\n"
     )
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from roofing_pipeline.report import interactive
 from roofing_pipeline.report.figures import FigureImage
 from roofing_pipeline.report.html import (
     Markup,
@@ -22,10 +23,15 @@ from roofing_pipeline.report.verdict import Check, Verdict
 MAX_ROWS = 60  # table rows shown on a page; the JSON files hold them all
 
 
-def figure_html(fig: FigureImage | None, key: str, *, caption: str = "", missing: str) -> str:
-    """The figure, or a note saying why there is none."""
+Figure = FigureImage | interactive.InteractiveFigure
+
+
+def figure_html(fig: Figure | None, key: str, *, caption: str = "", missing: str) -> str:
+    """The figure (a static image or an interactive plot), or a note saying why there is none."""
     if fig is None:
         return paragraph(missing, css="note")
+    if isinstance(fig, interactive.InteractiveFigure):
+        return interactive.figure_html(fig, key, caption=caption)
     return image(fig.png, alt=fig.alt, caption=caption, element_id=f"fig-{key}")
 
 

@@ -27,6 +27,8 @@ class TrialData:
     zxy_deg: (F, K, 3) intrinsic ZXY angles stored (z, x, y); hinges hold [flexion, 0, 0].
     coordinates: (F, C) in coordinate_units ("rad" or "m", as ik.h5 states them; files written
         before the units attribute: by name, *_tx/ty/tz in m). report, clean: the JSON reports.
+    measured_lab_m, model_markers_lab_m: (F, M, 3) IK targets (cleaned markers) and model
+        markers in the lab frame (m); None in an ik.h5 written before they were stored.
     """
 
     folder: Path
@@ -51,6 +53,8 @@ class TrialData:
     attrs: dict
     report: dict
     clean: dict
+    measured_lab_m: np.ndarray | None = None
+    model_markers_lab_m: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -134,9 +138,15 @@ def _read_h5(path: Path) -> dict:
                 "coordinate_names": _strings(h5["coordinates"].attrs["names"]),
                 "coordinates": h5["coordinates"][()],
                 "coordinate_units": _units(h5["coordinates"]),
+                "measured_lab_m": _optional(h5, "markers/measured_lab_m"),
+                "model_markers_lab_m": _optional(h5, "markers/model_lab_m"),
             }
     except (OSError, KeyError) as exc:
         raise InputFileError(path, f"not a readable ik.h5 ({exc})") from None
+
+
+def _optional(h5, key: str) -> np.ndarray | None:
+    return h5[key][()].astype(np.float64) if key in h5 else None
 
 
 def _units(dataset) -> tuple[str, ...]:

@@ -13,12 +13,15 @@ from pathlib import Path
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.report import fig_markers, fig_subject, fig_trajectories, sections
-from roofing_pipeline.report.figures import FigureImage
 from roofing_pipeline.report.html import badge, esc, page, section
+from roofing_pipeline.report.plotly_js import plotly_head
 from roofing_pipeline.report.references import MotData, TruthData, read_mot, read_truth
 from roofing_pipeline.report.reprojection import Reprojection, TrialVideos, reprojection_views
+from roofing_pipeline.report.sections import Figure
 from roofing_pipeline.report.trial_data import TrialData, read_trial
 from roofing_pipeline.report.verdict import Thresholds, Verdict, evaluate, verdict_dict
+from roofing_pipeline.report.viewer import viewer_html
+from roofing_pipeline.report.viewer_video import video_thumbnails
 
 PAGE_FILE = "report.html"
 VERDICT_FILE = "verdict.json"
@@ -27,11 +30,12 @@ SCALE_REPORT = "scale_report.json"
 
 @dataclass(frozen=True)
 class TrialPage:
-    """A built page: its HTML, verdict, figures by key and reprojection views."""
+    """A built page: its HTML, verdict, figures (static or interactive) by key and
+    reprojection views."""
 
     html: str
     verdict: Verdict
-    figures: dict[str, FigureImage | None]
+    figures: dict[str, Figure | None]
     reprojection: Reprojection | None
 
 
@@ -68,7 +72,7 @@ def trial_figures(
     truth: TruthData | None = None,
     reference: MotData | None = None,
     scale_report: dict | None = None,
-) -> dict[str, FigureImage | None]:
+) -> dict[str, Figure | None]:
     """Every figure of the page by key (None where the data for it is missing)."""
     guides = fig_markers.trial_guides(thresholds)
     figures = {
@@ -87,7 +91,7 @@ def trial_figures(
     return figures
 
 
-def _caption(fig: FigureImage | None, what: str) -> str:
+def _caption(fig: Figure | None, what: str) -> str:
     if fig is None:
         return ""
     labels = sorted({label for labels in fig.series.values() for label in labels})
@@ -117,8 +121,9 @@ def _marker_section(figs: dict) -> str:
 
 
 def _header(trial: TrialData, verdict: Verdict, index_href: str | None) -> str:
-    links = [("summary", "Summary"), ("verdict", "Verdict"), ("angles", "Joint angles"),
-             ("coordinates", "Coordinates"), ("markers", "Marker errors"), ("gaps", "Gaps"),
+    links = [("motion", "3D viewer"), ("summary", "Summary"), ("verdict", "Verdict"),
+             ("angles", "Joint angles"), ("coordinates", "Coordinates"),
+             ("markers", "Marker errors"), ("gaps", "Gaps"),
              ("subject", "Subject"), ("reprojection", "Reprojection")]  # fmt: skip
     nav = "".join(f'<a href="#{k}">{esc(v)}</a>' for k, v in links)
     if index_href:
@@ -143,10 +148,14 @@ def build_trial_page(
     report = _scale_report(subject_dir)
     figs = trial_figures(trial, thresholds, truth=truth, reference=reference, scale_report=report)
     reproj = reprojection_views(video, trial, truth=truth) if video is not None else None
+    thumbnails = video_thumbnails(video, trial) if video is not None else None
+    motion = section("3D viewer", viewer_html(trial, thresholds, video=thumbnails),
+                     element_id="motion")  # fmt: skip
     compared = {"truth": truth.path if truth else None,
                 "reference": reference.path if reference else None}  # fmt: skip
     body = "".join((
         _header(trial, verdict, index_href),
+        motion,
         sections.summary_section(trial, compared),
         sections.verdict_section(verdict, VERDICT_FILE),
         _trajectory_sections(figs, reference),
@@ -155,7 +164,7 @@ def build_trial_page(
         sections.subject_section(report, subject_dir, figs),
         sections.reprojection_section(reproj),
     ))  # fmt: skip
-    html = page(f"{trial.subject} / {trial.name}: quality report", body)
+    html = page(f"{trial.subject} / {trial.name}: quality report", body, head=plotly_head())
     return TrialPage(html, verdict, figs, reproj)
 
 

@@ -1,0 +1,120 @@
+"""Video thumbnails of the 3D viewer: small JPEG frames of every camera, inlined as base64.
+
+Each thumbnail is a video frame with the solved keypoints of its own nearest mocap sample
+projected and drawn on it (reprojection.draw_skeleton), so the picture and its overlay always
+agree; the viewer shows, for the frame on screen, the thumbnail nearest in time. The number of
+thumbnails per camera is set by a byte budget, measured on the first one encoded.
+"""
+
+from __future__ import annotations
+
+import base64
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from roofing_pipeline.cameras import project_points, read_rig
+from roofing_pipeline.cameras.sync import VideoSync
+from roofing_pipeline.cameras.video import VideoReader
+from roofing_pipeline.errors import RoofingError
+from roofing_pipeline.report.reprojection import TrialVideos, chosen_frames, draw_skeleton
+from roofing_pipeline.report.trial_data import TrialData
+
+BUDGET_BYTES = 4_000_000  # base64 thumbnails of all cameras together
+WIDTH_PX = 256
+JPEG_QUALITY = 65
+MAX_PER_CAMERA = 1000
+
+
+@dataclass(frozen=True)
+class CameraThumbnails:
+    """One camera's thumbnails: video frame, mocap sample and base64 JPEG of each."""
+
+    camera: str
+    video_frames: tuple[int, ...]
+    samples: tuple[int, ...]
+    jpeg_b64: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class VideoThumbnails:
+    """Thumbnails of every camera that could be read, and a note per one that could not."""
+
+    cameras: tuple[CameraThumbnails, ...]
+    notes: tuple[str, ...]
+
+    def payload(self, viewer_samples: np.ndarray) -> dict:
+        """For viewer.js: per camera its images and, per viewer frame, the nearest one."""
+        out = {}
+        for cam in self.cameras:
+            samples = np.asarray(cam.samples)
+            nearest = np.abs(viewer_samples[:, None] - samples[None, :]).argmin(axis=1)
+            out[cam.camera] = {
+                "images": [f"data:image/jpeg;base64,{b}" for b in cam.jpeg_b64],
+                "video_frames": list(cam.video_frames),
+                "samples": list(cam.samples),
+                "nearest": nearest.tolist(),
+            }
+        return {"cameras": out, "notes": list(self.notes)}
+
+    def note(self) -> str:
+        counts = ", ".join(f"{c.camera} {len(c.samples)}" for c in self.cameras)
+        text = (f"Video: thumbnails per camera ({counts}), the nearest in time shown; the "
+                "keypoints drawn on each are those of its own nearest mocap sample.")  # fmt: skip
+        return " ".join((text, *self.notes))
+
+
+def _encode(image: np.ndarray, width_px: int) -> str:
+    height = round(image.shape[0] * width_px / image.shape[1])
+    small = cv2.resize(image, (width_px, height), interpolation=cv2.INTER_AREA)
+    ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode a JPEG")
+    return base64.b64encode(jpeg.tobytes()).decode("ascii")
+
+
+def _thumbnail(reader, camera, trial: TrialData, sync: VideoSync, frame: int) -> tuple[int, str]:
+    sample = int(sync.nearest_mocap_sample(frame))
+    image = reader.read(frame).copy()
+    px = project_points(camera, trial.keypoints_lab_m[sample]).points_px
+    draw_skeleton(image, px, trial.keypoint_names)
+    return sample, _encode(image, WIDTH_PX)
+
+
+def _camera(camera, path: Path, trial: TrialData, sync: VideoSync, budget: int):
+    with VideoReader(path) as reader:
+        every = chosen_frames(sync, trial, len(reader), MAX_PER_CAMERA)
+        if not len(every):
+            return None
+        first = _thumbnail(reader, camera, trial, sync, int(every[0]))
+        count = int(np.clip(budget // max(len(first[1]), 1), 1, len(every)))
+        picks = every[np.unique(np.linspace(0, len(every) - 1, count).round().astype(int))]
+        made = [first] + [_thumbnail(reader, camera, trial, sync, int(i)) for i in picks[1:]]
+    return CameraThumbnails(camera.name, tuple(int(i) for i in picks),
+                            tuple(s for s, _ in made), tuple(b for _, b in made))  # fmt: skip
+
+
+def video_thumbnails(
+    videos: TrialVideos, trial: TrialData, *, budget_bytes: int = BUDGET_BYTES
+) -> VideoThumbnails:
+    """Thumbnails of every video of the trial, the budget (bytes of base64) shared evenly."""
+    try:
+        rig = read_rig(videos.calibration)
+        sync = VideoSync(videos.sync_offset_s, trial.rate_hz, videos.rate_ratio)
+    except RoofingError as exc:
+        return VideoThumbnails((), (str(exc),))
+    cameras, notes = [], []
+    share = budget_bytes // max(len(videos.videos), 1)
+    for name, path in videos.videos.items():
+        try:
+            found = _camera(rig.camera(name), Path(path), trial, sync, share)
+        except RoofingError as exc:
+            notes.append(f"camera {name}: {exc}")
+            continue
+        if found is None:
+            notes.append(f"camera {name}: no video frame has a solved mocap sample")
+        else:
+            cameras.append(found)
+    return VideoThumbnails(tuple(cameras), tuple(notes))
