@@ -53,7 +53,7 @@ window.addEventListener("load", function () {
 
 # Drives the 3D viewer after load: renders the plot (Plotly.toImage) at the first frame,
 # counts its coloured pixels, moves to the middle frame with the viewer's own show() (what
-# the slider calls) and counts the pixels that changed.
+# the slider calls) and counts the pixels that changed; then clicks a flagged frame's tick.
 VIEWER_PROBE = """<script>
 window.addEventListener("load", function () {
   var out = {};
@@ -107,7 +107,14 @@ window.addEventListener("load", function () {
       if (b[i] !== first[i] || b[i + 1] !== first[i + 1] || b[i + 2] !== first[i + 2]) changed++;
     }
     out.changed_pixels = changed;
-    write();
+    // a click on a flagged frame's tick of the timeline (plotly's click event, as the mouse
+    // would send it) jumps to that frame
+    var data = JSON.parse(document.getElementById("viewer-data").textContent);
+    if (!data.flagged.length) { write(); return; }
+    var k = Math.floor(data.flagged.length / 2);
+    out.click_expected = Math.round(data.flagged[k].sample / data.step);
+    v.timeline.emit("plotly_click", {points: [{curveNumber: 2, pointIndex: k}]});
+    setTimeout(function () { out.click_current = v.current(); write(); }, 500);
   }).catch(function (e) { out.error = String(e); write(); });
 });
 </script>"""

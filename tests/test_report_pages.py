@@ -207,24 +207,31 @@ def test_pages_load_in_chromium_without_errors(run, chromium, tmp_path):
     assert synthetic.count("<img ") == 4 + 9  # static figures, 3 views x 3 cameras
 
 
-def test_viewer_draws_and_steps_in_chromium(run, chromium, tmp_path):
-    """The viewer renders the skeleton, and moving the slider's frame redraws it."""
-    page = _trial_page(run, run.trial_dir.name)
+@pytest.mark.parametrize("trial", ["synthetic", "swapped"])
+def test_viewer_draws_and_steps_in_chromium(run, chromium, tmp_path, trial):
+    """The viewer renders the skeleton, moving the slider's frame redraws it, the camera
+    thumbnail shows (synthetic: videos), a click on a flagged frame jumps there (swapped)."""
+    folder = run.trial_dir if trial == "synthetic" else run.swapped_dir
+    page = _trial_page(run, folder.name)
     result = open_in_browser(chromium, page, tmp_path / "profile", viewer=True, budget_ms=30000)
     assert result["errors"] == [], result["errors"]
     assert console_problems(result) == [], result["console"]
     viewer = result["viewer"]
     assert "error" not in viewer, viewer
-    frames = read_trial(run.trial_dir).n_frames
-    assert viewer["frames"] == frames and viewer["canvases"] >= 1  # 150 frames: none dropped
+    data = read_trial(folder)
+    assert viewer["frames"] == data.n_frames and viewer["canvases"] >= 1  # short: every frame
     assert viewer["coloured_pixels"] > 500, viewer  # bones, markers, error lines
-    middle = frames // 2
+    middle = data.n_frames // 2
     assert viewer["current"] == middle and viewer["slider"] == str(middle)
-    first = read_trial(run.trial_dir).first_frame
-    assert viewer["label"].startswith(f"frame {middle + first} ")
-    assert viewer["first_label"].startswith(f"frame {first} ")
+    assert viewer["label"].startswith(f"frame {middle + data.first_frame} ")
+    assert viewer["first_label"].startswith(f"frame {data.first_frame} ")
     assert viewer["changed_pixels"] > 200, viewer
-    assert viewer["video_width"] == 256  # the chosen camera's thumbnail is shown
+    if trial == "synthetic":
+        assert viewer["video_width"] == 256  # the chosen camera's thumbnail is shown
+    else:  # HIGH_ERROR frames in the swap: the middle tick's frame, not the slider's
+        start, stop = SWAP_FRAMES
+        assert start <= viewer["click_expected"] < stop and viewer["click_expected"] != middle
+        assert viewer["click_current"] == viewer["click_expected"]
 
 
 def test_viewer_screenshot_shows_the_skeleton(run, chromium, tmp_path):

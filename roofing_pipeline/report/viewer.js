@@ -1,7 +1,7 @@
 // The trial page's 3D viewer: one plotly.js scatter3d figure whose traces are restyled at each
 // frame, a timeline (error per frame, flagged frames: click to jump) and a camera thumbnail.
 // Data: the JSON of roofing_pipeline/report/viewer.py (lab frame, mm). Exposes
-// window.roofingViewer = {ready, frameCount, show(i), current(), plot3d} for tests.
+// window.roofingViewer = {ready, frameCount, show(i), current(), plot3d, timeline} for tests.
 (function () {
   "use strict";
   var root = document.getElementById("viewer");
@@ -213,5 +213,5 @@
     return show(0);
   });
   window.roofingViewer = {ready: ready, frameCount: n, show: show, plot3d: plot3d,
-                          current: function () { return current; }};
+                          timeline: timeline, current: function () { return current; }};
 })();
