@@ -129,11 +129,13 @@ def trajectory_plot(rows: Sequence[Sequence], *, alt: str) -> InteractiveFigure:
                 )
                 seen.add(s.label)  # fmt: skip
             series[panel.title] = tuple(dict.fromkeys(s.label for s in panel.series))
+    height = 80 + 190 * nrows
     layout.update({
-        "height": 80 + 190 * nrows, "margin": {"l": 55, "r": 10, "t": 40, "b": 40},
+        "height": height, "margin": {"l": 55, "r": 10, "t": 40, "b": 40},
         "annotations": annotations, "hovermode": "closest",
-        "legend": {"orientation": "h", "x": 0.5, "xanchor": "center", "y": 1.0,
-                   "yanchor": "bottom"},
+        # above the first row's titles: 22 px over the plotting area (paper units)
+        "legend": {"orientation": "h", "x": 0.5, "xanchor": "center",
+                   "y": 1 + 22 / (height - 80), "yanchor": "bottom"},
     })  # fmt: skip
     return InteractiveFigure({"data": traces, "layout": layout}, alt, series, step)
 
