@@ -82,7 +82,7 @@ def _check_verdicts_and_model_fills(out: Path, text: str) -> None:
             assert len(frames) == v["model_filled_samples"]
             # The occlusions are kept: model-filled samples were missing in the file.
             assert not ik["markers/present"][()][frames, cols].any()
-            filled = ik["markers/positions_m"][()][frames, cols]
+            filled = ik["markers/measured_lab_m"][()][frames, cols]
             true = tr["markers/true_m"][()][frames, [labels.index(names[k]) for k in cols]]
         errors.append(np.linalg.norm(filled - true, axis=1))
     assert np.concatenate(errors).mean() * 1000 < MODEL_FILL_MEAN_MM

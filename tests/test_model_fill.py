@@ -52,7 +52,7 @@ def test_model_fills_what_the_segment_determines_and_the_verdict_judges_the_rest
         k = names.index("R.ASIS")
         assert model[ALONE, k].all() and not model[BOTH, k].any()
         assert report["model_filled_samples"] == int(model.sum()) >= ALONE.stop - ALONE.start
-        filled = ik["markers/positions_m"][()][ALONE, k]
+        filled = ik["markers/measured_lab_m"][()][ALONE, k]
         true = tr["markers/true_m"][()][ALONE, labels.index("R.ASIS")]
         assert np.isnan(ik["marker_errors_m"][()][ALONE, k]).all()  # not measured
     # The solved pose puts R.ASIS within a centimetre of the truth's rigid marker (measured:

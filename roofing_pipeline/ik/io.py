@@ -73,6 +73,7 @@ class IKH5Writer:
             h5.attrs[key] = value if isinstance(value, str | int | float) else json.dumps(value)
 
     def append(self, time_s: np.ndarray, pose: PoseOutputs, chunk: ChunkResult) -> None:
+        """Append a chunk: its times (s), pose outputs and solver results."""
         R = pose.local_rotations
         solved = np.isfinite(pose.q[:, 0])
         R_safe = np.where(solved[:, None, None, None], R, np.eye(3))

@@ -193,9 +193,10 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             for key, mask in masks.items():
                 ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
                 ds.attrs["marker_order"] = "marker_names"
-            h5["markers/positions_m"].attrs["units"] = "m"
-            h5["markers/positions_m"].attrs["convention"] = (
-                "cleaned markers in the lab frame (gap fills and model fills included)"
+            h5["markers/measured_lab_m"].attrs["units"] = "m"
+            h5["markers/measured_lab_m"].attrs["convention"] = (
+                "cleaned markers in the lab frame, gap fills (see markers/filled) and model "
+                "fills (markers/model_filled) included, NaN where missing"
             )
         report = _report(stats, seconds, trial_path, attrs)
         report["model_filled_samples"] = fill.samples
@@ -236,7 +237,7 @@ def _model_masks(names: tuple[str, ...], fill: ModelFillResult) -> dict[str, np.
     return {
         "markers/filled": filled,
         "markers/model_filled": model,
-        "markers/positions_m": positions,
+        "markers/measured_lab_m": positions,
     }
 
 
