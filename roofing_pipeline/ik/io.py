@@ -14,6 +14,13 @@ from roofing_pipeline.rotations import matrix_to_6d, matrix_to_quat_wxyz, matrix
 COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 
+def compression_for(dtype) -> dict:
+    """HDF5 filters of an ik.h5 dataset: gzip for integers, flags and masks, which shrink
+    many times; none for floats, noisy values that gzip shrank by a quarter at 75 us of
+    the main process per frame (more than solving the frame)."""
+    return {} if np.dtype(dtype).kind == "f" else COMPRESSION
+
+
 class IKH5Writer:
     """Appends solved chunks to an open ik.h5 (datasets are resizable along frames)."""
 
@@ -56,7 +63,7 @@ class IKH5Writer:
                 maxshape=(None, *shape),
                 dtype=dtype,
                 chunks=(256, *shape),
-                **COMPRESSION,
+                **compression_for(dtype),
             )
             ds.attrs["units"] = units
             ds.attrs["convention"] = convention

@@ -66,6 +66,7 @@ class ModelFiller:
         min_segment_markers: int = DEFAULT_MIN_SEGMENT_MARKERS,
     ) -> None:
         self.cleaned = cleaned
+        self._valid = cleaned.valid  # derived from the positions: computed once, not per chunk
         self._columns = np.array(
             [cleaned.labels.index(n) if n in cleaned.labels else -1 for n in problem.marker_names]
         )
@@ -84,9 +85,10 @@ class ModelFiller:
         F = len(chunk.flags)
         has = self._columns >= 0
         present = np.zeros((F, len(self._columns)), bool)
-        present[:, has] = self.cleaned.valid[start : start + F][:, self._columns[has]]
+        present[:, has] = self._valid[start : start + F][:, self._columns[has]]
         trusted = (chunk.flags.astype(np.int64) & int(_DOUBTFUL)) == 0
-        support = present.astype(np.int64) @ self._same.T.astype(np.int64)
+        # counts of a few markers: exact in floating point, and a BLAS product
+        support = present.astype(float) @ self._same.T.astype(float)
         wanted = ~present & has[None, :] & trusted[:, None] & (support >= self._min)
         wanted &= np.all(np.isfinite(chunk.model_markers_lab_m), axis=2)
         frames, markers = np.nonzero(wanted)

@@ -191,7 +191,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             fill = filler.result(cleaned.report.gaps)
             masks.update(_model_masks(problem.marker_names, fill))
             for key, mask in masks.items():
-                ds = h5.create_dataset(key, data=mask, **ik_io.COMPRESSION)
+                ds = h5.create_dataset(key, data=mask, **ik_io.compression_for(mask.dtype))
                 ds.attrs["marker_order"] = "marker_names"
             h5["markers/measured_lab_m"].attrs["units"] = "m"
             h5["markers/measured_lab_m"].attrs["convention"] = (
