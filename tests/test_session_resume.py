@@ -38,7 +38,7 @@ def _rerun(session_dir: Path, run_dir: Path, *, export: bool):
         dataset = summary.export is not None
     else:  # the export step's own decision, without paying for the video decoding
         with h5py.File(run_dir / "dataset.h5", "r") as h5:
-            dataset = h5.attrs[STEP_ATTR] != export_hash(session, summary.ik)
+            dataset = h5.attrs[STEP_ATTR] != export_hash(session, summary.ik, run_dir / "x.h5")
     return scaled, solved, dataset, summary
 
 
@@ -116,7 +116,7 @@ def test_settings_rerun_the_steps_they_shape(settled, edit, expected):
     assert (scaled, solved, dataset) == expected
 
 
-def test_edited_video_rebuilds_the_dataset_only(settled):
+def test_edited_video_rebuilds_that_trials_shard_only(settled):
     session_dir, run_dir = settled
     videos = [session_dir / "S1" / f"shingles_02_cam_{c}.avi" for c in (0, 1)]
     swap = videos[0].with_suffix(".swap")
@@ -125,7 +125,9 @@ def test_edited_video_rebuilds_the_dataset_only(settled):
     swap.rename(videos[1])
     scaled, solved, dataset, summary = _rerun(session_dir, run_dir, export=True)
     assert (scaled, solved, dataset) == ([], [], True)
-    assert [(t.subject, t.trial) for t in summary.export.trials] == TRIALS
+    assert [(t.subject, t.trial) for t in summary.export.trials] == [("S1", "shingles_02")]
+    assert summary.export.reused == tuple(k for k in TRIALS if k != ("S1", "shingles_02"))
+    assert [r.key for r in summary.shards if not r.skipped] == [("S1", "shingles_02")]
     with h5py.File(run_dir / "dataset.h5", "r") as h5:
         provenance = json.loads(h5["recordings/provenance_json"][1])
     assert provenance["trial"] == "shingles_02"

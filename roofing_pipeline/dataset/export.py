@@ -1,7 +1,8 @@
 """Export trials to the dataset HDF5: ik.h5 + rig + videos + sync -> samples.
 
-Each trial's videos are decoded once, forward, in parallel threads; boxes come from the
-projected keypoints of the nearest mocap sample; samples are written in batches.
+Each trial is exported to a shard of its own (dataset.shards: its videos decoded once,
+forward; boxes from the projected keypoints of the nearest mocap sample; samples written in
+batches), then the shards are merged into the file in session order.
 
 Atomicity: a new file is written to a temporary sibling and renamed on success. An append
 copies the existing file to a temporary sibling (a byte copy, no re-encoding), extends the
@@ -12,12 +13,16 @@ is one sequential copy of the file per append.
 
 from __future__ import annotations
 
+import json
 import shutil
+import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.config.export import ExportSettings
@@ -25,8 +30,9 @@ from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.dataset.h5_writer import DatasetWriter
 from roofing_pipeline.dataset.inputs import IK_H5, read_ik_h5
 from roofing_pipeline.dataset.layout import validate_h5
+from roofing_pipeline.dataset.shards import DatasetFrame, ShardJob, export_shard, merge_shard
 from roofing_pipeline.dataset.summary import ExportSummary
-from roofing_pipeline.dataset.trial_export import TrialJob, export_trial
+from roofing_pipeline.dataset.trial_export import TrialJob
 from roofing_pipeline.errors import ConfigError, InputFileError
 from roofing_pipeline.model.definition import KEYPOINT_ORDER
 from roofing_pipeline.provenance import versions
@@ -67,20 +73,16 @@ def trial_jobs(
     return tuple(jobs)
 
 
-def _open_writer(h5: h5py.File, job: TrialJob, settings: ExportSettings, append: bool):
-    """The writer of the file: opened (append) or created from the first trial's inputs."""
-    ik = read_ik_h5(job.ik_h5)
-    if append:
-        return DatasetWriter.open(h5, settings=settings, flag_bits=ik.flag_bits)
-    return DatasetWriter.create(
-        h5,
-        camera_names=tuple(job.trial.videos),
-        keypoint_names=KEYPOINT_ORDER,
-        hinge=ik.hinge,
-        settings=settings,
-        flag_bits=ik.flag_bits,
-        versions=versions(),
-    )
+@dataclass(frozen=True)
+class ExportPlan:
+    """An export before any frame is decoded: the shards to write and merge (session order),
+    the trials an append leaves as they are, and what every recording shares."""
+
+    jobs: tuple[ShardJob, ...]
+    present: tuple[tuple[str, str], ...]
+    append: bool
+    frame: DatasetFrame
+    settings: ExportSettings
 
 
 def _check_existing(out_path: Path) -> None:
@@ -89,6 +91,106 @@ def _check_existing(out_path: Path) -> None:
     problems = validate_h5(out_path)
     if problems:
         raise InputFileError(out_path, f"does not follow the dataset layout ({problems[0]})")
+
+
+def _existing(out_path: Path, jobs, settings: ExportSettings):
+    """(frame, keys already present) of the file an append extends; ConfigError on settings."""
+    _check_existing(out_path)
+    with h5py.File(out_path, "r") as h5:
+        if jobs:
+            ik = read_ik_h5(jobs[0].ik_h5)
+            writer = DatasetWriter.open(h5, settings=settings, flag_bits=ik.flag_bits)
+        else:
+            writer = DatasetWriter(h5)
+        flag_bits = json.loads(h5.attrs["flag_bits"])
+        present = tuple(
+            (j.subject, j.trial.name) for j in jobs if writer.has_recording(j.subject, j.trial.name)
+        )
+        frame = DatasetFrame(writer.camera_names, tuple(writer.hinge.tolist()), flag_bits)
+    return frame, present
+
+
+def plan_export(
+    session: SessionConfig,
+    trial_dirs: Mapping[tuple[str, str], Path],
+    out_path: Path,
+    *,
+    append: bool,
+    shard_path: Callable[[tuple[str, str]], Path],
+) -> ExportPlan:
+    """Check the settings and trials of an export and name each new trial's shard file.
+
+    shard_path: (subject, trial) -> where that trial's shard is (to be) written.
+    """
+    settings = session.settings.export
+    check_settings(settings, where=str(session.path))
+    jobs = trial_jobs(session, trial_dirs)
+    if not jobs and not append:
+        raise ConfigError(f"{session.path}: no trial to export")
+    for job in jobs:
+        if not job.trial.videos:
+            raise ConfigError(
+                f"{session.path}: subject {job.subject} trial {job.trial.name} has no videos: "
+                "a training set pairs the IK with video frames"
+            )
+    if append:
+        frame, present = _existing(out_path, jobs, settings)
+    else:
+        ik = read_ik_h5(jobs[0].ik_h5)
+        frame = DatasetFrame(tuple(jobs[0].trial.videos), tuple(ik.hinge.tolist()), ik.flag_bits)
+        present = ()
+    todo = [j for j in jobs if (j.subject, j.trial.name) not in present]
+    path = session.path
+    shards = tuple(
+        ShardJob(
+            j.subject,
+            j.trial,
+            j.ik_h5,
+            shard_path((j.subject, j.trial.name)),
+            settings,
+            frame,
+            path,
+        )
+        for j in todo
+    )
+    return ExportPlan(shards, present, append, frame, settings)
+
+
+def merge_export(
+    plan: ExportPlan,
+    out_path: Path,
+    *,
+    split: Mapping[str, Sequence[str]],
+    attrs: Mapping[str, str] | None = None,
+) -> None:
+    """Write the dataset file from the plan's shards (a new file, or the existing one extended:
+    see the module docstring for atomicity). attrs: extra root attributes."""
+    with atomic_path(out_path) as tmp:
+        if plan.append:
+            shutil.copyfile(out_path, tmp)
+        with h5py.File(tmp, "a" if plan.append else "w") as h5:
+            if plan.append:
+                writer = DatasetWriter.open(
+                    h5, settings=plan.settings, flag_bits=plan.frame.flag_bits
+                )
+            else:
+                writer = DatasetWriter.create(
+                    h5,
+                    camera_names=plan.frame.camera_names,
+                    keypoint_names=KEYPOINT_ORDER,
+                    hinge=np.asarray(plan.frame.hinge, bool),
+                    settings=plan.settings,
+                    flag_bits=plan.frame.flag_bits,
+                    versions=versions(),
+                )
+            for job in plan.jobs:
+                merge_shard(writer, job.path)
+            writer.merge_split(split)
+            for key, value in (attrs or {}).items():
+                h5.attrs[key] = value
+        problems = validate_h5(tmp)
+        if problems:  # a bug of ours, never the user's: keep the previous file
+            raise RuntimeError(f"{out_path}: the written file fails its layout: {problems[0]}")
 
 
 def export_session_dataset(
@@ -105,49 +207,23 @@ def export_session_dataset(
     append=False writes a new file (replacing any file there); append=True adds the trials not
     already in the file and leaves those that are. Settings: session.settings.export (an
     append must use the settings the file was written with). The split is the session's,
-    merged with the file's. Atomic either way (see the module docstring).
+    merged with the file's. Atomic either way (see the module docstring). The trials are
+    exported in turn, each to a temporary shard beside out_path, then merged (the session
+    runner writes the shards in its worker pool instead: session.export_step).
     attrs: extra root attributes (the session runner's step hash), written before the rename.
     """
     t0 = time.perf_counter()
     out_path = Path(out_path)
-    settings = session.settings.export
-    check_settings(settings, where=str(session.path))
-    jobs = trial_jobs(session, trial_dirs)
-    if not jobs and not append:
-        raise ConfigError(f"{session.path}: no trial to export")
-    for job in jobs:
-        if not job.trial.videos:
-            raise ConfigError(
-                f"{session.path}: subject {job.subject} trial {job.trial.name} has no videos: "
-                "a training set pairs the IK with video frames"
-            )
-    if append:
-        _check_existing(out_path)
-    trials, present = [], []
-    with atomic_path(out_path) as tmp:
-        if append:
-            shutil.copyfile(out_path, tmp)
-        with h5py.File(tmp, "a" if append else "w") as h5:
-            writer = _open_writer(h5, jobs[0], settings, append) if jobs else DatasetWriter(h5)
-            for job in jobs:
-                if writer.has_recording(job.subject, job.trial.name):
-                    present.append((job.subject, job.trial.name))
-                    continue
-                trials.append(
-                    export_trial(
-                        writer, job, settings=settings, session_path=session.path, progress=progress
-                    )
-                )
-            writer.merge_split(session.split)
-            for key, value in (attrs or {}).items():
-                h5.attrs[key] = value
-        problems = validate_h5(tmp)
-        if problems:  # a bug of ours, never the user's: keep the previous file
-            raise RuntimeError(f"{out_path}: the written file fails its layout: {problems[0]}")
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".{out_path.stem}.shards.", dir=out_path.parent) as d:
+        plan = plan_export(session, trial_dirs, out_path, append=append,
+                           shard_path=lambda key: Path(d) / f"{key[0]}__{key[1]}.h5")  # fmt: skip
+        trials = tuple(export_shard(job, progress=progress) for job in plan.jobs)
+        merge_export(plan, out_path, split=session.split, attrs=attrs)
     return ExportSummary(
         path=out_path,
         appended=append,
-        trials=tuple(trials),
-        already_present=tuple(present),
+        trials=trials,
+        already_present=plan.present,
         seconds=time.perf_counter() - t0,
     )

@@ -21,6 +21,7 @@ from roofing_pipeline.errors import ConfigError
 _NUMERIC = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 _RAW_CROPS = {"compression": "gzip", "compression_opts": 1}  # pixels: fast over small
 _CHUNK_BYTES = 1 << 18
+_COPY_BYTES = 1 << 25  # rows copied per read/write when merging shards: about 32 MiB
 UNITS = "SI: metres, radians, seconds; rotations/zxy_deg in degrees; pixels px"
 
 
@@ -73,6 +74,12 @@ def _append(ds: h5py.Dataset, values) -> None:
     n0 = ds.shape[0]
     ds.resize(n0 + len(values), axis=0)
     ds[n0:] = values
+
+
+def _copy_rows(ds: h5py.Dataset) -> int:
+    """Rows per block when copying ds: about _COPY_BYTES (JPEG views: about 20 kB each)."""
+    row_bytes = 20_000 if ds.dtype.kind == "O" else ds.dtype.itemsize
+    return max(1, _COPY_BYTES // (row_bytes * int(np.prod(ds.shape[1:]))))
 
 
 def _names(ds: h5py.Dataset) -> list[str]:
@@ -209,6 +216,33 @@ class DatasetWriter:
             raise ValueError(f"sample columns of different lengths {sorted(lengths)}")
         for key, value in columns.items():
             _append(self.h5[key], value)
+
+    def copy_recording(self, src: h5py.File) -> tuple[int, int]:
+        """Append the one recording of a shard file `src` (same layout, cameras and settings,
+        written by export_shard) with its samples: values copied as stored, only the
+        recording/subject/trial indices renumbered. Returns (recording index, samples)."""
+        row_src = src["recordings"]
+        subject = _names(src["subject_names"])[int(row_src["subject_idx"][0])]
+        trial = _names(src["trial_names"])[int(row_src["trial_idx"][0])]
+        s, a = self._index("subject_names", subject), self._index("trial_names", trial)
+        rec, start = self.h5["recordings/subject_idx"].shape[0], self.n_samples
+        n = src["samples/frame_idx"].shape[0]
+        renumbered = {"subject_idx": [s], "trial_idx": [a], "sample_start": [start]}
+        for spec in layout.LAYOUT:
+            if spec.name.startswith("recordings/"):
+                key = spec.name.removeprefix("recordings/")
+                _append(self.h5[spec.name], renumbered.get(key, src[spec.name][0:1]))
+        ids = {"samples/recording_idx": rec, "samples/subject_idx": s, "samples/trial_idx": a}
+        for key in sorted(self._sample_keys):
+            target = self.h5[key]
+            target.resize(start + n, axis=0)
+            if key in ids:
+                target[start:] = np.full(n, ids[key], target.dtype)
+                continue
+            step = _copy_rows(target)
+            for i in range(0, n, step):
+                target[start + i : start + min(n, i + step)] = src[key][i : i + step]
+        return rec, n
 
     def end_recording(self, rec: int, *, provenance: Mapping) -> None:
         """Close a recording: its sample count and provenance JSON."""

@@ -51,13 +51,15 @@ class TrialExport:
 
 @dataclass(frozen=True)
 class ExportSummary:
-    """A whole export run: the file, the trials written, those skipped as already present."""
+    """A whole export run: the file, the trials exported, those skipped as already present
+    (append), and those whose up-to-date shard was merged again (reused)."""
 
     path: Path
     appended: bool
     trials: tuple[TrialExport, ...]
     already_present: tuple[tuple[str, str], ...]
     seconds: float
+    reused: tuple[tuple[str, str], ...] = ()
 
     @property
     def samples_written(self) -> int:
@@ -78,6 +80,8 @@ def format_export_summary(summary: ExportSummary) -> str:
         )
     for subject, trial in summary.already_present:
         lines.append(f"{subject}/{trial}: already in the file, left as is")
+    for subject, trial in summary.reused:
+        lines.append(f"{subject}/{trial}: its shard was up to date, merged as is")
     verb = "appended to" if summary.appended else "wrote"
     lines.append(
         f"{verb} {summary.path}: {summary.samples_written} samples in {summary.seconds:.1f} s"

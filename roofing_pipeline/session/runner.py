@@ -13,8 +13,8 @@ import functools
 import multiprocessing
 import time
 import uuid
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
@@ -27,13 +27,20 @@ from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
 @dataclass(frozen=True)
 class RunSummary:
-    """Every step's result, the dataset written (None if not exported), and wall time (s)."""
+    """Every step's result, the dataset written (None if not exported), and wall time (s).
+
+    export: the ExportSummary (None when the dataset was up to date or not exported);
+    shards: the per-trial export steps; step_seconds: wall time of each stage (scale, ik,
+    export = the shards, merge).
+    """
 
     scale: tuple[StepResult, ...]
     ik: tuple[StepResult, ...]
     dataset: Path | None
     export: object | None
     seconds: float
+    shards: tuple[StepResult, ...] = ()
+    step_seconds: Mapping[str, float] = field(default_factory=dict)
 
 
 def subject_folder(out_dir: Path, subject: str) -> Path:
@@ -82,8 +89,12 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
     ]
 
 
-def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str, progress):
+def run_jobs(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str,
+             progress: bool) -> list:  # fmt: skip
     """Run fn over jobs: serially, in spawned processes, or on a Dask scheduler; keep order.
+
+    workers: local processes (1: in this process); scheduler: a Dask scheduler's address
+    (then workers is unused); desc: the step's name (progress bar, Dask task keys).
 
     Warnings raised in worker processes are raised again here, in job order, once the jobs
     are done: without that they would only reach the worker's stderr (or be lost).
@@ -108,6 +119,9 @@ def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, d
         return [reraise(o) for o in outcomes]
     finally:
         bar.close()
+
+
+_map = run_jobs
 
 
 def _on_dask(remote: Callable, jobs: Sequence, scheduler: str, desc: str, bar) -> list:
@@ -143,13 +157,16 @@ def run_session(
         remove_stale_temporaries(out_dir)
     _record_session(out_dir, session)
     kw = {"workers": workers, "scheduler": scheduler, "progress": progress}
-    scaled = _map(run_scale_job, scale_jobs(session, out_dir), desc="scale", **kw)
+    clock = _Clock()
+    scaled = run_jobs(run_scale_job, scale_jobs(session, out_dir), desc="scale", **kw)
+    clock.lap("scale")
     hashes = {r.key[0]: r.hash for r in scaled}
     # One trial: let the IK split its chunks over the cores instead of the runner.
     single = sum(len(sub.trials) for sub in session.subjects) == 1 and scheduler is None
     trials = ik_jobs(session, out_dir, hashes, ik_workers=workers if single else 1)
-    solved = _map(run_ik_job, trials, desc="ik", **kw)
-    dataset, summary = None, None
+    solved = run_jobs(run_ik_job, trials, desc="ik", **kw)
+    clock.lap("ik")
+    dataset, summary, shards = None, None, ()
     has_video = any(t.videos for sub in session.subjects for t in sub.trials)
     if export and not has_video:
         print(f"{session.path}: no trial has videos: no training set exported (scale and IK done)")
@@ -157,8 +174,28 @@ def run_session(
         from roofing_pipeline.session.export_step import run_export_step
 
         dataset = dataset_path or out_dir / "dataset.h5"
-        summary = run_export_step(session, solved, dataset, progress=progress, append=append)
-    return RunSummary(tuple(scaled), tuple(solved), dataset, summary, time.perf_counter() - t0)
+        pool = functools.partial(run_jobs, desc="export", **kw)
+        shards, summary, merge_s = run_export_step(
+            session, solved, dataset, run_jobs=pool, append=append
+        )
+        clock.lap("export")
+        clock.seconds["export"] -= merge_s
+        clock.seconds["merge"] = merge_s
+    return RunSummary(tuple(scaled), tuple(solved), dataset, summary,
+                      time.perf_counter() - t0, tuple(shards), dict(clock.seconds))  # fmt: skip
+
+
+class _Clock:
+    """Wall time of consecutive stages (s)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = now - self._t
+        self._t = now
 
 
 def _record_session(out_dir: Path, session: SessionConfig) -> None:

@@ -1,0 +1,83 @@
+"""Per-trial shards: one trial exported to a file of its own, then merged into the dataset.
+
+A shard is a dataset file of the documented layout holding one recording (validate_h5 accepts
+it). Shards are independent of each other: they can be written in parallel processes or on
+other machines, and the merge (DatasetWriter.copy_recording, in session order) gives the
+same file whatever wrote them. The merge copies the stored values; it never decodes or
+encodes an image.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.session import TrialConfig
+from roofing_pipeline.dataset.h5_writer import DatasetWriter
+from roofing_pipeline.dataset.summary import TrialExport
+from roofing_pipeline.dataset.trial_export import TrialJob, export_trial
+from roofing_pipeline.model.definition import KEYPOINT_ORDER
+from roofing_pipeline.provenance import versions
+
+
+@dataclass(frozen=True)
+class DatasetFrame:
+    """What every recording of one dataset shares: camera order, hinge flags, flag bits."""
+
+    camera_names: tuple[str, ...]
+    hinge: tuple[bool, ...]
+    flag_bits: Mapping[str, int] = field(hash=False)
+
+
+@dataclass(frozen=True)
+class ShardJob:
+    """One trial to export into the shard file `path` (picklable: runs in a worker)."""
+
+    subject: str
+    trial: TrialConfig
+    ik_h5: Path
+    path: Path
+    settings: ExportSettings
+    frame: DatasetFrame
+    session_path: Path
+
+
+def export_shard(
+    job: ShardJob, *, progress: bool = False, attrs: Mapping[str, str] | None = None
+) -> TrialExport:
+    """Write the shard of one trial (atomically); returns its accounting.
+
+    attrs: extra root attributes (the session runner's shard hash), written last.
+    """
+    with atomic_path(job.path) as tmp, h5py.File(tmp, "w") as h5:
+        writer = DatasetWriter.create(
+            h5,
+            camera_names=job.frame.camera_names,
+            keypoint_names=KEYPOINT_ORDER,
+            hinge=np.asarray(job.frame.hinge, bool),
+            settings=job.settings,
+            flag_bits=job.frame.flag_bits,
+            versions=versions(),
+        )
+        result = export_trial(
+            writer,
+            TrialJob(job.subject, job.trial, job.ik_h5),
+            settings=job.settings,
+            session_path=job.session_path,
+            progress=progress,
+        )
+        h5.attrs.update(dict(attrs or {}))
+    return result
+
+
+def merge_shard(writer: DatasetWriter, path: Path) -> int:
+    """Append the recording of the shard at `path` to the writer's file; returns its samples."""
+    with h5py.File(path, "r") as src:
+        _, n = writer.copy_recording(src)
+    return n
