@@ -74,7 +74,7 @@ def run_demo(
         )
         for r in run.scale
     }
-    index = write_run_report(out_dir / "run", session=synthetic.session_toml)
+    index = write_run_report(out_dir / "run", session=synthetic.session_toml, workers=workers)
     cross = _cross_model(session, out_dir, truth_h5, workers=workers, progress=progress)
     seconds = time.perf_counter() - t0
     text = "\n\n".join(

@@ -62,7 +62,8 @@ def run(synthetic_session, synthetic_run, tmp_path_factory) -> Run:
     bad = _swap(trial.c3d, root / "swapped.c3d")
     options = IKOptions(ik=IKSettings(workers=1))
     run_ik(bad, run_dir / "subjects" / "S1", swapped_dir, options, progress=False)
-    index = write_run_report(run_dir)  # the session is found from the trials' input files
+    # The session is found from the trials' input files; the pages render in 2 processes.
+    index = write_run_report(run_dir, workers=2)
     return Run(synthetic_session.session_toml, run_dir, trial_dir, swapped_dir, index)
 
 
@@ -119,6 +120,18 @@ def test_index_links_every_trial_with_its_verdict(run):
     verdicts = json.loads((run.index.parent / "verdicts.json").read_text())
     assert {v["trial"]: v["verdict"] for v in verdicts}["swapped"] == "fail"
     assert str(run.session_toml) in text  # the session was found without --session
+
+
+def test_pages_rendered_in_process_match_the_pool(run, tmp_path):
+    """workers=1 renders in this process: the same verdicts and index as the fixture's pool."""
+    index = write_run_report(run.run_dir, out_dir=tmp_path / "report", workers=1)
+    for name in ("verdicts.json", "index.html"):
+        assert (index.parent / name).read_text() == (run.index.parent / name).read_text()
+    pages = sorted(p.relative_to(index.parent) for p in index.parent.rglob("report.html"))
+    assert pages == sorted(
+        p.relative_to(run.index.parent) for p in run.index.parent.rglob("report.html")
+    )
+    assert len(pages) == 2
 
 
 def test_reprojection_draws_every_camera(run):

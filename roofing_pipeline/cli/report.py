@@ -22,6 +22,10 @@ def register(subparsers) -> None:
     )
     p.add_argument("--sync-offset-s", type=float, default=0.0, help="video frame 0 time (s)")
     p.add_argument("--rate-ratio", type=float, default=1.0, help="mocap samples per video frame")
+    p.add_argument(
+        "--workers", type=int, default=2, help="processes rendering a run's pages (default 2)"
+    )
+    p.add_argument("--scheduler", metavar="ADDRESS", help="render a run's pages on Dask")
     p.set_defaults(run=run)
 
 
@@ -75,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
         trial_only = [args.truth, args.reference, args.subject, args.calibration, *args.video]
         if any(x for x in trial_only):
             raise InputFileError(folder, "a run folder takes only --session and --output")
-        path = write_run_report(folder, session=args.session, out_dir=args.output)
+        path = write_run_report(folder, session=args.session, out_dir=args.output,
+                                workers=args.workers, scheduler=args.scheduler)  # fmt: skip
     else:
         raise InputFileError(folder, "neither a trial folder (ik.h5) nor a run folder (trials/)")
     print(f"report: {path}")

@@ -68,17 +68,17 @@ def run_run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     print(summary_table(summary))
-    _report(args.output, args.session)
+    _report(args.output, args.session, workers=args.workers, scheduler=args.scheduler)
     if summary.dataset is not None:
         print(f"dataset: {summary.dataset}")
     print(f"finished in {summary.seconds:.1f} s")
     return 0
 
 
-def _report(run_dir: Path, session_file: Path) -> None:
+def _report(run_dir: Path, session_file: Path, *, workers: int, scheduler: str | None) -> None:
     from roofing_pipeline.report.session import write_run_report
 
-    index = write_run_report(run_dir, session=session_file)
+    index = write_run_report(run_dir, session=session_file, workers=workers, scheduler=scheduler)
     print(f"report: {index}")
 
 

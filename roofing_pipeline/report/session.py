@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
@@ -26,7 +27,7 @@ from roofing_pipeline.report.trial_page import (
     write_page,
     write_trial_report,
 )
-from roofing_pipeline.report.verdict import Thresholds, verdict_dict
+from roofing_pipeline.report.verdict import Thresholds, Verdict, verdict_dict
 
 REPORT_DIR = "report"
 INDEX_FILE = "index.html"
@@ -133,37 +134,79 @@ def _session(run_dir: Path, session: str | Path | None, folders: list[Path]):
         return None
 
 
+@dataclass(frozen=True)
+class PageJob:
+    """One trial page to render (picklable: runs in a worker of the session's pool)."""
+
+    folder: Path
+    subject: str
+    trial: str
+    entry: TrialConfig | None
+    truth: Path | None
+    thresholds: Thresholds | None
+    out_dir: Path
+
+
+@dataclass(frozen=True)
+class PageResult:
+    """A written trial page: its path under the report folder, worst marker, verdict."""
+
+    href: str
+    worst_marker: str
+    verdict: Verdict
+
+
+def render_page(job: PageJob) -> PageResult:
+    """Build and write one trial page (figures, reprojection from its videos)."""
+    trial = read_trial(job.folder)
+    built = build_trial_page(
+        trial,
+        thresholds=job.thresholds,
+        truth=read_truth(job.truth) if job.truth else None,
+        subject_dir=find_subject_dir(trial),
+        video=trial_videos(job.entry),
+        index_href=f"../../../{INDEX_FILE}",
+    )
+    page_path = write_page(built, job.out_dir / "trials" / job.subject / job.trial)
+    href = page_path.relative_to(job.out_dir).as_posix()
+    return PageResult(href, str(trial.report.get("worst_marker") or ""), built.verdict)
+
+
 def write_run_report(
     run_dir: str | Path,
     *,
     session: str | Path | None = None,
     out_dir: str | Path | None = None,
     thresholds: Thresholds | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = False,
 ) -> Path:
-    """Write every trial page, verdicts.json and the index of a run; returns index.html."""
+    """Write every trial page, verdicts.json and the index of a run; returns index.html.
+
+    The pages are rendered one per job in the session runner's pool: `workers` local
+    processes (1: in this process) or the Dask scheduler at `scheduler`; verdicts.json and
+    the index are written here, in trial order, once every page is done.
+    """
+    from roofing_pipeline.session.runner import run_jobs
+
     run_dir = Path(run_dir)
     out = Path(out_dir) if out_dir is not None else run_dir / REPORT_DIR
     folders = run_trials(run_dir)
     config = _session(run_dir, session, folders)
-    rows, verdicts = [], []
+    jobs = []
     for folder in folders:
         subject, name = folder.parent.name, folder.name
         entry = trial_config(config, subject, name) if config else None
         truth = truth_file(config, subject, name) if config else None
-        trial = read_trial(folder)
-        built = build_trial_page(
-            trial,
-            thresholds=thresholds,
-            truth=read_truth(truth) if truth else None,
-            subject_dir=find_subject_dir(trial),
-            video=trial_videos(entry),
-            index_href=f"../../../{INDEX_FILE}",
-        )
-        page_path = write_page(built, out / "trials" / subject / name)
-        href = page_path.relative_to(out).as_posix()
-        worst = str(trial.report.get("worst_marker") or "")
-        rows.append(TrialRow(subject, name, href, worst, built.verdict))
-        verdicts.append({"page": rows[-1].href, **verdict_dict(built.verdict)})
+        jobs.append(PageJob(folder, subject, name, entry, truth, thresholds, out))
+    pages = run_jobs(render_page, jobs, workers=workers, scheduler=scheduler, desc="report",
+                     progress=progress)  # fmt: skip
+    rows = [
+        TrialRow(j.subject, j.trial, p.href, p.worst_marker, p.verdict)
+        for j, p in zip(jobs, pages, strict=True)
+    ]
+    verdicts = [{"page": r.href, **verdict_dict(r.verdict)} for r in rows]
     with atomic_path(out / VERDICTS_FILE) as tmp:
         tmp.write_text(json.dumps(verdicts, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     with atomic_path(out / INDEX_FILE) as tmp:
