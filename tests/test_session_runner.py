@@ -3,10 +3,12 @@ processes, and the same dataset from a Dask cluster. On the shared synthetic ses
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -20,6 +22,8 @@ import pytest
 from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.session.runner import _map, run_session, summary_table
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_run_writes_every_step_and_a_valid_dataset(synthetic_run):
@@ -106,36 +110,77 @@ def _h5_items(path: Path) -> dict[str, object]:
     return items
 
 
-def test_dask_cluster_gives_the_same_dataset(synthetic_session, synthetic_run, tmp_path):
-    from distributed import Client, LocalCluster
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _start(args: list[str], env: dict) -> subprocess.Popen:
+    """`dask ARGS` in a process of its own (this interpreter's dask CLI), output discarded."""
+    cmd = [sys.executable, "-m", "dask", *args]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@contextlib.contextmanager
+def _dask_cluster(folder: Path):
+    """A `dask scheduler` and two `dask worker` processes (no nanny: each worker is the
+    process started here) on localhost; (address, worker pids); every process stopped after.
+    """
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), *sys.path])}
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [_start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                    env)]  # fmt: skip
+    try:
+        for k in range(2):
+            args = ["worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard"]
+            args += ["--name", f"w{k}", "--death-timeout", "60"]
+            procs.append(_start([*args, "--local-directory", str(folder / f"w{k}")], env))
+        yield address, {p.pid for p in procs[1:]}
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in reversed(procs):
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=10)
+
+
+def test_dask_workers_give_the_same_dataset(synthetic_session, synthetic_run, tmp_path):
+    """A real scheduler and two worker processes: scale, IK and every trial's export run on
+    the workers, and the dataset equals the local run's in every dataset and attribute."""
+    from distributed import Client
 
     with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
+        _dask_cluster(tmp_path / "cluster") as (address, worker_pids),
+        Client(address, timeout=60) as client,
     ):
-        remote = run_session(
-            load_session(synthetic_session.session_toml),
-            tmp_path / "dask",
-            scheduler=cluster.scheduler_address,
-            progress=False,
-        )
+        client.wait_for_workers(2, timeout=60)
+        remote = run_session(load_session(synthetic_session.session_toml),
+                             tmp_path / "dask", scheduler=address, progress=False)  # fmt: skip
         pids = client.run(os.getpid)
         done = client.run(
             lambda dask_worker: [e[0] for e in dask_worker.state.log if e[2:3] == ("memory",)]
         )
         with pytest.raises(UserWarning, match="dask job warns"):
-            _map(warnings.warn, ["dask job warns"], workers=1, scheduler=cluster.scheduler_address,
+            _map(warnings.warn, ["dask job warns"], workers=1, scheduler=address,
                  desc="w", progress=False)  # fmt: skip
-    # The steps ran in the two worker processes, none in this one.
-    assert len(pids) == 2 and os.getpid() not in pids.values()
+    # The steps ran in the two worker processes started above, none in this one.
+    assert set(pids.values()) == worker_pids and os.getpid() not in worker_pids
     keys = sorted(k.rsplit("-", 1)[0] for keys in done.values() for k in keys)
-    assert keys == ["ik-0", "ik-1", "ik-2", "ik-3", "scale-0", "scale-1"]
-    assert not any(r.skipped for r in remote.scale + remote.ik)
+    steps = [
+        f"{step}-{k}" for step, n in (("export", 4), ("ik", 4), ("scale", 2)) for k in range(n)
+    ]
+    assert keys == steps
+    assert not any(r.skipped for r in remote.scale + remote.ik + remote.shards)
+    assert remote.dataset == tmp_path / "dask" / "dataset.h5"
 
     local, dask = _h5_items(synthetic_run.dataset), _h5_items(remote.dataset)
     assert local.keys() == dask.keys() and len(local) > 100
+    assert "crops/jpeg" in local and len(local["crops/jpeg"]) > 100
     for name, value in local.items():
         if name == "recordings/provenance_json":
             for a, b in zip(value, dask[name], strict=True):
