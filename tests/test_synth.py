@@ -393,6 +393,26 @@ def test_generation_is_deterministic(tmp_path):
     assert "videos" not in data["subjects"][0]["trials"][0]
 
 
+def test_subjects_generated_in_two_processes_give_the_same_files(tmp_path):
+    kw = {"n_subjects": 2, "duration_s": 1.0, "seed": 5, "video": False}
+    one = generate_session(tmp_path / "one", workers=1, **kw)
+    two = generate_session(tmp_path / "two", workers=2, **kw)
+    files = sorted(p.relative_to(one.out_dir) for p in one.out_dir.rglob("*") if p.is_file())
+    assert len(files) > 10
+    assert files == sorted(
+        p.relative_to(two.out_dir) for p in two.out_dir.rglob("*") if p.is_file()
+    )
+    for name in files:
+        if name.suffix in (".toml", ".json", ".urdf"):  # they may name their own folder
+            text = (two.out_dir / name).read_text().replace(str(two.out_dir), str(one.out_dir))
+            assert text == (one.out_dir / name).read_text(), name
+        elif name.suffix == ".c3d":
+            assert (one.out_dir / name).read_bytes() == (two.out_dir / name).read_bytes(), name
+    assert [s.truth for s in one.subjects] == [s.truth for s in two.subjects]
+    for a, b in zip(one.trials, two.trials, strict=True):
+        np.testing.assert_array_equal(a.q, b.q)
+
+
 def test_cli_writes_a_session(tmp_path, capsys):
     out = tmp_path / "cli"
     code = main(["synth", "-o", str(out), "--subjects", "1", "--duration-s", "1", "--no-video",

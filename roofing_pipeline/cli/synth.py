@@ -27,6 +27,7 @@ def register(subparsers) -> None:
     p.add_argument("--duration-s", type=positive, default=4.0, help="trial length, s (4)")
     p.add_argument("--seed", type=int, default=0, help="random seed (0)")
     p.add_argument("--no-video", action="store_true", help="skip rendering the videos")
+    p.add_argument("--workers", type=_count, default=2, help="subjects generated in parallel (2)")
     p.add_argument(
         "--noise-mm", type=non_negative, default=1.0, help="marker noise SD per axis, mm (1)"
     )
@@ -64,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         gaps=not args.no_gaps,
         progress=True,
         solve_model=str(args.model or GENERATOR_MODEL),
+        workers=args.workers,
     )
     for path in session.files():
         print(f"wrote {path} ({_size(path)})")

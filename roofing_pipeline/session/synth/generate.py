@@ -202,6 +202,20 @@ def _make_subject(
     return SubjectRecord(truth, truth_json, urdf, static_c3d, static_h5, static.q, trials)
 
 
+@dataclass(frozen=True)
+class _SubjectJob:
+    """One subject to generate (picklable: runs in a worker of the session's pool)."""
+
+    options: _Options
+    markerset: MarkerSet
+    index: int
+    n_trials: int
+
+
+def _subject_job(job: _SubjectJob) -> SubjectRecord:
+    return _make_subject(job.options, job.markerset, job.index, job.n_trials)
+
+
 def trial_name(index: int) -> str:
     """Name of the index-th (0-based) task trial of a subject: shingles_01, shingles_02, ..."""
     return f"shingles_{index + 1:02d}"
@@ -261,14 +275,19 @@ def generate_session(
     rate_hz: float = 100.0,
     progress: bool = False,
     solve_model: str = GENERATOR_MODEL,
+    workers: int = 1,
 ) -> SyntheticSession:
     """Generate a synthetic roofing session into `out_dir` (layout in the module docstring).
 
     duration_s: task trial length (s); noise_m: marker noise SD per coordinate (m);
     soft_tissue, gaps, video: switch those parts on; progress: tqdm bars for the videos.
     solve_model: the model session.toml solves with (the truth is generated with human36).
+    workers: subjects generated in parallel processes (session.runner.run_jobs); every
+    subject's draws come from its own seeds, so the files do not depend on it.
     The same arguments always give the same files.
     """
+    from roofing_pipeline.session.runner import run_jobs
+
     _check(n_subjects, trials_per_subject, duration_s, rate_hz, noise_m)
     out_dir = Path(out_dir)
     roof = make_roof(derive_seed(seed, "roof"))
@@ -282,16 +301,16 @@ def generate_session(
         soft_tissue=soft_tissue,
         gaps=gaps,
         video=video,
-        progress=progress,
+        progress=progress and workers <= 1,  # one bar per video: readable from one process
         roof=roof,
         rig=rig,
     )
     calibration = write_rig(out_dir / CALIBRATION, rig)
     cameras_toml = write_rig(out_dir / TRUTH_DIR / "cameras.toml", rig)
     markerset = load_markerset(MARKERSET)
-    subjects = tuple(
-        _make_subject(options, markerset, i, trials_per_subject) for i in range(n_subjects)
-    )
+    jobs = [_SubjectJob(options, markerset, i, trials_per_subject) for i in range(n_subjects)]
+    subjects = tuple(run_jobs(_subject_job, jobs, workers=workers, scheduler=None,
+                              desc="synth", progress=progress and workers > 1))  # fmt: skip
     session_json = out_dir / TRUTH_DIR / "session.json"
     _write_session_json(options, session_json, n_subjects, trials_per_subject)
     session_toml = write_session_toml(
