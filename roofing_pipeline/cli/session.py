@@ -56,29 +56,35 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def run_run(args: argparse.Namespace) -> int:
     from roofing_pipeline.config.session import load_session
-    from roofing_pipeline.session.runner import run_session, summary_table
+    from roofing_pipeline.session.runner import run_session, summary_table, worker_pool
 
     session = load_session(args.session)
-    summary = run_session(
-        session,
-        args.output,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        export=not args.no_export,
-        progress=not args.no_progress,
-    )
-    print(summary_table(summary))
-    _report(args.output, args.session, workers=args.workers, scheduler=args.scheduler)
+    # One pool of processes for the steps and the report pages.
+    with worker_pool(args.workers, args.scheduler) as pool:
+        summary = run_session(
+            session,
+            args.output,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            export=not args.no_export,
+            progress=not args.no_progress,
+            pool=pool,
+        )
+        print(summary_table(summary))
+        _report(args.output, args.session, workers=args.workers, scheduler=args.scheduler,
+                pool=pool)  # fmt: skip
     if summary.dataset is not None:
         print(f"dataset: {summary.dataset}")
     print(f"finished in {summary.seconds:.1f} s")
     return 0
 
 
-def _report(run_dir: Path, session_file: Path, *, workers: int, scheduler: str | None) -> None:
+def _report(run_dir: Path, session_file: Path, *, workers: int, scheduler: str | None,
+            pool=None) -> None:  # fmt: skip
     from roofing_pipeline.report.session import write_run_report
 
-    index = write_run_report(run_dir, session=session_file, workers=workers, scheduler=scheduler)
+    index = write_run_report(run_dir, session=session_file, workers=workers,
+                             scheduler=scheduler, pool=pool)  # fmt: skip
     print(f"report: {index}")
 
 

@@ -184,7 +184,7 @@ def merge_export(
                     versions=versions(),
                 )
             for job in plan.jobs:
-                merge_shard(writer, job.path)
+                merge_shard(writer, job.path, session_path=job.session_path)
             writer.merge_split(split)
             for key, value in (attrs or {}).items():
                 h5.attrs[key] = value

@@ -9,6 +9,7 @@ encodes an image.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,8 +77,16 @@ def export_shard(
     return result
 
 
-def merge_shard(writer: DatasetWriter, path: Path) -> int:
-    """Append the recording of the shard at `path` to the writer's file; returns its samples."""
+def merge_shard(writer: DatasetWriter, path: Path, *, session_path: Path) -> int:
+    """Append the recording of the shard at `path` to the writer's file; returns its samples.
+
+    The provenance's session_file becomes `session_path`, the session the dataset is
+    exported for, also when the shard was written for another session file with the same
+    inputs (the shard's hash covers contents, not paths).
+    """
     with h5py.File(path, "r") as src:
-        _, n = writer.copy_recording(src)
+        rec, n = writer.copy_recording(src)
+        provenance = json.loads(src["recordings/provenance_json"][0])
+    provenance["session_file"] = str(session_path)
+    writer.h5["recordings/provenance_json"][rec] = json.dumps(provenance)
     return n

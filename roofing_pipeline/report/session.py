@@ -181,12 +181,14 @@ def write_run_report(
     workers: int = 1,
     scheduler: str | None = None,
     progress: bool = False,
+    pool=None,
 ) -> Path:
     """Write every trial page, verdicts.json and the index of a run; returns index.html.
 
     The pages are rendered one per job in the session runner's pool: `workers` local
-    processes (1: in this process) or the Dask scheduler at `scheduler`; verdicts.json and
-    the index are written here, in trial order, once every page is done.
+    processes (1: in this process; pool: a session.runner.worker_pool to reuse) or the Dask
+    scheduler at `scheduler`; verdicts.json and the index are written here, in trial order,
+    once every page is done.
     """
     from roofing_pipeline.session.runner import run_jobs
 
@@ -201,7 +203,7 @@ def write_run_report(
         truth = truth_file(config, subject, name) if config else None
         jobs.append(PageJob(folder, subject, name, entry, truth, thresholds, out))
     pages = run_jobs(render_page, jobs, workers=workers, scheduler=scheduler, desc="report",
-                     progress=progress)  # fmt: skip
+                     progress=progress, pool=pool)  # fmt: skip
     rows = [
         TrialRow(j.subject, j.trial, p.href, p.worst_marker, p.verdict)
         for j, p in zip(jobs, pages, strict=True)

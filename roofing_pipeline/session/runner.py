@@ -8,12 +8,13 @@ redoes only what did not finish.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import functools
 import multiprocessing
 import time
 import uuid
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -89,12 +90,26 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
     ]
 
 
+@contextlib.contextmanager
+def worker_pool(workers: int, scheduler: str | None = None) -> Iterator[cf.Executor | None]:
+    """One pool of `workers` spawned processes for every step of a run, so that each step
+    does not pay for starting processes and importing the package again (about 5 s each on
+    2 busy cores). None when the jobs run in this process (workers <= 1) or on Dask."""
+    if scheduler is not None or workers <= 1:
+        yield None
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        yield pool
+
+
 def run_jobs(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str,
-             progress: bool) -> list:  # fmt: skip
+             progress: bool, pool: cf.Executor | None = None) -> list:  # fmt: skip
     """Run fn over jobs: serially, in spawned processes, or on a Dask scheduler; keep order.
 
     workers: local processes (1: in this process); scheduler: a Dask scheduler's address
-    (then workers is unused); desc: the step's name (progress bar, Dask task keys).
+    (then workers is unused); desc: the step's name (progress bar, Dask task keys);
+    pool: a worker_pool to use instead of starting processes for these jobs alone.
 
     Warnings raised in worker processes are raised again here, in job order, once the jobs
     are done: without that they would only reach the worker's stderr (or be lost).
@@ -110,8 +125,9 @@ def run_jobs(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | Non
                 out.append(fn(job))
                 bar.update(1)
             return out
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        with contextlib.ExitStack() as stack:
+            if pool is None:
+                pool = stack.enter_context(worker_pool(min(workers, len(jobs))))
             futures = [pool.submit(remote, job) for job in jobs]
             for _ in cf.as_completed(futures):
                 bar.update(1)
@@ -148,15 +164,25 @@ def run_session(
     dataset_path: Path | None = None,
     append: bool = False,
     progress: bool = True,
+    pool: cf.Executor | None = None,
 ) -> RunSummary:
-    """Scale, IK and export a session into out_dir (subjects/, trials/, dataset.h5)."""
+    """Scale, IK and export a session into out_dir (subjects/, trials/, dataset.h5).
+
+    pool: a worker_pool shared with the caller's next steps (the report); by default the
+    run starts its own for its steps.
+    """
+    if pool is None and scheduler is None and workers > 1:
+        with worker_pool(workers) as own:
+            return run_session(session, out_dir, workers=workers, export=export,
+                               dataset_path=dataset_path, append=append, progress=progress,
+                               pool=own)  # fmt: skip
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     # A killed run leaves hidden temporaries of the steps it did not finish, never outputs.
     if out_dir.is_dir():
         remove_stale_temporaries(out_dir)
     _record_session(out_dir, session)
-    kw = {"workers": workers, "scheduler": scheduler, "progress": progress}
+    kw = {"workers": workers, "scheduler": scheduler, "progress": progress, "pool": pool}
     clock = _Clock()
     scaled = run_jobs(run_scale_job, scale_jobs(session, out_dir), desc="scale", **kw)
     clock.lap("scale")
