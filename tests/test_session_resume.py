@@ -20,9 +20,10 @@ import pytest
 
 from roofing_pipeline.cameras.io import read_rig, write_rig
 from roofing_pipeline.config.session import load_session
+from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.markers.io import read_markers, write_markers
 from roofing_pipeline.provenance import sha256_file
-from roofing_pipeline.session.export_step import STEP_ATTR, export_hash
+from roofing_pipeline.session.export_step import SHARD_FILE, STEP_ATTR, export_hash
 from roofing_pipeline.session.runner import run_session
 
 TRIALS = [(s, t) for s in ("S1", "S2") for t in ("shingles_01", "shingles_02")]
@@ -123,11 +124,16 @@ def test_edited_video_rebuilds_that_trials_shard_only(settled):
     videos[0].rename(swap)
     videos[1].rename(videos[0])
     swap.rename(videos[1])
+    shards = {k: run_dir / "trials" / k[0] / k[1] / SHARD_FILE for k in TRIALS}
+    before = {k: sha256_file(p) for k, p in shards.items()}
     scaled, solved, dataset, summary = _rerun(session_dir, run_dir, export=True)
     assert (scaled, solved, dataset) == ([], [], True)
     assert [(t.subject, t.trial) for t in summary.export.trials] == [("S1", "shingles_02")]
     assert summary.export.reused == tuple(k for k in TRIALS if k != ("S1", "shingles_02"))
     assert [r.key for r in summary.shards if not r.skipped] == [("S1", "shingles_02")]
+    changed = sorted(k for k, p in shards.items() if sha256_file(p) != before[k])
+    assert changed == [("S1", "shingles_02")]
+    assert all(validate_h5(p) == () for p in shards.values())  # a shard is a dataset file
     with h5py.File(run_dir / "dataset.h5", "r") as h5:
         provenance = json.loads(h5["recordings/provenance_json"][1])
     assert provenance["trial"] == "shingles_02"
