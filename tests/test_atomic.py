@@ -22,6 +22,7 @@ from session_files import write_session_subset
 from roofing_pipeline.atomic import aside_path, atomic_dir, recover_dir, remove_stale_temporaries
 from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
+from roofing_pipeline.session.export_step import SHARD_FILE
 
 # Run in a child process: atomic_dir writing NEW, SIGKILLed just before its kill_at-th call
 # of a file-system function (0: never); prints how many calls it made.
@@ -257,7 +258,8 @@ def test_killed_export_h5_leaves_the_old_file_or_a_complete_new_one(
     synthetic_session, synthetic_run, tmp_path
 ):
     """One trial (S1/shingles_01) whose subject and IK steps are given: the kills land in
-    the export. The old file is the shared run's dataset (four trials)."""
+    the export (its shard, rebuilt every time, or the merge). The old file is the shared
+    run's dataset (four trials)."""
     run = synthetic_run.dataset.parent
     session = load_session(synthetic_session.session_toml)
     toml = write_session_subset(session, [("S1", "shingles_01")], tmp_path / "one.toml")
@@ -271,11 +273,16 @@ def test_killed_export_h5_leaves_the_old_file_or_a_complete_new_one(
         first = slice(0, int(h5["recordings/sample_count"][0]))
         expected = h5["samples/keypoints_lab_m"][first]
 
+    shard = work / "trials" / "S1" / "shingles_01" / SHARD_FILE
+
     def prepare():
         remove_stale_temporaries(out)
+        remove_stale_temporaries(shard.parent)
+        shard.unlink(missing_ok=True)
         target.write_bytes(old)
 
     def check() -> str:
+        assert not shard.is_file() or validate_h5(shard) == ()  # no half-written shard
         if target.read_bytes() == old:
             return "old"
         assert validate_h5(target) == ()
