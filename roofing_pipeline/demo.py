@@ -60,6 +60,7 @@ def run_demo(
         duration_s=duration_s,
         seed=seed,
         progress=progress,
+        workers=workers,
     )
     session = load_session(synthetic.session_toml)
     run = run_session(session, out_dir / "run", workers=workers, progress=progress)
