@@ -102,12 +102,14 @@ def one_run(session_toml: Path, workers: int) -> dict:
         shards = sorted(out.glob(f"trials/*/*/{SHARD_FILE}"))
         with h5py.File(summary.dataset, "r") as h5:
             samples = int(h5["samples/frame_idx"].shape[0])
+            cameras = len(h5["camera_names"])
         return {
             "workers": workers,
             "seconds": seconds,
             "total_s": total,
             "samples": samples,
-            "video_frames": sum(t.video_frames for t in summary.export.trials),
+            # A trial's video_frames counts instants (one frame of every camera).
+            "video_frames": cameras * sum(t.video_frames for t in summary.export.trials),
             "dataset_mb": summary.dataset.stat().st_size / 1e6,
             "shards_mb": sum(p.stat().st_size for p in shards) / 1e6,
             "vds_s": _vds_seconds(summary.dataset, shards),
@@ -120,7 +122,7 @@ def one_run(session_toml: Path, workers: int) -> dict:
 def _print(r: dict) -> None:
     steps = "  ".join(f"{k} {r['seconds'].get(k, 0.0):6.1f}" for k in STEPS)
     print(f"workers {r['workers']}: {steps}  total {r['total_s']:6.1f} s | "
-          f"{r['video_frames']} video frames -> {r['samples']} samples, export "
+          f"{r['video_frames']} camera frames -> {r['samples']} samples, export "
           f"{r['video_frames'] / max(r['seconds']['export'], 1e-9):.0f} frames/s | peak RSS "
           f"client {r['rss_client_mb']:.0f} MB, largest worker {r['rss_worker_mb']:.0f} MB | "
           f"dataset {r['dataset_mb']:.0f} MB, shards {r['shards_mb']:.0f} MB; merge "
