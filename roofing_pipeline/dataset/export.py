@@ -30,7 +30,7 @@ from roofing_pipeline.config.session import SessionConfig
 from roofing_pipeline.dataset.h5_writer import DatasetWriter
 from roofing_pipeline.dataset.inputs import IK_H5, read_ik_h5
 from roofing_pipeline.dataset.layout import validate_h5
-from roofing_pipeline.dataset.shards import DatasetFrame, ShardJob, export_shard, merge_shard
+from roofing_pipeline.dataset.shards import DatasetCommon, ShardJob, export_shard, merge_shard
 from roofing_pipeline.dataset.summary import ExportSummary
 from roofing_pipeline.dataset.trial_export import TrialJob
 from roofing_pipeline.errors import ConfigError, InputFileError
@@ -81,7 +81,7 @@ class ExportPlan:
     jobs: tuple[ShardJob, ...]
     present: tuple[tuple[str, str], ...]
     append: bool
-    frame: DatasetFrame
+    common: DatasetCommon
     settings: ExportSettings
 
 
@@ -94,7 +94,7 @@ def _check_existing(out_path: Path) -> None:
 
 
 def _existing(out_path: Path, jobs, settings: ExportSettings):
-    """(frame, keys already present) of the file an append extends; ConfigError on settings."""
+    """(common, keys already present) of the file an append extends; ConfigError on settings."""
     _check_existing(out_path)
     with h5py.File(out_path, "r") as h5:
         if jobs:
@@ -106,8 +106,8 @@ def _existing(out_path: Path, jobs, settings: ExportSettings):
         present = tuple(
             (j.subject, j.trial.name) for j in jobs if writer.has_recording(j.subject, j.trial.name)
         )
-        frame = DatasetFrame(writer.camera_names, tuple(writer.hinge.tolist()), flag_bits)
-    return frame, present
+        common = DatasetCommon(writer.camera_names, tuple(writer.hinge.tolist()), flag_bits)
+    return common, present
 
 
 def plan_export(
@@ -134,10 +134,10 @@ def plan_export(
                 "a training set pairs the IK with video frames"
             )
     if append:
-        frame, present = _existing(out_path, jobs, settings)
+        common, present = _existing(out_path, jobs, settings)
     else:
         ik = read_ik_h5(jobs[0].ik_h5)
-        frame = DatasetFrame(tuple(jobs[0].trial.videos), tuple(ik.hinge.tolist()), ik.flag_bits)
+        common = DatasetCommon(tuple(jobs[0].trial.videos), tuple(ik.hinge.tolist()), ik.flag_bits)
         present = ()
     todo = [j for j in jobs if (j.subject, j.trial.name) not in present]
     path = session.path
@@ -148,12 +148,12 @@ def plan_export(
             j.ik_h5,
             shard_path((j.subject, j.trial.name)),
             settings,
-            frame,
+            common,
             path,
         )
         for j in todo
     )
-    return ExportPlan(shards, present, append, frame, settings)
+    return ExportPlan(shards, present, append, common, settings)
 
 
 def merge_export(
@@ -171,16 +171,16 @@ def merge_export(
         with h5py.File(tmp, "a" if plan.append else "w") as h5:
             if plan.append:
                 writer = DatasetWriter.open(
-                    h5, settings=plan.settings, flag_bits=plan.frame.flag_bits
+                    h5, settings=plan.settings, flag_bits=plan.common.flag_bits
                 )
             else:
                 writer = DatasetWriter.create(
                     h5,
-                    camera_names=plan.frame.camera_names,
+                    camera_names=plan.common.camera_names,
                     keypoint_names=KEYPOINT_ORDER,
-                    hinge=np.asarray(plan.frame.hinge, bool),
+                    hinge=np.asarray(plan.common.hinge, bool),
                     settings=plan.settings,
-                    flag_bits=plan.frame.flag_bits,
+                    flag_bits=plan.common.flag_bits,
                     versions=versions(),
                 )
             for job in plan.jobs:

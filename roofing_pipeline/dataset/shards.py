@@ -28,7 +28,7 @@ from roofing_pipeline.provenance import versions
 
 
 @dataclass(frozen=True)
-class DatasetFrame:
+class DatasetCommon:
     """What every recording of one dataset shares: camera order, hinge flags, flag bits."""
 
     camera_names: tuple[str, ...]
@@ -45,7 +45,7 @@ class ShardJob:
     ik_h5: Path
     path: Path
     settings: ExportSettings
-    frame: DatasetFrame
+    common: DatasetCommon
     session_path: Path
 
 
@@ -59,11 +59,11 @@ def export_shard(
     with atomic_path(job.path) as tmp, h5py.File(tmp, "w") as h5:
         writer = DatasetWriter.create(
             h5,
-            camera_names=job.frame.camera_names,
+            camera_names=job.common.camera_names,
             keypoint_names=KEYPOINT_ORDER,
-            hinge=np.asarray(job.frame.hinge, bool),
+            hinge=np.asarray(job.common.hinge, bool),
             settings=job.settings,
-            flag_bits=job.frame.flag_bits,
+            flag_bits=job.common.flag_bits,
             versions=versions(),
         )
         result = export_trial(

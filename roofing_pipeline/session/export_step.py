@@ -38,9 +38,9 @@ class ShardStep:
         job, trial = self.job, self.job.trial
         files = [trial.calibration] if trial.calibration else []
         files += [trial.videos[c] for c in sorted(trial.videos)]
-        frame = dataclasses.asdict(job.frame)
+        common = dataclasses.asdict(job.common)
         fields = {"ik": self.ik_hash, "sync": [trial.sync_offset_s, trial.rate_ratio]}
-        return content_hash("shard", fields, frame, dataclasses.asdict(job.settings), *files)
+        return content_hash("shard", fields, common, dataclasses.asdict(job.settings), *files)
 
 
 def _stored(path: Path, attr: str) -> str | None:

@@ -200,9 +200,9 @@ def run_session(
         from roofing_pipeline.session.export_step import run_export_step
 
         dataset = dataset_path or out_dir / "dataset.h5"
-        pool = functools.partial(run_jobs, desc="export", **kw)
+        export_map = functools.partial(run_jobs, desc="export", **kw)
         shards, summary, merge_s = run_export_step(
-            session, solved, dataset, run_jobs=pool, append=append
+            session, solved, dataset, run_jobs=export_map, append=append
         )
         clock.lap("export")
         clock.seconds["export"] -= merge_s
