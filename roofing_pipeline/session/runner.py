@@ -8,13 +8,14 @@ redoes only what did not finish.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import functools
 import multiprocessing
 import time
 import uuid
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
@@ -27,13 +28,20 @@ from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
 @dataclass(frozen=True)
 class RunSummary:
-    """Every step's result, the dataset written (None if not exported), and wall time (s)."""
+    """Every step's result, the dataset written (None if not exported), and wall time (s).
+
+    export: the ExportSummary (None when the dataset was up to date or not exported);
+    shards: the per-trial export steps; step_seconds: wall time of each stage (scale, ik,
+    export = the shards, merge).
+    """
 
     scale: tuple[StepResult, ...]
     ik: tuple[StepResult, ...]
     dataset: Path | None
     export: object | None
     seconds: float
+    shards: tuple[StepResult, ...] = ()
+    step_seconds: Mapping[str, float] = field(default_factory=dict)
 
 
 def subject_folder(out_dir: Path, subject: str) -> Path:
@@ -84,8 +92,26 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
     ]
 
 
-def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str, progress):
+@contextlib.contextmanager
+def worker_pool(workers: int, scheduler: str | None = None) -> Iterator[cf.Executor | None]:
+    """One pool of `workers` spawned processes for every step of a run, so that each step
+    does not pay for starting processes and importing the package again (about 5 s each on
+    2 busy cores). None when the jobs run in this process (workers <= 1) or on Dask."""
+    if scheduler is not None or workers <= 1:
+        yield None
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        yield pool
+
+
+def run_jobs(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, desc: str,
+             progress: bool, pool: cf.Executor | None = None) -> list:  # fmt: skip
     """Run fn over jobs: serially, in spawned processes, or on a Dask scheduler; keep order.
+
+    workers: local processes (1: in this process); scheduler: a Dask scheduler's address
+    (then workers is unused); desc: the step's name (progress bar, Dask task keys);
+    pool: a worker_pool to use instead of starting processes for these jobs alone.
 
     Warnings raised in worker processes are raised again here, in job order, once the jobs
     are done: without that they would only reach the worker's stderr (or be lost).
@@ -101,8 +127,9 @@ def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, d
                 out.append(fn(job))
                 bar.update(1)
             return out
-        ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        with contextlib.ExitStack() as stack:
+            if pool is None:
+                pool = stack.enter_context(worker_pool(min(workers, len(jobs))))
             futures = [pool.submit(remote, job) for job in jobs]
             for _ in cf.as_completed(futures):
                 bar.update(1)
@@ -110,6 +137,9 @@ def _map(fn: Callable, jobs: Sequence, *, workers: int, scheduler: str | None, d
         return [reraise(o) for o in outcomes]
     finally:
         bar.close()
+
+
+_map = run_jobs
 
 
 def _on_dask(remote: Callable, jobs: Sequence, scheduler: str, desc: str, bar) -> list:
@@ -136,22 +166,35 @@ def run_session(
     dataset_path: Path | None = None,
     append: bool = False,
     progress: bool = True,
+    pool: cf.Executor | None = None,
 ) -> RunSummary:
-    """Scale, IK and export a session into out_dir (subjects/, trials/, dataset.h5)."""
+    """Scale, IK and export a session into out_dir (subjects/, trials/, dataset.h5).
+
+    pool: a worker_pool shared with the caller's next steps (the report); by default the
+    run starts its own for its steps.
+    """
+    if pool is None and scheduler is None and workers > 1:
+        with worker_pool(workers) as own:
+            return run_session(session, out_dir, workers=workers, export=export,
+                               dataset_path=dataset_path, append=append, progress=progress,
+                               pool=own)  # fmt: skip
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
     # A killed run leaves hidden temporaries of the steps it did not finish, never outputs.
     if out_dir.is_dir():
         remove_stale_temporaries(out_dir)
     _record_session(out_dir, session)
-    kw = {"workers": workers, "scheduler": scheduler, "progress": progress}
-    scaled = _map(run_scale_job, scale_jobs(session, out_dir), desc="scale", **kw)
+    kw = {"workers": workers, "scheduler": scheduler, "progress": progress, "pool": pool}
+    clock = _Clock()
+    scaled = run_jobs(run_scale_job, scale_jobs(session, out_dir), desc="scale", **kw)
+    clock.lap("scale")
     hashes = {r.key[0]: r.hash for r in scaled}
     # One trial: let the IK split its chunks over the cores instead of the runner.
     single = sum(len(sub.trials) for sub in session.subjects) == 1 and scheduler is None
     trials = ik_jobs(session, out_dir, hashes, ik_workers=workers if single else 1)
-    solved = _map(run_ik_job, trials, desc="ik", **kw)
-    dataset, summary = None, None
+    solved = run_jobs(run_ik_job, trials, desc="ik", **kw)
+    clock.lap("ik")
+    dataset, summary, shards = None, None, ()
     has_video = any(t.videos for sub in session.subjects for t in sub.trials)
     if export and not has_video:
         print(f"{session.path}: no trial has videos: no training set exported (scale and IK done)")
@@ -159,8 +202,28 @@ def run_session(
         from roofing_pipeline.session.export_step import run_export_step
 
         dataset = dataset_path or out_dir / "dataset.h5"
-        summary = run_export_step(session, solved, dataset, progress=progress, append=append)
-    return RunSummary(tuple(scaled), tuple(solved), dataset, summary, time.perf_counter() - t0)
+        export_map = functools.partial(run_jobs, desc="export", **kw)
+        shards, summary, merge_s = run_export_step(
+            session, solved, dataset, run_jobs=export_map, append=append
+        )
+        clock.lap("export")
+        clock.seconds["export"] -= merge_s
+        clock.seconds["merge"] = merge_s
+    return RunSummary(tuple(scaled), tuple(solved), dataset, summary,
+                      time.perf_counter() - t0, tuple(shards), dict(clock.seconds))  # fmt: skip
+
+
+class _Clock:
+    """Wall time of consecutive stages (s)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = now - self._t
+        self._t = now
 
 
 def _record_session(out_dir: Path, session: SessionConfig) -> None:
