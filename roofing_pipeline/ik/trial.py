@@ -214,6 +214,36 @@ def _collect(item: tuple[int, cf.Future | ChunkResult], on_frames) -> tuple[int,
     return start, result
 
 
+def join_chunks(parts: list[ChunkResult]) -> ChunkResult:
+    """Consecutive chunk results as one."""
+    if len(parts) == 1:
+        return parts[0]
+    return ChunkResult(
+        **{
+            name: np.concatenate([getattr(p, name) for p in parts])
+            for name in ChunkResult.__dataclass_fields__
+        }
+    )
+
+
+def batched(
+    chunks: Iterator[tuple[int, ChunkResult]], *, min_frames: int
+) -> Iterator[tuple[int, ChunkResult]]:
+    """solve_chunks' results joined into batches of at least `min_frames` frames (the last
+    may be shorter), for outputs whose cost is mostly per call (HDF5, NumPy per joint)."""
+    start, parts, frames = 0, [], 0
+    for first, chunk in chunks:
+        if not parts:
+            start = first
+        parts.append(chunk)
+        frames += len(chunk.flags)
+        if frames >= min_frames:
+            yield start, join_chunks(parts)
+            parts, frames = [], 0
+    if parts:
+        yield start, join_chunks(parts)
+
+
 @dataclass(frozen=True)
 class TrialSolution:
     """A whole trial's chunk results joined, plus the solve time (s)."""
@@ -225,11 +255,5 @@ class TrialSolution:
 def solve_trial(problem: IKProblem, markers: MarkerTrajectories, **kwargs) -> TrialSolution:
     """All chunks of a trial joined in memory (for trials that fit; else use solve_chunks)."""
     t0 = time.perf_counter()
-    parts = [r for _, r in solve_chunks(problem, markers, **kwargs)]
-    joined = ChunkResult(
-        **{
-            name: np.concatenate([getattr(p, name) for p in parts])
-            for name in ChunkResult.__dataclass_fields__
-        }
-    )
+    joined = join_chunks([r for _, r in solve_chunks(problem, markers, **kwargs)])
     return TrialSolution(result=joined, solve_seconds=time.perf_counter() - t0)

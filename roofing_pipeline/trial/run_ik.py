@@ -26,7 +26,7 @@ from roofing_pipeline.ik.pose import (
 )
 from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
-from roofing_pipeline.ik.trial import ChunkPool, no_frame_solved_reason, solve_chunks
+from roofing_pipeline.ik.trial import ChunkPool, batched, no_frame_solved_reason, solve_chunks
 from roofing_pipeline.markers.cleaning import (
     CleanSettings,
     clean_markers,
@@ -41,6 +41,7 @@ from roofing_pipeline.subject.folder import SubjectFolder, load_subject
 from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
 from roofing_pipeline.trial.stats import ErrorStats
 
+OUTPUT_BATCH_FRAMES = 1000
 IK_H5, MOT, STO, REPORT, CLEAN_REPORT = (
     "ik.h5",
     "ik.mot",
@@ -173,7 +174,9 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             mot.write(ik_io.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_io.marker_errors_header(trial_path.stem, markers.n_frames))
             angles, last = root_angle_columns(subject.human), None
-            for start, chunk in solve_chunks(problem, markers, on_frames=bar.update, pool=pool):
+            chunks = solve_chunks(problem, markers, on_frames=bar.update, pool=pool)
+            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
+            for start, chunk in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
                 t = time_s[start : start + len(chunk.flags)]
                 pose = pose_outputs(subject.human, chunk)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
