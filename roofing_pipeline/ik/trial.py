@@ -175,7 +175,10 @@ def solve_chunks(
     # a pool given to us stays open for its owner; ours is closed when the trial is done
     owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
     with _one_blas_thread(), owned as used:
-        yield from _in_order(used, problem, chunks, 2 * used.size, on_frames)
+        # Eight chunks out per worker: this process also writes every output (a third of a
+        # frame's cost), so it solves only what the workers leave (2 out: 1.2-1.4x one
+        # process; 8 out: 1.4-1.6x on 2 cores).
+        yield from _in_order(used, problem, chunks, 8 * used.size, on_frames)
 
 
 def _in_order(pool: ChunkPool, problem, chunks, window: int, on_frames):
@@ -186,7 +189,7 @@ def _in_order(pool: ChunkPool, problem, chunks, window: int, on_frames):
     pending: deque[tuple[int, cf.Future | ChunkResult]] = deque()
     for chunk in chunks:
         # Results back are handed on (memory stays bounded on long trials).
-        while pending and (len(pending) >= 4 * window or _done(pending[0][1])):
+        while pending and (len(pending) >= 2 * window or _done(pending[0][1])):
             yield _collect(pending.popleft(), on_frames)
         out = sum(isinstance(p, cf.Future) for _, p in pending)
         if any(f.done() for f in pool.started) and out < window:
