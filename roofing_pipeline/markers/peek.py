@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
+
+from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.markers.c3d_bytes import read_c3d_header
 
 
 def frame_count_hint(path: str | Path) -> int | None:
@@ -13,16 +15,19 @@ def frame_count_hint(path: str | Path) -> int | None:
     frame numbers do not hold long trials, and nothing here is checked against the data.
     """
     path = Path(path)
+    if path.suffix.lower() == ".c3d":
+        try:
+            header = read_c3d_header(path)  # the reader's own checks and byte order
+        except InputFileError:
+            return None
+        frames = header.last_frame - header.first_frame + 1
+        return frames if frames > 0 else None
     try:
         with path.open("rb") as fh:
             head = fh.read(4096)
     except OSError:
         return None
-    suffix = path.suffix.lower()
-    if suffix == ".c3d" and len(head) >= 12 and head[1] == 0x50:
-        first, last = struct.unpack_from("<HH", head, 6)
-        return last - first + 1 if last >= first else None
-    if suffix == ".trc":
+    if path.suffix.lower() == ".trc":
         lines = head.decode("latin-1").splitlines()
         if len(lines) > 2:
             keys, values = lines[1].split("\t"), lines[2].split("\t")
