@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from roofing_pipeline.errors import ModelError
+from roofing_pipeline.rotations import axis_rotation
 
 _AXES = {
     "JointModelRX": (1.0, 0.0, 0.0),
@@ -175,8 +176,8 @@ def _with_ancestors(model: pin.Model, joint_ids: list[int]) -> set[int]:
 
 def _times_rotation_about(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """R (F, 3, 3) @ the rotations by angle (F,) rad about a unit axis (3,) (_rotation_about)."""
-    c, s = np.cos(angle), np.sin(angle)
     if np.count_nonzero(axis) == 1:  # about a frame axis: two columns mix
+        c, s = np.cos(angle), np.sin(angle)
         k = int(np.flatnonzero(axis)[0])
         s = s * float(np.sign(axis[k]))
         i, j = (k + 1) % 3, (k + 2) % 3
@@ -184,6 +185,4 @@ def _times_rotation_about(R: np.ndarray, axis: np.ndarray, angle: np.ndarray) ->
         out[:, :, i] = R[:, :, i] * c[:, None] + R[:, :, j] * s[:, None]
         out[:, :, j] = R[:, :, j] * c[:, None] - R[:, :, i] * s[:, None]
         return out
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    c, s = c[:, None, None], s[:, None, None]
-    return R @ (np.eye(3) + s * K + (1 - c) * (K @ K))
+    return R @ axis_rotation(axis, angle)
