@@ -93,17 +93,10 @@ class _SegmentCheck:
         names = sorted(set(segs[weighted]))
         # (segments, M): the weighted markers of each segment
         self._markers = np.array([(segs == n) & weighted for n in names]).reshape(-1, len(segs))
-        self._last: tuple[bytes, bool] = (b"", False)
 
     def missing_rows(self, present: np.ndarray) -> np.ndarray:
-        """missing(row) of each row of present (F, M)."""
+        """(F,) per row of present (F, M): some weighted segment has none of its markers."""
         return ~(present[:, None, :] & self._markers[None]).any(axis=2).all(axis=1)
-
-    def missing(self, present: np.ndarray) -> bool:
-        key = present.tobytes()  # markers come and go rarely: remember the last answer
-        if key != self._last[0]:
-            self._last = (key, not (self._markers & present).any(axis=1).all())
-        return self._last[1]
 
 
 class TrialTracker:
@@ -241,12 +234,8 @@ class TrialTracker:
         if solution is None:
             self.previous = self.before_previous = None
             return None, np.full(len(sqrt_w), np.nan), flags | FrameFlag.NOT_SOLVED, 0
-        if not solution.converged:
-            flags |= FrameFlag.NOT_CONVERGED
-        if np.fmax.reduce(errors) > s.high_error_m:  # nanmax, without its overhead
-            flags |= FrameFlag.HIGH_ERROR
-        if self._segments.missing(present):
-            flags |= FrameFlag.UNDERDETERMINED
+        quality = self._quality_flags(np.array([solution.converged]), errors[None], present[None])
+        flags |= FrameFlag(int(quality[0]))
         self._rms_history.append(self._rms(errors))
         self.before_previous, self.previous = self.previous, solution.pose
         return solution, errors, flags, iterations
@@ -355,19 +344,23 @@ class TrialTracker:
         if warm.done == 0:
             return
         rows = slice(warm.first, warm.first + warm.done)
-        errors = out.marker_errors_m[rows]
         flags = np.where(filled_any[rows], int(FrameFlag.FILLED_MARKERS), 0)
-        flags |= np.where(warm.converged, 0, int(FrameFlag.NOT_CONVERGED))
-        high = np.fmax.reduce(errors, axis=1) > self.problem.settings.high_error_m
-        flags |= np.where(high, int(FrameFlag.HIGH_ERROR), 0)
-        missing = self._segments.missing_rows(sqrt_w[rows] > 0)
-        flags |= np.where(missing, int(FrameFlag.UNDERDETERMINED), 0)
+        flags |= self._quality_flags(warm.converged, out.marker_errors_m[rows], sqrt_w[rows] > 0)
         out.flags[rows] = flags
         out.iterations[rows] = warm.iterations
         last = warm.first + warm.done - 1
         poses = [self._pose_at(out, k) for k in (last - 1, last) if k >= warm.first]
         self.before_previous = poses[0] if len(poses) == 2 else self.previous
         self.previous = poses[-1]
+
+    def _quality_flags(self, converged, errors, present) -> np.ndarray:
+        """(F,) NOT_CONVERGED, HIGH_ERROR and UNDERDETERMINED bits of solved frames:
+        converged (F,), marker errors (F, M) m (NaN: missing), present (F, M)."""
+        flags = np.where(converged, 0, int(FrameFlag.NOT_CONVERGED))
+        high = np.fmax.reduce(errors, axis=1) > self.problem.settings.high_error_m  # nanmax
+        flags |= np.where(high, int(FrameFlag.HIGH_ERROR), 0)
+        missing = self._segments.missing_rows(present)
+        return flags | np.where(missing, int(FrameFlag.UNDERDETERMINED), 0)
 
     @staticmethod
     def _pose_at(out: ChunkResult, f: int) -> FramePose:
