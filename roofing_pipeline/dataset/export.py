@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
-import numpy as np
 
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.config.export import ExportSettings
@@ -34,8 +33,6 @@ from roofing_pipeline.dataset.shards import DatasetCommon, ShardJob, export_shar
 from roofing_pipeline.dataset.summary import ExportSummary
 from roofing_pipeline.dataset.trial_export import TrialJob
 from roofing_pipeline.errors import ConfigError, InputFileError
-from roofing_pipeline.model.definition import KEYPOINT_ORDER
-from roofing_pipeline.provenance import versions
 
 
 def check_settings(settings: ExportSettings, *, where: str) -> None:
@@ -174,15 +171,7 @@ def merge_export(
                     h5, settings=plan.settings, flag_bits=plan.common.flag_bits
                 )
             else:
-                writer = DatasetWriter.create(
-                    h5,
-                    camera_names=plan.common.camera_names,
-                    keypoint_names=KEYPOINT_ORDER,
-                    hinge=np.asarray(plan.common.hinge, bool),
-                    settings=plan.settings,
-                    flag_bits=plan.common.flag_bits,
-                    versions=versions(),
-                )
+                writer = plan.common.new_writer(h5, plan.settings)
             for job in plan.jobs:
                 merge_shard(writer, job.path, session_path=job.session_path)
             writer.merge_split(split)

@@ -35,6 +35,18 @@ class DatasetCommon:
     hinge: tuple[bool, ...]
     flag_bits: Mapping[str, int] = field(hash=False)
 
+    def new_writer(self, h5: h5py.File, settings: ExportSettings) -> DatasetWriter:
+        """A DatasetWriter over a new, empty file of this dataset (a shard or the merge)."""
+        return DatasetWriter.create(
+            h5,
+            camera_names=self.camera_names,
+            keypoint_names=KEYPOINT_ORDER,
+            hinge=np.asarray(self.hinge, bool),
+            settings=settings,
+            flag_bits=self.flag_bits,
+            versions=versions(),
+        )
+
 
 @dataclass(frozen=True)
 class ShardJob:
@@ -57,15 +69,7 @@ def export_shard(
     attrs: extra root attributes (the session runner's shard hash), written last.
     """
     with atomic_path(job.path) as tmp, h5py.File(tmp, "w") as h5:
-        writer = DatasetWriter.create(
-            h5,
-            camera_names=job.common.camera_names,
-            keypoint_names=KEYPOINT_ORDER,
-            hinge=np.asarray(job.common.hinge, bool),
-            settings=job.settings,
-            flag_bits=job.common.flag_bits,
-            versions=versions(),
-        )
+        writer = job.common.new_writer(h5, job.settings)
         result = export_trial(
             writer,
             TrialJob(job.subject, job.trial, job.ik_h5),
