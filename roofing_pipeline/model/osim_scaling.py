@@ -30,7 +30,7 @@ from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.scaling import (
     PairMeasurement,
-    experimental_distance,
+    measurement_pairs,
     model_marker_positions,
 )
 from roofing_pipeline.osim.document import GROUND
@@ -75,18 +75,11 @@ def measure_body_factors(
                 factors[body], sources[body] = [float(v) for v in values], ["manual"] * 3
             continue
         for meas in markerset.measurements:
-            ratios = []
-            for a, b in meas.pairs:
-                d_exp, n = experimental_distance(static, a, b)
-                if n == 0:
-                    missing.append((meas.name, a, b))
-                    continue
-                d_virt = float(np.linalg.norm(virtual[a] - virtual[b]))
-                ratios.append(d_exp / d_virt)
-                pairs.append(PairMeasurement(meas.name, meas.name, a, b, d_exp, d_virt, n))
-            if not ratios:
+            found, lost = measurement_pairs(static, meas, virtual)
+            pairs, missing = pairs + found, missing + lost
+            if not found:
                 continue
-            value = float(np.mean(ratios))
+            value = float(np.mean([pair.ratio for pair in found]))
             for body in meas.segments:
                 for axis in meas.axes_of(body):
                     k = AXES.index(axis)

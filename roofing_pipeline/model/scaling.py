@@ -19,6 +19,7 @@ segment give the same factor either way.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 
@@ -90,17 +91,30 @@ def _pair_segments(markerset: MarkerSet, human: HumanModel, segments, a, b, pool
     return tuple(s for s in segments if s in own) or segments
 
 
+def measurement_pairs(static: MarkerTrajectories, measurement, virtual: dict):
+    """The marker pairs of one scale measurement, experimental against virtual distance:
+    (PairMeasurement per pair seen in the static, segment = the measurement's name;
+    (measurement, a, b) per pair never seen together). virtual: marker -> model position (m)."""
+    found, missing = [], []
+    for a, b in measurement.pairs:
+        d_exp, n = experimental_distance(static, a, b)
+        if n == 0:
+            missing.append((measurement.name, a, b))
+            continue
+        d_virt = float(np.linalg.norm(virtual[a] - virtual[b]))
+        found.append(PairMeasurement(measurement.name, measurement.name, a, b, d_exp, d_virt, n))
+    return found, missing
+
+
 def _measured_pairs(static, human, markerset, *, pooled: bool, virtual: dict):
     pairs, missing = [], []
     for meas in markerset.measurements:
-        for a, b in meas.pairs:
-            d_exp, n = experimental_distance(static, a, b)
-            if n == 0:
-                missing.append((meas.name, a, b))
-                continue
-            d_virt = float(np.linalg.norm(virtual[a] - virtual[b]))
+        found, lost = measurement_pairs(static, meas, virtual)
+        missing += lost
+        for pair in found:
+            a, b = pair.marker_a, pair.marker_b
             for seg in _pair_segments(markerset, human, meas.segments, a, b, pooled):
-                pairs.append(PairMeasurement(meas.name, seg, a, b, d_exp, d_virt, n))
+                pairs.append(dataclasses.replace(pair, segment=seg))
     return pairs, missing
 
 
