@@ -24,14 +24,9 @@ from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.session.export_step import SHARD_FILE
 
-# Run in a child process: atomic_dir writing NEW, SIGKILLed just before its kill_at-th call
-# of a file-system function (0: never); prints how many calls it made.
-KILLED_WRITER = r"""
-import json, os, signal, sys
-from pathlib import Path
-from roofing_pipeline.atomic import atomic_dir
-
-target, kill_at, new = Path(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
+# Put at the top of a child's script, after kill_at is set: SIGKILLs the child just before its
+# kill_at-th call of a file-system function (0: never), counting them in `calls`.
+KILL_AT = r"""
 calls = 0
 
 def counted(fn):
@@ -45,12 +40,26 @@ def counted(fn):
 
 for name in ("mkdir", "rename", "replace", "unlink", "rmdir", "chmod"):
     setattr(os, name, counted(getattr(os, name)))
-with atomic_dir(target) as tmp:
+"""
+
+# Run in a child process: atomic_dir writing NEW, SIGKILLed just before its kill_at-th call
+# of a file-system function (0: never); prints how many calls it made.
+KILLED_WRITER = (
+    r"""
+import json, os, signal, sys
+from pathlib import Path
+from roofing_pipeline.atomic import atomic_dir
+
+target, kill_at, new = Path(sys.argv[1]), int(sys.argv[2]), json.loads(sys.argv[3])
+"""
+    + KILL_AT
+    + r"""with atomic_dir(target) as tmp:
     for rel, text in new.items():
         (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp / rel).write_text(text)
 print(calls)
 """
+)
 OLD = {"a.txt": "old a", "sub/b.txt": "old b"}
 NEW = {"a.txt": "new a", "c.txt": "new c", "sub/d.txt": "new d"}
 
@@ -115,30 +124,21 @@ def test_atomic_dir_killed_between_its_renames_leaves_the_old_folder_recoverable
 
 
 # Like KILLED_WRITER, for a pair of files written by atomic_files (markers and report).
-KILLED_PAIR_WRITER = r"""
+KILLED_PAIR_WRITER = (
+    r"""
 import os, signal, sys
 from pathlib import Path
 from roofing_pipeline.atomic import atomic_files
 
 folder, kill_at, tag = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
-calls = 0
-
-def counted(fn):
-    def call(*args, **kwargs):
-        global calls
-        calls += 1
-        if calls == kill_at:
-            os.kill(os.getpid(), signal.SIGKILL)
-        return fn(*args, **kwargs)
-    return call
-
-for name in ("mkdir", "rename", "replace", "unlink", "rmdir", "chmod"):
-    setattr(os, name, counted(getattr(os, name)))
-with atomic_files(folder / "walk.trc", folder / "walk.clean.json") as (trc, report):
+"""
+    + KILL_AT
+    + r"""with atomic_files(folder / "walk.trc", folder / "walk.clean.json") as (trc, report):
     trc.write_text(tag + " markers")
     report.write_text(tag + " report")
 print(calls)
 """
+)
 PAIR = ("walk.trc", "walk.clean.json")
 
 
