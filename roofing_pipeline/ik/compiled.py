@@ -94,6 +94,23 @@ def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2"
     return library
 
 
+_NATIVE: dict[Path, ctypes.CDLL] = {}
+
+
+def native_library(cache_dir: Path) -> ctypes.CDLL:
+    """lm_c's library (the LM loop, the warm tracking, row evaluation), built once per machine
+    into `cache_dir` and loaded once per process."""
+    if cache_dir not in _NATIVE:
+        from roofing_pipeline.ik import lm_c
+
+        lib = ctypes.CDLL(str(build_library(lm_c.NAME, lm_c.SOURCE, cache_dir, "-O3")))
+        for name, n_args in (("ik_lm_solve", 1), ("ik_track_warm", 2), ("ik_eval_rows", 1)):
+            fn = getattr(lib, name)
+            fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p] * n_args
+        _NATIVE[cache_dir] = lib
+    return _NATIVE[cache_dir]
+
+
 class CompiledFunction:
     """A CasADi Function evaluated in C: `f(*inputs)` returns views of its result buffers.
 
@@ -104,8 +121,8 @@ class CompiledFunction:
     path, so worker processes reload the same compiled code.
     """
 
-    def __init__(self, function, cache_dir: Path | None = None) -> None:
-        prepared, self.patterns = _prepared(function)
+    def __init__(self, function, cache_dir: Path | None = None, *, dense: bool = False) -> None:
+        prepared, self.patterns = _prepared(function, dense=dense)
         self.name = prepared.name()
         self._shapes_in = [prepared.size_in(i) for i in range(prepared.n_in())]
         self._shapes_out = [function.size_out(i) for i in range(function.n_out())]
@@ -161,6 +178,38 @@ class CompiledFunction:
         self._sent[i] = None  # its content no longer matches the last array sent
         return self._in[i]
 
+    def rows(self, *inputs: np.ndarray | None) -> list[np.ndarray]:
+        """Evaluate on F rows at once, in C: an input given as an (F, ...) array varies by
+        row (each row its column-major values), one given as None keeps the value loaded in
+        its buffer (`load`). Returns each output as (F, rows * columns), row f its
+        column-major values. Needs dense outputs (made with dense=True)."""
+        if any(pattern is not None for pattern in self.patterns):
+            raise ValueError(f"{self.name}: rows() needs dense outputs")
+        varying = [None if x is None else np.ascontiguousarray(x, dtype=float) for x in inputs]
+        F = next(len(x) for x in varying if x is not None)
+        sizes_in = [r * c for r, c in self._shapes_in]
+        for x, size in zip(varying, sizes_in, strict=True):
+            if x is not None and x.size != F * size:
+                raise ValueError(f"{self.name}: an input of {x.shape} for {F} rows of {size}")
+        outs = [np.empty((F, r * c)) for r, c in self._shapes_out]
+        ints = [F, len(varying), len(outs), self._work[0], self._work[1]]
+        ints += [0 if x is None else size for x, size in zip(varying, sizes_in, strict=True)]
+        ints += [o.shape[1] for o in outs]
+        ints = np.array(ints, dtype=np.int64)
+        in_ptrs = (ctypes.c_void_p * len(varying))(
+            *[0 if x is None else x.ctypes.data for x in varying]
+        )
+        out_ptrs = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        address = ctypes.addressof
+        spec = [ctypes.cast(self._fn, ctypes.c_void_p).value, address(self._arg)]
+        spec += [address(self._res), address(self._iw), self._w.ctypes.data, ints.ctypes.data]
+        spec += [address(in_ptrs), address(out_ptrs)]
+        eval_rows = native_library(self._library.parent).ik_eval_rows
+        done = eval_rows((ctypes.c_void_p * len(spec))(*spec))
+        if done != F:
+            raise SolverError(f"{self.name}: evaluation failed on row {done}")
+        return outs
+
     def __getstate__(self) -> dict:
         keys = ("name", "patterns", "_shapes_in", "_shapes_out", "_work", "_library")
         return {k: getattr(self, k) for k in keys}
@@ -183,14 +232,8 @@ class NativeLM:
 
     def __init__(self, function: CompiledFunction, lower, upper, tolerances) -> None:
         if function._native is None:  # a tracker makes two solvers per chunk: once will do
-            from roofing_pipeline.ik import lm_c
-
-            library = build_library(lm_c.NAME, lm_c.SOURCE, function._library.parent, "-O3")
-            lib = ctypes.CDLL(str(library))
+            lib = native_library(function._library.parent)
             solve, track = lib.ik_lm_solve, lib.ik_track_warm
-            solve.restype = track.restype = ctypes.c_int
-            solve.argtypes = [ctypes.c_void_p]
-            track.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
             function._native = (solve, track, _jacobian_layout(function))
         self._solve, self._track, layout = function._native
         self.function = function
@@ -210,8 +253,8 @@ class NativeLM:
             np.array(tolerances, dtype=float),
             np.ascontiguousarray(lower, dtype=float),
             np.ascontiguousarray(upper, dtype=float),
-            np.zeros(2 * nx * nx + 4 * nx),
-            np.zeros(nx, dtype=np.int64),
+            np.zeros(2 * nx * nx + 7 * nx),
+            np.zeros(2 * nx, dtype=np.int64),
             self.result,
         ]
         self._pointers = (arg1, res1)
@@ -281,17 +324,17 @@ def _minimum_degree(coupled: np.ndarray) -> np.ndarray:
     return np.array(order)
 
 
-def _prepared(function):
+def _prepared(function, *, dense: bool = False):
     """The function to compile, with every output dense but the mostly-zero ones (explicit
-    zeros dropped from their pattern), and per output the column-major flat indices of its
-    nonzeros (None: dense)."""
+    zeros dropped from their pattern; none when `dense`), and per output the column-major
+    flat indices of its nonzeros (None: dense)."""
     import casadi as ca
 
     sx_in = function.sx_in()
     outs, patterns = [], []
     for out in function.call(sx_in):
         sparse = ca.sparsify(out)
-        if sparse.nnz() <= out.numel() // 2:
+        if not dense and sparse.nnz() <= out.numel() // 2:
             rows, cols = sparse.sparsity().get_triplet()
             patterns.append(np.array(rows, dtype=np.int64) + out.shape[0] * np.array(cols))
             outs.append(sparse)
@@ -301,10 +344,10 @@ def _prepared(function):
     return ca.Function(function.name(), sx_in, outs), patterns
 
 
-def compile_or_fallback(function, cache_dir: Path | None = None):
+def compile_or_fallback(function, cache_dir: Path | None = None, *, dense: bool = False):
     """A CompiledFunction, or (no compiler) a slow wrapper with the same call signature."""
     try:
-        return CompiledFunction(function, cache_dir)
+        return CompiledFunction(function, cache_dir, dense=dense)
     except SolverError as exc:
         warnings.warn(f"IK runs without compiled code ({exc}); expect ~10x slower", stacklevel=2)
         return _VMFunction(function)

@@ -38,12 +38,12 @@ static void normal_equations(const double *v, const double *r, ll nr, ll nx, con
     }
 }
 
-/* Solve A x = b in place (b becomes x) by Cholesky, A = U^T U; A: n x n, upper triangle,
-   row-major (A[i * n + j], j >= i), overwritten by U. Returns 1 when A is not positive
-   definite (a pivot <= 0 or NaN: LAPACK's test). Row-wise updates keep the inner loops
-   contiguous, so the compiler vectorises them; rows with a zero multiplier are skipped,
-   which, in a fill-reducing order, is most of them (limbs do not couple). */
-static int cholesky_solve(double *A, ll n, double *b) {
+/* Cholesky A = U^T U in place; A: n x n, upper triangle, row-major (A[i * n + j], j >= i),
+   overwritten by U. Returns 1 when A is not positive definite (a pivot <= 0 or NaN:
+   LAPACK's test). Row-wise updates keep the inner loops contiguous, so the compiler
+   vectorises them; rows with a zero multiplier are skipped, which, in a fill-reducing order,
+   is most of them (limbs do not couple). */
+static int cholesky_factor(double *A, ll n) {
     for (ll j = 0; j < n; j++) {
         double *Uj = A + j * n;
         double d = Uj[j];
@@ -58,18 +58,73 @@ static int cholesky_solve(double *A, ll n, double *b) {
             for (ll i = k; i < n; i++) Ak[i] -= u * Uj[i];
         }
     }
+    return 0;
+}
+
+/* b becomes A^-1 b, from A's factor U (cholesky_factor). */
+static void cholesky_apply(const double *U, ll n, double *b) {
     for (ll k = 0; k < n; k++) { /* U^T y = b */
-        const double *Uk = A + k * n;
+        const double *Uk = U + k * n;
         b[k] /= Uk[k];
         for (ll i = k + 1; i < n; i++) b[i] -= Uk[i] * b[k];
     }
     for (ll i = n - 1; i >= 0; i--) { /* U x = y */
-        const double *Ui = A + i * n;
+        const double *Ui = U + i * n;
         double s = b[i];
         for (ll k = i + 1; k < n; k++) s -= Ui[k] * b[k];
         b[i] = s / Ui[i];
     }
-    return 0;
+}
+
+/* g = J^T r, summed as normal_equations sums it (the same values). */
+static void gradient(const double *v, const double *r, ll nr, ll nx, const ll *rowptr,
+                     const ll *col, const ll *pos, double *g) {
+    memset(g, 0, (size_t)nx * sizeof(double));
+    for (ll k = 0; k < nr; k++)
+        for (ll e = rowptr[k]; e < rowptr[k + 1]; e++) {
+            double va = v[pos[e]];
+            if (va != 0.0) g[col[e]] += va * r[k];
+        }
+}
+
+/* The unknowns free this iteration, in elimination order, into free_; returns their count.
+   A coordinate on a bound whose gradient points outwards stays fixed. */
+static ll free_set(const double *x, const double *g, const double *lower, const double *upper,
+                   const ll *order, ll nx, ll *free_) {
+    ll nf = 0;
+    for (ll t = 0; t < nx; t++) {
+        ll i = order[t];
+        if (i >= 6 && ((x[i - 6] <= lower[i - 6] + 1e-12 && g[i] > 0) ||
+                       (x[i - 6] >= upper[i - 6] - 1e-12 && g[i] < 0)))
+            continue;
+        free_[nf++] = i;
+    }
+    return nf;
+}
+
+/* The step (nf values, in free_ order) scattered into dx (nx); returns the decrease the
+   Gauss-Newton model predicts for it, -(2 g.dx + dx^T H dx), from the damped system it
+   solved (A dx = -g): -g.dx + lam sum H_ii dx_i^2 + 1e-12 |dx|^2; *largest: max |dx_i|.
+   *clamped: whether a bound cuts the step (x: the coordinates, n = nx - 6). */
+static double scatter_step(const double *step, const double *g, const double *H,
+                           const ll *free_, ll nf, ll nx, double lam, const double *x,
+                           const double *lower, const double *upper, double *dx,
+                           double *largest, int *clamped) {
+    double predicted = 0.0;
+    *largest = 0.0;
+    memset(dx, 0, (size_t)nx * sizeof(double));
+    for (ll a = 0; a < nf; a++) {
+        ll i = free_[a];
+        dx[i] = step[a];
+        *largest = fmax(*largest, fabs(step[a]));
+        predicted += step[a] * (-g[i] + (lam * H[i * nx + i] + 1e-12) * step[a]);
+    }
+    *clamped = 0;
+    for (ll i = 0; i < nx - 6 && !*clamped; i++) {
+        double v = x[i] + dx[6 + i];
+        *clamped = v < lower[i] || v > upper[i];
+    }
+    return predicted;
 }
 
 /* out = R exp([w]x), Rodrigues' formula as rotations.exp_so3; matrices column-major. */
@@ -110,8 +165,8 @@ static double sum_squares(const double *r, ll n) {
    layout: residual rows nr, unknowns nx (6 + n), iteration limit, then J's nonzeros row by
    row (see normal_equations): rowptr (nr + 1), col, pos; then the unknowns in elimination
    order (nx; fill-reducing: distal joints first, the root's six, on every chain, late). tol: step
-   tolerance, relative cost tolerance; lower, upper: (n) bounds; work: 2 nx^2 + 4 nx doubles;
-   iwork: nx; out: cost, iterations, converged (1 or 0). */
+   tolerance, relative cost tolerance; lower, upper: (n) bounds; work: 2 nx^2 + 7 nx doubles;
+   iwork: 2 nx; out: cost, iterations, converged (1 or 0). */
 static int lm_run(void *const *ctx) {
     residual_fn f = (residual_fn)ctx[0];
     const double **arg[2] = {(const double **)ctx[1], (const double **)ctx[2]};
@@ -126,27 +181,39 @@ static int lm_run(void *const *ctx) {
     const ll *rowptr = layout + 3, *col = rowptr + nr + 1, *pos = col + rowptr[nr];
     const ll *order = pos + rowptr[nr];
     double *g = work, *H = g + nx, *A = H + nx * nx, *step = A + nx * nx, *dx = step + nx;
-    double *val = dx + nx;
-    ll *free_ = iwork;
-    int cur = 0, converged = 0, fresh = 0;
-    ll iteration = 0;
+    double *val = dx + nx, *g2 = val + nx, *step2 = g2 + nx, *dx2 = step2 + nx;
+    ll *free_ = iwork, *free2 = iwork + nx;
+    int cur = 0, converged = 0, fresh = 0, factored = 0, near = 0, clamped;
+    ll iteration = 0, nf = 0;
     if (f(arg[0], res[0], iw, w, 0) != 0) return -1;
-    double cost = sum_squares(res[0][0], nr), lam = 1e-6;
+    double cost = sum_squares(res[0][0], nr), lam = 1e-6, lam_factored = 0.0, largest;
     while (iteration < max_iterations) {
         iteration++;
+        const double *x = arg[cur][2];
+        if (!fresh && factored && near) {
+            /* After an accepted step, before forming the normal equations anew: the
+               gradient there and the last factor (the Hessian changes little over a step
+               this close to a minimum) predict the next step. When that step is negligible
+               by half the tolerance (room for the factor's age), this iterate is the
+               solution: a warm frame's last system is never formed. Tried only once a step
+               took less than 1% off the cost: before that it would fail anyway. */
+            gradient(res[cur][1], res[cur][0], nr, nx, rowptr, col, pos, g2);
+            ll nf2 = free_set(x, g2, lower, upper, order, nx, free2);
+            if (nf2 == nf && memcmp(free2, free_, (size_t)nf * sizeof(ll)) == 0) {
+                for (ll a = 0; a < nf; a++) step2[a] = -g2[free_[a]];
+                cholesky_apply(A, nf, step2);
+                double predicted = scatter_step(step2, g2, H, free_, nf, nx, lam_factored, x,
+                                                lower, upper, dx2, &largest, &clamped);
+                if (!clamped && (largest < tol[0] || predicted <= 0.5 * tol[1] * cost)) {
+                    converged = 1;
+                    break;
+                }
+            }
+        }
         if (!fresh)
             normal_equations(res[cur][1], res[cur][0], nr, nx, rowptr, col, pos, g, H, val);
         fresh = 1;
-        const double *x = arg[cur][2];
-        ll nf = 0;
-        for (ll t = 0; t < nx; t++) {
-            ll i = order[t];
-            /* a coordinate on a bound whose gradient points outwards stays fixed */
-            if (i >= 6 && ((x[i - 6] <= lower[i - 6] + 1e-12 && g[i] > 0) ||
-                           (x[i - 6] >= upper[i - 6] - 1e-12 && g[i] < 0)))
-                continue;
-            free_[nf++] = i;
-        }
+        nf = free_set(x, g, lower, upper, order, nx, free_);
         for (ll a = 0; a < nf; a++) {
             for (ll b = a; b < nf; b++) {
                 ll i = free_[a], j = free_[b];
@@ -156,12 +223,22 @@ static int lm_run(void *const *ctx) {
             A[a * nf + a] += 1e-12;
             step[a] = -g[free_[a]];
         }
-        if (cholesky_solve(A, nf, step)) {
+        factored = !cholesky_factor(A, nf);
+        if (!factored) {
             lam = fmax(lam * 10.0, 1e-6);
             continue;
         }
-        memset(dx, 0, (size_t)nx * sizeof(double));
-        for (ll a = 0; a < nf; a++) dx[free_[a]] = step[a];
+        lam_factored = lam;
+        cholesky_apply(A, nf, step);
+        double predicted = scatter_step(step, g, H, free_, nf, nx, lam, x, lower, upper, dx,
+                                        &largest, &clamped);
+        /* A step too small to matter, by its size or by the decrease the model predicts for
+           it (which tracks the true one closely near a minimum), is not taken: its
+           evaluation would only confirm convergence. */
+        if (!clamped && (largest < tol[0] || predicted <= tol[1] * cost)) {
+            converged = 1;
+            break;
+        }
         int cand = 1 - cur;
         double *p1 = (double *)arg[cand][0], *R1 = (double *)arg[cand][1];
         double *x1 = (double *)arg[cand][2];
@@ -174,9 +251,8 @@ static int lm_run(void *const *ctx) {
         if (f(arg[cand], res[cand], iw, w, 0) != 0) return -1;
         double cost_new = sum_squares(res[cand][0], nr);
         if (cost_new <= cost) {
-            double largest = 0.0;
-            for (ll i = 0; i < nx; i++) largest = fmax(largest, fabs(dx[i]));
             int small = largest < tol[0] || cost - cost_new <= tol[1] * cost;
+            near = cost - cost_new <= 1e-2 * cost;
             cur = cand;
             cost = cost_new;
             fresh = 0;
@@ -200,6 +276,31 @@ static int lm_run(void *const *ctx) {
 }
 
 int ik_lm_solve(void *const *ctx) { return lm_run(ctx); }
+
+/* A compiled function evaluated on F rows (CompiledFunction.rows): spec holds the function,
+   its arg, res, iw, w, then ints [F, n_in, n_out, sz_arg, sz_res, input strides (n_in; 0: a
+   constant, its buffer in arg kept), output strides (n_out)], the inputs' and the outputs'
+   first rows. Row f reads input i at in[i] + f * stride and writes output o likewise.
+   Returns the rows done (< F: the function failed on the next). */
+int ik_eval_rows(void *const *spec) {
+    residual_fn f = (residual_fn)spec[0];
+    const ll *ints = spec[5];
+    ll F = ints[0], n_in = ints[1], n_out = ints[2], sz_arg = ints[3], sz_res = ints[4];
+    const ll *in_stride = ints + 5, *out_stride = in_stride + n_in;
+    const double *const *in = spec[6];
+    double *const *out = spec[7];
+    const double *arg[sz_arg];
+    double *res[sz_res];
+    memcpy(arg, spec[1], (size_t)sz_arg * sizeof(double *));
+    memcpy(res, spec[2], (size_t)sz_res * sizeof(double *));
+    for (ll r = 0; r < F; r++) {
+        for (ll i = 0; i < n_in; i++)
+            if (in_stride[i]) arg[i] = in[i] + r * in_stride[i];
+        for (ll o = 0; o < n_out; o++) res[o] = out[o] + r * out_stride[o];
+        if (f(arg, res, spec[3], spec[4], 0) != 0) return (int)r;
+    }
+    return (int)F;
+}
 
 static double median_of(double *v, ll n) { /* sorts v (n small: insertion sort) */
     for (ll i = 1; i < n; i++) {

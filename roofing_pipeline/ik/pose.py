@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from roofing_pipeline.ik.pose_frames import FramePlacements, frame_placements
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.model.human import HumanModel
-from roofing_pipeline.model.kinematics import joint_placements_batch
 from roofing_pipeline.rotations import matrix_to_quat_wxyz
 
 
@@ -57,55 +58,49 @@ def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
     return q
 
 
-def _coordinates(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
-    R_model_lab = human.definition.R_model_lab
-    root = human.root.coordinates(chunk.p_lab_root_m, chunk.R_lab_root, R_model_lab)
-    rest = human.coordinate_map.full(chunk.coordinates)
-    return np.concatenate([root, rest], axis=1)
+def _coordinates(human: HumanModel, p_lab_root_m, R_lab_root, coordinates) -> np.ndarray:
+    root = human.root.coordinates(p_lab_root_m, R_lab_root, human.definition.R_model_lab)
+    return np.concatenate([root, human.coordinate_map.full(coordinates)], axis=1)
 
 
-def pose_outputs(human: HumanModel, chunk: ChunkResult) -> PoseOutputs:
-    """Coordinates, keypoints and keypoint local rotations of a solved chunk."""
+def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> FramePlacements:
+    """The compiled placements pose_outputs needs: the keypoints' joint frames, then their
+    parent and child bodies, and per keypoint the pair (parent body, child body). Made once
+    per model structure and process; `ik` makes it before its solve starts."""
+    kps, K = human.definition.keypoints, len(human.definition.keypoints)
+    bodies = sorted({b for kp in kps for b in (kp.parent_body, kp.child_body)} - {"world"})
+    frame_ids = [human.joint_frame_id(kp.joint) for kp in kps]
+    frame_ids += [human.body_frame_id(b) for b in bodies]
+    index = {b: K + i for i, b in enumerate(bodies)} | {"world": -1}
+    pairs = tuple((index[kp.parent_body], index[kp.child_body]) for kp in kps)
+    return frame_placements(human, tuple(frame_ids), pairs, cache_dir=cache_dir)
+
+
+def pose_outputs(
+    human: HumanModel, chunk: ChunkResult, *, cache_dir: Path | None = None
+) -> PoseOutputs:
+    """Coordinates, keypoints and keypoint local rotations of a solved chunk.
+
+    cache_dir: where the compiled forward kinematics is kept (default: the IK cache).
+    """
     q = q_from_chunk(human, chunk)
     F, K = q.shape[0], len(human.definition.keypoints)
     keypoints = np.full((F, K, 3), np.nan)
     rotations = np.full((F, K, 3, 3), np.nan)
     solved = np.flatnonzero(np.isfinite(q[:, 0]))
-    kps = human.definition.keypoints
-    bodies = sorted({b for kp in kps for b in (kp.parent_body, kp.child_body)} - {"world"})
-    frame_ids = [human.joint_frame_id(kp.joint) for kp in kps]
-    frame_ids += [human.body_frame_id(b) for b in bodies]
-    p_lab, R_lab_frame = _placements(human, _rows(chunk, solved), q[solved], frame_ids)
-    keypoints[solved] = p_lab[:, :K]
-    R_lab = {b: R_lab_frame[:, K + i] for i, b in enumerate(bodies)}
-    R_lab["world"] = human.definition.R_model_lab.T  # the model world seen from the lab
-    for k, kp in enumerate(kps):
-        rotations[solved, k] = np.swapaxes(R_lab[kp.parent_body], -1, -2) @ R_lab[kp.child_body]
+    placements = keypoint_placements(human, cache_dir=cache_dir)
+    every = len(solved) == F  # most chunks: no copies of their rows
+    p, R, x = (a if every else a[solved] for a in (chunk.p_lab_root_m, chunk.R_lab_root,
+                                                   chunk.coordinates))  # fmt: skip
+    placed = placements.evaluate(p, R, q[:, 7:] if every else q[solved, 7:])
+    keypoints[solved] = placed.p_lab_frame_m[:, :K]
+    rotations[solved] = placed.R_relative
     coords = np.full((F, len(coordinate_names(human))), np.nan)
     if len(solved):
-        coords[solved] = _coordinates(human, _rows(chunk, solved))
+        coords[solved] = _coordinates(human, p, R, x)
     return PoseOutputs(
         q=q, coordinates=coords, keypoints_lab_m=keypoints, local_rotations=rotations
     )
-
-
-def _placements(human: HumanModel, chunk: ChunkResult, q: np.ndarray, frame_ids: list[int]):
-    """Lab positions (F, len(frame_ids), 3) and rotations (F, len(frame_ids), 3, 3) of
-    Pinocchio frames for the chunk's rows (all solved) and their configurations q: their
-    joints' placements for all rows at once, times each frame's constant placement."""
-    model = human.model
-    parents = [model.frames[i].parentJoint for i in frame_ids]
-    R, p = joint_placements_batch(model, chunk.p_lab_root_m, chunk.R_lab_root, q[:, 7:], parents)
-    for k, i in enumerate(frame_ids):
-        local = model.frames[i].placement
-        if not local.isIdentity():  # as Pinocchio's frame placement, to rounding
-            p[:, k] = p[:, k] + R[:, k] @ local.translation
-            R[:, k] = R[:, k] @ local.rotation
-    return p, R
-
-
-def _rows(chunk: ChunkResult, mask: np.ndarray) -> ChunkResult:
-    return ChunkResult(**{k: getattr(chunk, k)[mask] for k in ChunkResult.__dataclass_fields__})
 
 
 def chunk_from_q(human: HumanModel, q: np.ndarray) -> ChunkResult:

@@ -149,7 +149,7 @@ def build_residual_function(human: HumanModel, joint_ids: list[int]) -> ca.Funct
 _COMPILED: dict[tuple, object] = {}
 
 
-def _structure_key(human: HumanModel, joint_ids: list[int], cache_dir: Path | None) -> tuple:
+def structure_key(human: HumanModel, joint_ids: list[int], cache_dir: Path | None) -> tuple:
     """What the generated code depends on: the tree, its axes and fixed rotations, the
     coordinate map, the markers' joints (translations, offsets, scales are inputs)."""
     model = human.model
@@ -172,7 +172,7 @@ def _structure_key(human: HumanModel, joint_ids: list[int], cache_dir: Path | No
 
 
 def _compiled_residual(human: HumanModel, joint_ids: list[int], cache_dir: Path | None):
-    key = _structure_key(human, joint_ids, cache_dir)
+    key = structure_key(human, joint_ids, cache_dir)
     if key not in _COMPILED:
         _COMPILED[key] = compile_or_fallback(build_residual_function(human, joint_ids), cache_dir)
     return _COMPILED[key]

@@ -21,7 +21,9 @@ class IKSettings:
     max_iterations: Levenberg-Marquardt iterations per warm-started frame.
     first_frame_iterations: iterations for a cold start (first frame, re-solves).
     step_tolerance: stop when the largest step component is below this (m or rad).
-    cost_tolerance: or when an accepted step lowers the cost by less than this fraction.
+    cost_tolerance: or when a step lowers the cost by less than this fraction: measured
+        after an accepted step, or predicted by the Gauss-Newton model before evaluating the
+        next (which is then not taken).
     filled_weight_factor: weight multiplier of gap-filled samples (0..1).
     regularization_m2_per_rad2: pull of every angle towards 0, in cost units (w * m^2) per
         rad^2; tiny, it only fixes directions that no marker determines.

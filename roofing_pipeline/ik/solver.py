@@ -108,6 +108,21 @@ class FrameSolver:
         free[6:] = ~(at_lower | at_upper)
         return free
 
+    def _negligible(self, pose: FramePose, dx, step, g_free, h_free, lam, cost, share=1.0):
+        """A step not worth evaluating: below the step tolerance, or its Gauss-Newton model
+        decrease -(2 g.dx + dx^T H dx), from the damped system, below `share` of the
+        relative cost tolerance (near a minimum it tracks the true decrease closely); a step
+        that a bound would clamp is always evaluated. As lm_c's loop."""
+        prob = self.problem
+        moved = pose.coordinates + dx[6:]
+        if np.any((moved < prob.lower) | (moved > prob.upper)):
+            return False
+        predicted = float(np.sum(step * (-g_free + (lam * h_free + 1e-12) * step)))
+        s = prob.settings
+        return bool(np.max(np.abs(step), initial=0.0) < s.step_tolerance) or (
+            predicted <= share * s.cost_tolerance * cost
+        )
+
     def solve(
         self,
         targets_m: np.ndarray,
@@ -123,7 +138,9 @@ class FrameSolver:
         """
         if self._native is not None:
             return self._solve_native(targets_m, sqrt_weights, start, max_iterations)
-        from scipy.linalg.lapack import dposv as _dposv  # the NumPy loop only (no compiler)
+        # the NumPy loop only (no compiler)
+        from scipy.linalg.lapack import dposv as _dposv
+        from scipy.linalg.lapack import dpotrs as _dpotrs
 
         targets = np.where(np.isfinite(targets_m), targets_m, 0.0).T
         tol = self.problem.settings.step_tolerance
@@ -131,11 +148,22 @@ class FrameSolver:
         pose = start
         r, J, cost, points = self.evaluate(pose, targets, sqrt_weights)
         lam = 1e-6
-        converged = False
+        converged = near = False  # near: the last step accepted took < 1% off the cost
+        factor = None  # the last factorisation: (U, free mask, lam, diagonal of H)
         iteration = 0
         while iteration < max_iterations:
             iteration += 1
             g = J.T @ r
+            if near and factor is not None:  # lm_c's test before forming the system
+                U, free_f, lam_f, h_f = factor
+                if np.array_equal(self._free_mask(pose, g), free_f):
+                    step, _ = _dpotrs(U, -g[free_f])
+                    dx = np.zeros(self._n_x)
+                    dx[free_f] = step
+                    if self._negligible(pose, dx, step, g[free_f], h_f, lam_f, cost, share=0.5):
+                        converged = True
+                        break
+            near = False
             H = J.T @ J
             free = self._free_mask(pose, g)
             all_free = free.all()
@@ -143,16 +171,22 @@ class FrameSolver:
             A = Hf.copy()
             A.flat[:: A.shape[0] + 1] *= 1.0 + lam
             A.flat[:: A.shape[0] + 1] += 1e-12
-            _, step, info = _dposv(A, -(g if all_free else g[free]))
+            U, step, info = _dposv(A, -(g if all_free else g[free]))
             if info != 0:
+                factor = None
                 lam = max(lam * 10.0, 1e-6)
                 continue
+            factor = (U, free, lam, np.diag(Hf).copy())
             dx = np.zeros(self._n_x)
             dx[free] = step
+            if self._negligible(pose, dx, step, g[free], np.diag(Hf), lam, cost):
+                converged = True
+                break
             candidate = self._step(pose, dx)
             r_new, J_new, cost_new, points_new = self.evaluate(candidate, None, None)
             if cost_new <= cost:
                 small = np.max(np.abs(dx)) < tol or cost - cost_new <= rel_tol * cost
+                near = cost - cost_new <= 1e-2 * cost
                 pose, r, J, cost, points = candidate, r_new, J_new, cost_new, points_new
                 lam = max(lam * 0.2, 1e-9)
                 if small:

@@ -20,6 +20,7 @@ from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
     coordinate_rotational,
+    keypoint_placements,
     pose_outputs,
     root_angle_columns,
     unwrap_columns,
@@ -125,6 +126,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     )
     markers = cleaned.markers
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
+    keypoint_placements(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
     masks = _masks(problem.marker_names, raw)
     subject_name, input_sha256 = raw.metadata.subject, sha256_file(trial_path)
     file_up, file_up_source = raw.metadata.lab_up, raw.metadata.lab_up_source
@@ -178,7 +180,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
             for start, chunk in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
                 t = time_s[start : start + len(chunk.flags)]
-                pose = pose_outputs(subject.human, chunk)
+                pose = pose_outputs(subject.human, chunk, cache_dir=cache_dir)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
                 pose = dataclasses.replace(pose, coordinates=coordinates)
                 writer.append(t, pose, chunk)
