@@ -9,7 +9,8 @@ IK setup's; its L5_S1 coordinate task is left out, see tests/test_osim_ik.py).
 Prints both tools' frames/s (solve only, models loaded) and their ratio, our figure on 1 and 2
 processes, both tools' error against the truth (coordinates in degrees, keypoint joint centres
 in mm), and our frames/s on the real recordings (pycgm movement, ktk serve; Plug-in Gait set).
-Also our 1- and 2-process figures on a long trial (the trial --repeats times over).
+Also our 1- and 2-process figures on a long trial (the trial --repeats times over), and what
+two processes can reach on this machine at all (scripts/parallel_ceiling.py).
 Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--repeats 8] [--work DIR]
 OpenSim runs in a child process (scripts/opensim_oracle.py).
 """
@@ -29,6 +30,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import osim_trials as ot
+import parallel_ceiling
 import tomllib
 from opensim_oracle import call
 
@@ -217,6 +219,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{ours[1]['restarts']}; flags {ours[1]['flags']}"
     )
     print(f"`ik` command, 1 process: {ours[1]['seconds_command']:.1f} s end to end")
+    ceiling = parallel_ceiling.measure(work / "trial_lab.trc", data["subject"])
+    alone, together = ceiling["alone_s"], max(ceiling["together_s"])
+    print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once {together:.3f} s "
+          f"each: 2 processes can reach {ceiling['ceiling']:.2f}x one here")  # fmt: skip
     long = long_trial_scaling(work, data, args.repeats)
     fps = long["fps"]
     print(f"long trial ({long['frames']} frames, the trial {args.repeats} times): 1 process "

@@ -18,7 +18,12 @@ from roofing_pipeline.ik import solver as solver_module
 from roofing_pipeline.ik import track_native
 from roofing_pipeline.ik import trial as trial_module
 from roofing_pipeline.ik.flags import FrameFlag
-from roofing_pipeline.ik.pose import _unwrap_frame_by_frame, unwrap_columns
+from roofing_pipeline.ik.pose import (
+    _unwrap_frame_by_frame,
+    pose_maker,
+    pose_outputs,
+    unwrap_columns,
+)
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.ik.track_native import RmsHistory
@@ -195,27 +200,32 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
         warnings.warn(f"chunk {chunk} of {problem}", UserWarning, stacklevel=1)
         return "result"
 
-    monkeypatch.setattr(trial_module, "_WORKER", {"token": "T", "problem": "P"})
+    monkeypatch.setattr(trial_module, "_WORKER", {"token": "T", "problem": "P", "then": len})
     monkeypatch.setattr(trial_module, "_solve", warns)
     future = cf.Future()
     future.set_result(trial_module._solve_in_worker("T", b"", "C"))  # what the pool hands back
     with pytest.warns(UserWarning, match="chunk C of P"):
-        assert trial_module._collect((7, future), None) == (7, "result")
+        assert trial_module._collect((7, future), None) == (7, "result", 6)
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):
-    """A pool worker starts, unpickles the problem and solves a chunk without SciPy, CasADi
-    or Pinocchio (their imports were most of a worker's start-up, 0.6 s of 1 s)."""
+    """A pool worker starts, unpickles the problem and the pose outputs' maker, solves a
+    chunk and makes its outputs without SciPy, CasADi or Pinocchio (their imports were most
+    of a worker's start-up, 0.6 s of 1 s), and its outputs are those made here."""
     problem, markers = trial
-    (tmp_path / "job.pkl").write_bytes(pickle.dumps((problem, markers)))
+    maker = pose_maker(build_human_model())
+    assert maker.worker_safe
+    job = tmp_path / "job.pkl"
+    job.write_bytes(pickle.dumps((problem, maker, markers)))
+    out = tmp_path / "out.pkl"
     script = (
         "import pickle, sys\n"
         "from roofing_pipeline.ik import trial\n"
-        f"problem, markers = pickle.loads(open({str(tmp_path / 'job.pkl')!r}, 'rb').read())\n"
+        f"problem, maker, markers = pickle.loads(open({str(job)!r}, 'rb').read())\n"
         "trial._start_worker()\n"
         "chunk = next(trial.iter_chunks(problem, markers))\n"
-        "result, _ = trial._solve_in_worker('token', pickle.dumps(problem), chunk)\n"
-        "assert len(result.flags) == len(chunk.sqrt_w)\n"
+        "(result, pose), _ = trial._solve_in_worker('t', pickle.dumps((problem, maker)), chunk)\n"
+        f"open({str(out)!r}, 'wb').write(pickle.dumps((result, pose)))\n"
         "heavy = ('scipy', 'casadi', 'pinocchio', 'h5py', 'matplotlib', 'cv2')\n"
         "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
     )
@@ -223,3 +233,8 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
         [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
     )
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
+    result, pose = pickle.loads(out.read_bytes())
+    here = pose_outputs(build_human_model(), result)
+    assert np.isfinite(pose.keypoints_lab_m).all()
+    for name in ("q", "coordinates", "keypoints_lab_m", "local_rotations"):
+        np.testing.assert_array_equal(getattr(pose, name), getattr(here, name), name)

@@ -8,8 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from roofing_pipeline.ik.compiled import CompiledFunction
-from roofing_pipeline.ik.pose_frames import frame_placements
+from roofing_pipeline.ik.pose_frames import FramePlacements, frame_placements
 from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
 
@@ -40,7 +39,7 @@ def test_placements_and_pair_rotations_equal_pinocchio(human, tmp_path):
     frame_ids = tuple(range(1, model.nframes, 3))  # a third of the frames, any type
     pairs = ((-1, 0), (0, 1), (2, len(frame_ids) - 1), (len(frame_ids) - 1, 2))
     placements = frame_placements(human, frame_ids, pairs, cache_dir=tmp_path)
-    assert isinstance(placements._function, CompiledFunction)  # the C path is under test
+    assert placements.compiled  # the C path is under test
     q = _configurations(human, 40, seed=1)
     p_root, R_root = _roots(q)
     got = placements.evaluate(p_root, R_root, q[:, 7:])
@@ -57,7 +56,9 @@ def test_placements_and_pair_rotations_equal_pinocchio(human, tmp_path):
             R_a = R_world if a < 0 else R_true[a]
             np.testing.assert_allclose(got.R_relative[f, k], R_a.T @ R_true[b], atol=1e-12)
     assert worst_p < 1e-12 and worst_R < 1e-12
-    numpy = placements._evaluate_numpy(p_root, R_root, q[:, 7:])
+    numpy = FramePlacements(human, frame_ids, pairs, None)  # no compiled code: NumPy
+    assert not numpy.compiled
+    numpy = numpy.evaluate(p_root, R_root, q[:, 7:])
     for name in ("R_lab_frame", "p_lab_frame_m", "R_relative"):
         np.testing.assert_allclose(getattr(got, name), getattr(numpy, name), atol=1e-12)
 

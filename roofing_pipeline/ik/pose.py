@@ -2,35 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from roofing_pipeline.ik.pose_frames import FramePlacements, frame_placements
+from roofing_pipeline.ik.pose_frames import frame_placements
+from roofing_pipeline.ik.pose_maker import FramePlacements, PoseMaker, PoseOutputs
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.model.human import HumanModel
-from roofing_pipeline.rotations import matrix_to_quat_wxyz
-
-
-@dataclass(frozen=True)
-class PoseOutputs:
-    """Per-frame model outputs (NaN rows where a frame was not solved).
-
-    q: (F, nq) Pinocchio configuration: root position (lab, m), quaternion xyzw, joint values.
-    coordinates: (F, 6 + n) the six root coordinates (see model.root: URDF models
-        pelvis_tx/ty/tz in the lab (m) and pelvis_rz/rx/ry, intrinsic ZXY in the model world
-        (rad); OpenSim models their root joint's coordinates), then every model coordinate
-        (rad or m), locked and coupled ones included: see `coordinate_names`.
-    keypoints_lab_m: (F, 14, 3) joint centres in the lab frame.
-    local_rotations: (F, 14, 3, 3) R_parent_child of each keypoint (see the definition).
-    """
-
-    q: np.ndarray
-    coordinates: np.ndarray
-    keypoints_lab_m: np.ndarray
-    local_rotations: np.ndarray
 
 
 def coordinate_names(human: HumanModel) -> tuple[str, ...]:
@@ -44,23 +24,8 @@ def coordinate_rotational(human: HumanModel) -> np.ndarray:
 
 
 def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
-    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates (as HumanModel.q_of
-    per frame; the coordinate functions evaluated for the whole chunk at once)."""
-    F = len(chunk.flags)
-    q = np.full((F, human.model.nq), np.nan)
-    solved = np.flatnonzero(np.isfinite(chunk.p_lab_root_m[:, 0]))
-    if not len(solved):
-        return q
-    cmap = human.coordinate_map
-    q[solved, :3] = chunk.p_lab_root_m[solved]
-    q[solved, 7:] = cmap.joint_values(cmap.full(chunk.coordinates[solved]))
-    q[solved, 3:7] = matrix_to_quat_wxyz(chunk.R_lab_root[solved])[:, [1, 2, 3, 0]]  # xyzw
-    return q
-
-
-def _coordinates(human: HumanModel, p_lab_root_m, R_lab_root, coordinates) -> np.ndarray:
-    root = human.root.coordinates(p_lab_root_m, R_lab_root, human.definition.R_model_lab)
-    return np.concatenate([root, human.coordinate_map.full(coordinates)], axis=1)
+    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates."""
+    return pose_maker(human).q(chunk)
 
 
 def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> FramePlacements:
@@ -76,6 +41,19 @@ def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> 
     return frame_placements(human, tuple(frame_ids), pairs, cache_dir=cache_dir)
 
 
+def pose_maker(human: HumanModel, *, cache_dir: Path | None = None) -> PoseMaker:
+    """What makes a chunk's PoseOutputs for `human`, picklable; without Pinocchio when its
+    forward kinematics is compiled (`worker_safe`)."""
+    return PoseMaker(
+        placements=keypoint_placements(human, cache_dir=cache_dir),
+        coordinate_map=human.coordinate_map,
+        root=human.root,
+        R_model_lab=human.definition.R_model_lab,
+        nq=human.model.nq,
+        n_keypoints=len(human.definition.keypoints),
+    )
+
+
 def pose_outputs(
     human: HumanModel, chunk: ChunkResult, *, cache_dir: Path | None = None
 ) -> PoseOutputs:
@@ -83,24 +61,7 @@ def pose_outputs(
 
     cache_dir: where the compiled forward kinematics is kept (default: the IK cache).
     """
-    q = q_from_chunk(human, chunk)
-    F, K = q.shape[0], len(human.definition.keypoints)
-    keypoints = np.full((F, K, 3), np.nan)
-    rotations = np.full((F, K, 3, 3), np.nan)
-    solved = np.flatnonzero(np.isfinite(q[:, 0]))
-    placements = keypoint_placements(human, cache_dir=cache_dir)
-    every = len(solved) == F  # most chunks: no copies of their rows
-    p, R, x = (a if every else a[solved] for a in (chunk.p_lab_root_m, chunk.R_lab_root,
-                                                   chunk.coordinates))  # fmt: skip
-    placed = placements.evaluate(p, R, q[:, 7:] if every else q[solved, 7:])
-    keypoints[solved] = placed.p_lab_frame_m[:, :K]
-    rotations[solved] = placed.R_relative
-    coords = np.full((F, len(coordinate_names(human))), np.nan)
-    if len(solved):
-        coords[solved] = _coordinates(human, p, R, x)
-    return PoseOutputs(
-        q=q, coordinates=coords, keypoints_lab_m=keypoints, local_rotations=rotations
-    )
+    return pose_maker(human, cache_dir=cache_dir)(chunk)
 
 
 def chunk_from_q(human: HumanModel, q: np.ndarray) -> ChunkResult:

@@ -10,14 +10,11 @@ is used; both agree with Pinocchio's framesForwardKinematics to rounding (tests)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from roofing_pipeline.ik.compiled import CompiledFunction, compile_or_fallback
+from roofing_pipeline.ik.compiled import compile_or_fallback
+from roofing_pipeline.ik.pose_maker import FramePlacements
 from roofing_pipeline.model.human import HumanModel
-from roofing_pipeline.model.kinematics import joint_placements_batch, joint_translations
 
 
 def build_frame_placements_function(
@@ -55,68 +52,6 @@ def build_frame_placements_function(
     outputs = [ca.horzcat(*positions), ca.horzcat(*[ca.vec(r.T) for r in rotations])]
     outputs.append(ca.horzcat(*relative) if relative else ca.SX(9, 0))
     return ca.Function(f"frame_placements_k{K}_p{len(pairs)}", inputs, outputs)
-
-
-@dataclass(frozen=True)
-class Placements:
-    """Frames' lab placements for F configurations (FramePlacements.evaluate).
-
-    R_lab_frame: (F, K, 3, 3); p_lab_frame_m: (F, K, 3) m; R_relative: (F, P, 3, 3) the
-    rotations R_a^T R_b of the pairs asked for (a = -1: the model world).
-    """
-
-    R_lab_frame: np.ndarray
-    p_lab_frame_m: np.ndarray
-    R_relative: np.ndarray
-
-
-class FramePlacements:
-    """Lab placements of a list of Pinocchio frames of one model, for F configurations."""
-
-    def __init__(self, human: HumanModel, frame_ids, pairs, function) -> None:
-        model = human.model
-        self._model, self._pairs, self._function = model, pairs, function
-        self._parents = [int(model.frames[i].parentJoint) for i in frame_ids]
-        self._local = [model.frames[i].placement for i in frame_ids]
-        self._R_lab_world = human.definition.R_model_lab.T  # the model world seen from the lab
-        # the subject's own numbers: the compiled function serves every model of its structure
-        self._constants = (
-            joint_translations(model),
-            np.stack([m.translation for m in self._local], axis=1),
-            np.stack([m.rotation.T.reshape(-1) for m in self._local], axis=1),
-            self._R_lab_world.T.reshape(-1),
-        )
-
-    def evaluate(self, p_lab_root_m, R_lab_root, joint_values) -> Placements:
-        """The frames' placements and the pairs' rotations.
-
-        p_lab_root_m (F, 3) m, R_lab_root (F, 3, 3): the free flyer's placements;
-        joint_values (F, nq - 7): the joint values in q order (rad or m).
-        """
-        F, K, P = len(p_lab_root_m), len(self._parents), len(self._pairs)
-        if not isinstance(self._function, CompiledFunction) or F == 0:
-            return self._evaluate_numpy(p_lab_root_m, R_lab_root, joint_values)
-        self._function.load(None, None, None, *self._constants)
-        R_column_major = np.swapaxes(R_lab_root, 1, 2).reshape(F, 9)
-        p, R, R_rel = self._function.rows(
-            p_lab_root_m, R_column_major, joint_values, None, None, None, None
-        )
-        # (3, K) and (9, K) column-major per row: K consecutive points and matrices
-        return Placements(R.reshape(F, K, 3, 3), p.reshape(F, K, 3), R_rel.reshape(F, P, 3, 3))
-
-    def _evaluate_numpy(self, p_lab_root_m, R_lab_root, joint_values) -> Placements:
-        R, p = joint_placements_batch(
-            self._model, p_lab_root_m, R_lab_root, joint_values, self._parents
-        )
-        for k, local in enumerate(self._local):
-            if not local.isIdentity():  # as Pinocchio's frame placement, to rounding
-                p[:, k] = p[:, k] + R[:, k] @ local.translation
-                R[:, k] = R[:, k] @ local.rotation
-        relative = np.zeros((len(p), len(self._pairs), 3, 3))
-        for k, (a, b) in enumerate(self._pairs):
-            R_a = self._R_lab_world if a < 0 else R[:, a]
-            relative[:, k] = np.swapaxes(R_a, -1, -2) @ R[:, b]
-        return Placements(R, p, relative)
 
 
 # One compiled function per model structure, frame joints and pairs, per thread (buffers).

@@ -63,11 +63,18 @@ def _start_worker() -> None:
     _one_blas_thread()  # for the life of the worker
 
 
-def _solve_in_worker(token: str, problem_bytes: bytes, chunk: ChunkInput):
-    """(result, warnings): a worker's warnings are raised again in the caller (_collect)."""
+def _solve_then(problem: IKProblem, then, chunk: ChunkInput) -> tuple[ChunkResult, object]:
+    result = _solve(problem, chunk)
+    return result, None if then is None else then(result)
+
+
+def _solve_in_worker(token: str, job_bytes: bytes, chunk: ChunkInput):
+    """((result, then's), warnings): a worker's warnings are raised again in the caller
+    (_collect). job_bytes: the pickled (problem, then)."""
     if _WORKER.get("token") != token:
-        _WORKER.update(token=token, problem=pickle.loads(problem_bytes))
-    return recording_warnings(_solve, _WORKER["problem"], chunk)
+        problem, then = pickle.loads(job_bytes)
+        _WORKER.update(token=token, problem=problem, then=then)
+    return recording_warnings(_solve_then, _WORKER["problem"], _WORKER["then"], chunk)
 
 
 class ChunkPool:
@@ -164,87 +171,128 @@ def solve_chunks(
     on_frames: called with the number of frames each time some are done (progress bars).
     pool: workers started already (their number replaces `workers`); else made here.
     """
+    for start, result, _ in solve_chunks_then(
+        problem, markers, None, workers=workers, on_frames=on_frames, pool=pool
+    ):
+        yield start, result
+
+
+def solve_chunks_then(
+    problem: IKProblem,
+    markers: MarkerTrajectories,
+    then: Callable[[ChunkResult], object] | None,
+    *,
+    workers: int | None = None,
+    on_frames: Callable[[int], None] | None = None,
+    pool: ChunkPool | None = None,
+) -> Iterator[tuple[int, ChunkResult, object]]:
+    """solve_chunks' (first frame, result), plus then(result), computed by the process that
+    solved the chunk (a picklable callable; None gives None): a chunk's outputs made in the
+    workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunks = iter_chunks(problem, markers)
     n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
     if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
         with _one_blas_thread():
             for chunk in chunks:
-                yield _collect((chunk.start, _solve(problem, chunk)), on_frames)
+                yield _collect((chunk.start, _solve_then(problem, then, chunk)), on_frames)
         return
     # a pool given to us stays open for its owner; ours is closed when the trial is done
     owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
     with _one_blas_thread(), owned as used:
-        # Eight chunks out per worker: this process also writes every output (a third of a
-        # frame's cost), so it solves only what the workers leave (2 out: 1.2-1.4x one
-        # process; 8 out: 1.4-1.6x on 2 cores).
-        yield from _in_order(used, problem, chunks, 8 * used.size, on_frames)
+        # Eight chunks out per worker: this process also writes every output, so it solves
+        # only what the workers leave (2 out: 1.2-1.4x one process; 8 out: 1.4-1.6x on 2
+        # cores).
+        yield from _in_order(used, problem, then, chunks, 8 * used.size, on_frames)
 
 
-def _in_order(pool: ChunkPool, problem, chunks, window: int, on_frames):
+def _in_order(pool: ChunkPool, problem, then, chunks, window: int, on_frames):
     """Chunk results in frame order, `window` chunks in the pool at most. This process
     solves the next chunk itself until a worker is up and whenever `window` are out. Every
     chunk starts cold, so who solves it does not change its result."""
-    token, problem_bytes = uuid.uuid4().hex, pickle.dumps(problem)
-    pending: deque[tuple[int, cf.Future | ChunkResult]] = deque()
+    token, job_bytes = uuid.uuid4().hex, pickle.dumps((problem, then))
+    pending: deque[tuple[int, cf.Future | tuple]] = deque()
+    sent: dict[int, ChunkInput] = {}  # the chunks in the pool, by first frame
     for chunk in chunks:
         # Results back are handed on (memory stays bounded on long trials).
         while pending and (len(pending) >= 2 * window or _done(pending[0][1])):
+            sent.pop(pending[0][0], None)
             yield _collect(pending.popleft(), on_frames)
         out = sum(isinstance(p, cf.Future) for _, p in pending)
         if any(f.done() for f in pool.started) and out < window:
-            task = pool.submit(_solve_in_worker, token, problem_bytes, chunk)
+            task = pool.submit(_solve_in_worker, token, job_bytes, chunk)
             pending.append((chunk.start, task))
+            sent[chunk.start] = chunk
         else:
-            pending.append((chunk.start, _solve(problem, chunk)))
+            pending.append((chunk.start, _solve_then(problem, then, chunk)))
     while pending:
+        # The trial's last chunks: rather than wait for the workers' queue, this process
+        # takes back the chunks they have not started (up to `window` of them otherwise
+        # kept it idle at the end: 60-120 ms of a 6000-frame trial's 0.45 s).
+        if not _done(pending[0][1]) and _take_back(pending, sent, problem, then):
+            continue
+        sent.pop(pending[0][0], None)
         yield _collect(pending.popleft(), on_frames)
+
+
+def _take_back(pending: deque, sent: dict, problem, then) -> bool:
+    """Solve here the last chunk of `pending` still queued for the pool (cancelled there);
+    False when every one has started."""
+    for k in range(len(pending) - 1, -1, -1):
+        start, item = pending[k]
+        if isinstance(item, cf.Future) and item.cancel():
+            pending[k] = (start, _solve_then(problem, then, sent.pop(start)))
+            return True
+    return False
 
 
 def _worker_started() -> None:
     """A no-op task: done once a worker process has started."""
 
 
-def _done(item: cf.Future | ChunkResult) -> bool:
+def _done(item: cf.Future | tuple) -> bool:
     return not isinstance(item, cf.Future) or item.done()
 
 
-def _collect(item: tuple[int, cf.Future | ChunkResult], on_frames) -> tuple[int, ChunkResult]:
+def _collect(item: tuple[int, cf.Future | tuple], on_frames) -> tuple[int, ChunkResult, object]:
     start, value = item
-    result = reraise(value.result()) if isinstance(value, cf.Future) else value
+    result, extra = reraise(value.result()) if isinstance(value, cf.Future) else value
     if on_frames:
         on_frames(len(result.flags))
-    return start, result
+    return start, result, extra
 
 
-def join_chunks(parts: list[ChunkResult]) -> ChunkResult:
-    """Consecutive chunk results as one."""
+def join_chunks(parts: list):
+    """Consecutive records of a chunk each (ChunkResult, PoseOutputs: dataclasses of
+    per-frame arrays) as one."""
     if len(parts) == 1:
         return parts[0]
-    return ChunkResult(
-        **{
-            name: np.concatenate([getattr(p, name) for p in parts])
-            for name in ChunkResult.__dataclass_fields__
-        }
+    fields = type(parts[0]).__dataclass_fields__
+    return type(parts[0])(
+        **{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields}
     )
 
 
-def batched(
-    chunks: Iterator[tuple[int, ChunkResult]], *, min_frames: int
-) -> Iterator[tuple[int, ChunkResult]]:
-    """solve_chunks' results joined into batches of at least `min_frames` frames (the last
-    may be shorter), for outputs whose cost is mostly per call (HDF5, NumPy per joint)."""
+def batched(chunks: Iterator[tuple], *, min_frames: int) -> Iterator[tuple]:
+    """Chunks of (first frame, record, ...) joined into batches of at least `min_frames`
+    frames (the last may be shorter), for outputs whose cost is mostly per call (HDF5,
+    NumPy per joint); a record of None stays None."""
     start, parts, frames = 0, [], 0
-    for first, chunk in chunks:
+    for first, *records in chunks:
         if not parts:
             start = first
-        parts.append(chunk)
-        frames += len(chunk.flags)
+        parts.append(records)
+        frames += len(records[0].flags)
         if frames >= min_frames:
-            yield start, join_chunks(parts)
+            yield start, *_joined(parts)
             parts, frames = [], 0
     if parts:
-        yield start, join_chunks(parts)
+        yield start, *_joined(parts)
+
+
+def _joined(parts: list[list]) -> list:
+    columns = zip(*parts, strict=True)
+    return [None if column[0] is None else join_chunks(list(column)) for column in columns]
 
 
 @dataclass(frozen=True)

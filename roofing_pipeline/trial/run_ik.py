@@ -20,14 +20,18 @@ from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
     coordinate_rotational,
-    keypoint_placements,
-    pose_outputs,
+    pose_maker,
     root_angle_columns,
     unwrap_columns,
 )
 from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
-from roofing_pipeline.ik.trial import ChunkPool, batched, no_frame_solved_reason, solve_chunks
+from roofing_pipeline.ik.trial import (
+    ChunkPool,
+    batched,
+    no_frame_solved_reason,
+    solve_chunks_then,
+)
 from roofing_pipeline.markers.cleaning import (
     CleanSettings,
     clean_markers,
@@ -126,7 +130,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     )
     markers = cleaned.markers
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
-    keypoint_placements(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
+    maker = pose_maker(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
     masks = _masks(problem.marker_names, raw)
     subject_name, input_sha256 = raw.metadata.subject, sha256_file(trial_path)
     file_up, file_up_source = raw.metadata.lab_up, raw.metadata.lab_up_source
@@ -176,11 +180,14 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             mot.write(ik_io.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_io.marker_errors_header(trial_path.stem, markers.n_frames))
             angles, last = root_angle_columns(subject.human), None
-            chunks = solve_chunks(problem, markers, on_frames=bar.update, pool=pool)
+            # a chunk's pose outputs made where it was solved (workers too, when that needs
+            # no Pinocchio): this process writes every output
+            then = maker if maker.worker_safe else None
+            chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
-            for start, chunk in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
+            for start, chunk, pose in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
                 t = time_s[start : start + len(chunk.flags)]
-                pose = pose_outputs(subject.human, chunk, cache_dir=cache_dir)
+                pose = pose or maker(chunk)
                 coordinates, last = unwrap_columns(pose.coordinates, angles, last)
                 pose = dataclasses.replace(pose, coordinates=coordinates)
                 writer.append(t, pose, chunk)
