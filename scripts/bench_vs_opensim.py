@@ -11,7 +11,8 @@ processes, both tools' error against the truth (coordinates in degrees, keypoint
 in mm), and our frames/s on the real recordings (pycgm movement, ktk serve; Plug-in Gait set).
 Also our 1- and 2-process figures on a long trial (the trial --repeats times over), and what
 two processes can reach on this machine at all (scripts/parallel_ceiling.py).
-Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--repeats 8] [--work DIR]
+Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--repeats 8] [--runs 3]
+[--work DIR]
 OpenSim runs in a child process (scripts/opensim_oracle.py).
 """
 
@@ -145,29 +146,33 @@ def run_ours(work: Path, data: dict, workers: int) -> dict:
     }
 
 
-def long_trial_scaling(work: Path, data: dict, repeats: int) -> dict:
+def long_trial_scaling(work: Path, data: dict, repeats: int, runs: int) -> dict:
     """Our frames/s on 1 and 2 processes on the trial played `repeats` times over (the
-    motion goes forth and back, so its copies join), and the largest difference between them."""
+    motion goes forth and back, so its copies join), `runs` rounds of both, and the largest
+    difference between their coordinates."""
     trial = read_markers(work / "trial_lab.trc")
     positions = np.concatenate([trial.positions_m] * repeats)
     long = MarkerTrajectories(trial.labels, positions, rate_hz=trial.rate_hz)
     write_trc(long, work / "long_lab.trc")
-    out = {}
-    for workers in (1, 2):
-        target = work / f"long_{workers}"
-        if target.exists():
-            shutil.rmtree(target)
-        config = work / f"workers_{workers}.toml"
-        _cli("ik", str(work / "long_lab.trc"), "--subject", str(data["subject"]), "-o",
-             str(target), "--no-progress", "--config", str(config))  # fmt: skip
-        report = json.loads((target / "ik_report.json").read_text())
-        with h5py.File(target / "ik.h5") as h5:
-            out[workers] = (report["frames_per_second"], h5["coordinates"][:])
-    same = float(np.nanmax(np.abs(out[1][1] - out[2][1])))
-    return {"frames": len(positions), "fps": {w: v[0] for w, v in out.items()}, "same": same}
+    fps, coords = {1: [], 2: []}, {}
+    for _ in range(runs):
+        for workers in (1, 2):
+            target = work / f"long_{workers}"
+            if target.exists():
+                shutil.rmtree(target)
+            config = work / f"workers_{workers}.toml"
+            _cli("ik", str(work / "long_lab.trc"), "--subject", str(data["subject"]), "-o",
+                 str(target), "--no-progress", "--config", str(config))  # fmt: skip
+            report = json.loads((target / "ik_report.json").read_text())
+            fps[workers].append(report["frames_per_second"])
+            with h5py.File(target / "ik.h5") as h5:
+                coords[workers] = h5["coordinates"][:]
+    same = float(np.nanmax(np.abs(coords[1] - coords[2])))
+    return {"frames": len(positions), "fps": fps, "same": same}
 
 
-def real_speed(work: Path) -> dict:
+def real_speed(work: Path, runs: int) -> dict:
+    """(frames/s of each of `runs` runs, marker RMS mm) per (model, recording), 1 process."""
     out = {}
     for model in ("pose2sim", "human36"):
         pycgm = work / f"real_{model}"
@@ -181,11 +186,26 @@ def real_speed(work: Path) -> dict:
             ("ktk serve", serve, pycgm / "ktk_subject"),
         ):
             target = pycgm / label.replace(" ", "_")
-            _cli("ik", str(trial), "--subject", str(subject), "-o", str(target), "--no-progress",
-                 "--workers", "1")  # fmt: skip
-            report = json.loads((target / "ik_report.json").read_text())
-            out[(model, label)] = (report["frames_per_second"], 1000 * report["marker_rms_mean_m"])
+            fps = []
+            for _ in range(runs):
+                _cli("ik", str(trial), "--subject", str(subject), "-o", str(target),
+                     "--no-progress", "--workers", "1")  # fmt: skip
+                report = json.loads((target / "ik_report.json").read_text())
+                fps.append(report["frames_per_second"])
+            out[(model, label)] = (fps, 1000 * report["marker_rms_mean_m"])
     return out
+
+
+def _spread(values) -> str:
+    """'median (min-max)' of a few figures."""
+    v = np.asarray(values, dtype=float)
+    return f"{np.median(v):.0f} ({v.min():.0f}-{v.max():.0f})"
+
+
+def _ratios(a, b) -> str:
+    """'median (min-max)' of the paired ratios a_i / b_i."""
+    r = np.asarray(a, dtype=float) / np.asarray(b, dtype=float)
+    return f"{np.median(r):.2f}x ({r.min():.2f}-{r.max():.2f})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,46 +213,56 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=6000)
     parser.add_argument("--repeats", type=int, default=8, help="copies in the long trial")
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
+    parser.add_argument("--runs", type=int, default=3, help="rounds of every measurement")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_vs_opensim_"))
     work.mkdir(parents=True, exist_ok=True)
     data = make_trial(work, args.frames)
-    theirs = run_opensim(work, data)
-    ours = {w: run_ours(work, data, w) for w in (1, 2)}
-    same = float(np.nanmax(np.abs(ours[1]["q"] - ours[2]["q"])))
-    frames = len(data["trial"].markers_m)
-    print(f"trial: {frames} frames at {data['rate']:.0f} Hz, 56 markers (49 weighted), 2 mm "
-          "noise, 8 mm soft tissue, 40 gaps")  # fmt: skip
-    print("| tool | frames/s | vs OpenSim | coordinates to truth | joint centres to truth |")
-    print("|---|---|---|---|---|")
-    print(f"| OpenSim 4.6 IK tool | {theirs['fps']:.0f} | 1.0x | {theirs['deg']:.2f} deg | "
-          f"{theirs['mm']:.2f} mm |")  # fmt: skip
-    for w, r in ours.items():
-        ratio = r["fps"] / theirs["fps"]
-        label = f"ours, {w} process{'es' if w > 1 else ''}"
-        print(
-            f"| {label} | {r['fps']:.0f} | {ratio:.1f}x | {r['deg']:.2f} deg | {r['mm']:.2f} mm |"
-        )
-    scaling = ours[2]["fps"] / ours[1]["fps"]
-    print(
-        f"2 vs 1 process: {scaling:.2f}x; coordinates equal to {same:.1e}; random restarts "
-        f"{ours[1]['restarts']}; flags {ours[1]['flags']}"
-    )
-    print(f"`ik` command, 1 process: {ours[1]['seconds_command']:.1f} s end to end")
+    # Rounds of OpenSim, ours on 1 and ours on 2 processes, one after the other: this
+    # machine's speed drifts by a third over minutes, so each round's ratios are paired.
+    theirs, ours = [], {1: [], 2: []}
+    for _ in range(args.runs):
+        theirs.append(run_opensim(work, data))
+        for w in (1, 2):
+            ours[w].append(run_ours(work, data, w))
+    _print_trial(data, theirs, ours)
     ceiling = parallel_ceiling.measure(work / "trial_lab.trc", data["subject"])
     alone, together = ceiling["alone_s"], max(ceiling["together_s"])
     print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once {together:.3f} s "
           f"each: 2 processes can reach {ceiling['ceiling']:.2f}x one here")  # fmt: skip
-    long = long_trial_scaling(work, data, args.repeats)
+    long = long_trial_scaling(work, data, args.repeats, args.runs)
     fps = long["fps"]
     print(f"long trial ({long['frames']} frames, the trial {args.repeats} times): 1 process "
-          f"{fps[1]:.0f} frames/s, 2 processes {fps[2]:.0f} ({fps[2] / fps[1]:.2f}x); "
-          f"coordinates equal to {long['same']:.1e}")  # fmt: skip
-    for (model, label), (fps, rms) in real_speed(work).items():
-        print(f"real {label} ({model}, Plug-in Gait): {fps:.0f} frames/s, marker RMS {rms:.1f} mm")
+          f"{_spread(fps[1])} frames/s, 2 processes {_spread(fps[2])}; 2 vs 1 "
+          f"{_ratios(fps[2], fps[1])}; coordinates equal to {long['same']:.1e}")  # fmt: skip
+    for (model, label), (fps, rms) in real_speed(work, args.runs).items():
+        print(f"real {label} ({model}, Plug-in Gait): {_spread(fps)} frames/s, "
+              f"marker RMS {rms:.1f} mm")  # fmt: skip
     if args.work is None:
         shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def _print_trial(data: dict, theirs: list[dict], ours: dict[int, list[dict]]) -> None:
+    frames = len(data["trial"].markers_m)
+    print(f"trial: {frames} frames at {data['rate']:.0f} Hz, 56 markers (49 weighted), 2 mm "
+          f"noise, 8 mm soft tissue, 40 gaps; {len(theirs)} rounds, frames/s as median "
+          "(min-max), ratios paired within a round")  # fmt: skip
+    print("| tool | frames/s | vs OpenSim | coordinates to truth | joint centres to truth |")
+    print("|---|---|---|---|---|")
+    their_fps = [t["fps"] for t in theirs]
+    print(f"| OpenSim 4.6 IK tool | {_spread(their_fps)} | 1.0x | {theirs[0]['deg']:.2f} deg "
+          f"| {theirs[0]['mm']:.2f} mm |")  # fmt: skip
+    for w, runs in ours.items():
+        fps = [r["fps"] for r in runs]
+        label = f"ours, {w} process{'es' if w > 1 else ''}"
+        print(f"| {label} | {_spread(fps)} | {_ratios(fps, their_fps)} | "
+              f"{runs[0]['deg']:.2f} deg | {runs[0]['mm']:.2f} mm |")  # fmt: skip
+    same = float(np.nanmax(np.abs(ours[1][0]["q"] - ours[2][0]["q"])))
+    one, two = ([r["fps"] for r in ours[w]] for w in (1, 2))
+    print(f"2 vs 1 process: {_ratios(two, one)}; coordinates equal to {same:.1e}; random "
+          f"restarts {ours[1][0]['restarts']}; flags {ours[1][0]['flags']}")  # fmt: skip
+    print(f"`ik` command, 1 process: {ours[1][0]['seconds_command']:.1f} s end to end")
 
 
 if __name__ == "__main__":

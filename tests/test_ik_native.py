@@ -20,11 +20,14 @@ from roofing_pipeline.ik import trial as trial_module
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     _unwrap_frame_by_frame,
+    coordinate_rotational,
     pose_maker,
     pose_outputs,
     unwrap_columns,
 )
+from roofing_pipeline.ik.pose_maker import ChunkOutputMaker
 from roofing_pipeline.ik.problem import build_ik_problem
+from roofing_pipeline.ik.text import format_lines, mot_rows
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.ik.track_native import RmsHistory
 from roofing_pipeline.ik.trial import solve_trial
@@ -179,7 +182,7 @@ def test_unwrap_for_the_chunk_equals_the_frame_by_frame_rule():
 
 
 def test_text_rows_are_what_savetxt_writes():
-    from roofing_pipeline.ik.io import append_rows
+    from roofing_pipeline.ik.text import append_rows
 
     rng = np.random.default_rng(6)
     rows = rng.normal(size=(40, 7)) * 10.0 ** rng.integers(-9, 9, size=(40, 7))
@@ -200,12 +203,13 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
         warnings.warn(f"chunk {chunk} of {problem}", UserWarning, stacklevel=1)
         return "result"
 
-    monkeypatch.setattr(trial_module, "_WORKER", {"token": "T", "problem": "P", "then": len})
+    then = lambda chunk, result: (chunk, len(result))  # noqa: E731
+    monkeypatch.setattr(trial_module, "_WORKER", {"token": "T", "problem": "P", "then": then})
     monkeypatch.setattr(trial_module, "_solve", warns)
     future = cf.Future()
     future.set_result(trial_module._solve_in_worker("T", b"", "C"))  # what the pool hands back
     with pytest.warns(UserWarning, match="chunk C of P"):
-        assert trial_module._collect((7, future), None) == (7, "result", 6)
+        assert trial_module._collect((7, future), None) == (7, "result", ("C", 6))
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):
@@ -213,8 +217,13 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
     chunk and makes its outputs without SciPy, CasADi or Pinocchio (their imports were most
     of a worker's start-up, 0.6 s of 1 s), and its outputs are those made here."""
     problem, markers = trial
-    maker = pose_maker(build_human_model())
-    assert maker.worker_safe
+    human = build_human_model()
+    poses = pose_maker(human)
+    assert poses.worker_safe
+    rotational = coordinate_rotational(human)
+    maker = ChunkOutputMaker(
+        poses, rotational, np.array([k.hinge for k in human.definition.keypoints])
+    )
     job = tmp_path / "job.pkl"
     job.write_bytes(pickle.dumps((problem, maker, markers)))
     out = tmp_path / "out.pkl"
@@ -224,8 +233,8 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
         f"problem, maker, markers = pickle.loads(open({str(job)!r}, 'rb').read())\n"
         "trial._start_worker()\n"
         "chunk = next(trial.iter_chunks(problem, markers))\n"
-        "(result, pose), _ = trial._solve_in_worker('t', pickle.dumps((problem, maker)), chunk)\n"
-        f"open({str(out)!r}, 'wb').write(pickle.dumps((result, pose)))\n"
+        "(result, made), _ = trial._solve_in_worker('t', pickle.dumps((problem, maker)), chunk)\n"
+        f"open({str(out)!r}, 'wb').write(pickle.dumps((chunk, result, made)))\n"
         "heavy = ('scipy', 'casadi', 'pinocchio', 'h5py', 'matplotlib', 'cv2')\n"
         "print(sorted({m.split('.')[0] for m in sys.modules} & set(heavy)))\n"
     )
@@ -233,8 +242,11 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
         [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
     )
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
-    result, pose = pickle.loads(out.read_bytes())
-    here = pose_outputs(build_human_model(), result)
-    assert np.isfinite(pose.keypoints_lab_m).all()
+    chunk, result, made = pickle.loads(out.read_bytes())
+    here = pose_outputs(human, result)
+    assert np.isfinite(made.pose.keypoints_lab_m).all()
     for name in ("q", "coordinates", "keypoints_lab_m", "local_rotations"):
-        np.testing.assert_array_equal(getattr(pose, name), getattr(here, name), name)
+        np.testing.assert_array_equal(getattr(made.pose, name), getattr(here, name), name)
+    mot = mot_rows(chunk.time_s, rotational, here.coordinates)
+    assert "".join(made.mot_lines) == "".join(format_lines(mot))
+    assert len(made.sto_lines) == len(chunk.time_s) == len(made.rotations.quat_wxyz)

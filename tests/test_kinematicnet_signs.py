@@ -3,7 +3,7 @@
 Each pose bends one joint of the generic model (roofing_pipeline/model, human36) by 30 deg
 from the neutral standing pose, in the direction that is anatomically flexion (or
 dorsiflexion, extension, ...) by what it does to a point distal to the joint; the labels
-come through the exporter's path (pose outputs -> ik.io.keypoint_zxy_deg -> KinematicNet's
+come through the exporter's path (pose outputs -> ik.pose_maker.keypoint_zxy_deg -> KinematicNet's
 label_rotations). z is right-handed about the parent's lateral axis (+Z, right), so it
 carries OpenSim's sign where OpenSim's coordinate turns about +Z (gait2392 / Hamner
 full-body: hip, knee, ankle, lumbar, arm and elbow flexion), and the opposite where a model
@@ -17,8 +17,8 @@ import pinocchio as pin
 import pytest
 
 from roofing_pipeline.dataset.kinematicnet_labels import label_rotations
-from roofing_pipeline.ik.io import keypoint_zxy_deg
 from roofing_pipeline.ik.pose import pose_outputs_from_q
+from roofing_pipeline.ik.pose_maker import keypoint_zxy_deg
 from roofing_pipeline.model.build import build_human_model
 
 ANGLE_DEG = 30.0

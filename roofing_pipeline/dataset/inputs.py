@@ -21,7 +21,7 @@ from roofing_pipeline.cameras.video import VideoInfo, probe_video
 from roofing_pipeline.config.session import TrialConfig
 from roofing_pipeline.errors import CalibrationError, ConfigError, InputFileError, VideoError
 from roofing_pipeline.ik.flags import FrameFlag
-from roofing_pipeline.ik.io import marker_error_rows
+from roofing_pipeline.ik.text import marker_error_rows
 from roofing_pipeline.model.definition import KEYPOINT_ORDER
 
 IK_H5 = "ik.h5"  # name of the ik step's output in a trial folder (trial.run_ik.IK_H5)

@@ -14,7 +14,7 @@ import numpy as np
 
 from roofing_pipeline.ik.compiled import CompiledFunction
 from roofing_pipeline.ik.track import ChunkResult
-from roofing_pipeline.rotations import matrix_to_quat_wxyz
+from roofing_pipeline.rotations import matrix_to_6d, matrix_to_quat_wxyz, matrix_to_zxy_deg
 
 
 @dataclass(frozen=True)
@@ -165,4 +165,81 @@ class PoseMaker:
         coords[solved] = np.concatenate([root, rest], axis=1)
         return PoseOutputs(
             q=q, coordinates=coords, keypoints_lab_m=keypoints, local_rotations=rotations
+        )
+
+
+def keypoint_zxy_deg(local_rotations: np.ndarray, *, solved: np.ndarray, hinge: np.ndarray):
+    """(F, K, 3) the zxy_deg labels of (F, K, 3, 3) R_parent_child: intrinsic ZXY degrees
+    stored (z, x, y), NaN for frames not `solved` (F,), hinges (K,) [flexion, 0, 0].
+
+    z is the rotation about the parent body's lateral axis (+Z, to the subject's right, in
+    the Y-up model frames), right-handed: see README "Conventions" for each joint's sign.
+    """
+    R_safe = np.where(solved[:, None, None, None], local_rotations, np.eye(3))
+    zxy = np.where(solved[:, None, None], matrix_to_zxy_deg(R_safe), np.nan)
+    zxy[:, np.asarray(hinge, bool), 1:] = 0.0  # hinges store [flexion, 0, 0]
+    return zxy
+
+
+@dataclass(frozen=True)
+class DerivedRotations:
+    """The keypoints' R_parent_child in ik.h5's other forms (NaN rows where not solved).
+
+    zxy_deg: (F, K, 3) keypoint_zxy_deg; quat_wxyz: (F, K, 4) scalar first, w >= 0;
+    six_d: (F, K, 6) the first two matrix columns.
+    """
+
+    zxy_deg: np.ndarray
+    quat_wxyz: np.ndarray
+    six_d: np.ndarray
+
+
+def derived_rotations(pose: PoseOutputs, hinge: np.ndarray) -> DerivedRotations:
+    """ik.h5's rotation forms of a chunk's keypoint rotations; hinge: (K,) bool."""
+    R = pose.local_rotations
+    solved = np.isfinite(pose.q[:, 0])
+    quat = matrix_to_quat_wxyz(np.where(solved[:, None, None, None], R, np.eye(3)))
+    return DerivedRotations(
+        zxy_deg=keypoint_zxy_deg(R, solved=solved, hinge=hinge),
+        quat_wxyz=np.where(solved[:, None, None], quat, np.nan),
+        six_d=matrix_to_6d(R),
+    )
+
+
+@dataclass(frozen=True)
+class ChunkOutputs:
+    """What `ik` writes of a chunk, made by the process that solved it.
+
+    pose: its PoseOutputs (root angles as read off the matrices: `ik` unwraps them, and
+    rewrites the .mot lines of the rows that changes); rotations: their other forms;
+    mot_lines, sto_lines: (F,) the chunk's lines of ik.mot and marker_errors.sto.
+    """
+
+    pose: PoseOutputs
+    rotations: DerivedRotations
+    mot_lines: np.ndarray
+    sto_lines: np.ndarray
+
+
+@dataclass(frozen=True)
+class ChunkOutputMaker:
+    """A chunk's ChunkOutputs: `then` of ik.trial.solve_chunks_then (picklable).
+
+    rotational: (C,) True for the coordinates written in degrees; hinge: (K,) bool.
+    """
+
+    pose: PoseMaker
+    rotational: np.ndarray
+    hinge: np.ndarray
+
+    def __call__(self, chunk, result: ChunkResult) -> ChunkOutputs:
+        """chunk: its ik.trial.ChunkInput (time_s: the frames' times, s)."""
+        from roofing_pipeline.ik.text import format_lines, marker_error_rows, mot_rows
+
+        pose = self.pose(result)
+        return ChunkOutputs(
+            pose=pose,
+            rotations=derived_rotations(pose, self.hinge),
+            mot_lines=format_lines(mot_rows(chunk.time_s, self.rotational, pose.coordinates)),
+            sto_lines=format_lines(marker_error_rows(chunk.time_s, result.marker_errors_m)),
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import multiprocessing
 import pickle
 import time
@@ -24,12 +25,14 @@ from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
 @dataclass(frozen=True)
 class ChunkInput:
-    """What a worker needs for one chunk: frames [start, stop) of the trial's marker arrays."""
+    """What a worker needs for one chunk: frames [start, stop) of the trial's marker arrays
+    and their times (s)."""
 
     start: int
     targets_m: np.ndarray
     sqrt_w: np.ndarray
     filled: np.ndarray
+    time_s: np.ndarray
 
 
 # The last problem's tracker: made once per process (its solvers and their buffers take
@@ -65,7 +68,7 @@ def _start_worker() -> None:
 
 def _solve_then(problem: IKProblem, then, chunk: ChunkInput) -> tuple[ChunkResult, object]:
     result = _solve(problem, chunk)
-    return result, None if then is None else then(result)
+    return result, None if then is None else then(chunk, result)
 
 
 def _solve_in_worker(token: str, job_bytes: bytes, chunk: ChunkInput):
@@ -151,10 +154,11 @@ def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> s
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
     """The trial cut into chunks of `settings.chunk_frames` frames."""
     targets, sqrt_w, filled = trial_arrays(problem, markers)
-    step = problem.settings.chunk_frames
+    time_s, step = markers.time_s, problem.settings.chunk_frames
     for start in range(0, markers.n_frames, step):
         stop = min(start + step, markers.n_frames)
-        yield ChunkInput(start, targets[start:stop], sqrt_w[start:stop], filled[start:stop])
+        rows = slice(start, stop)
+        yield ChunkInput(start, targets[rows], sqrt_w[rows], filled[rows], time_s[rows])
 
 
 def solve_chunks(
@@ -180,15 +184,15 @@ def solve_chunks(
 def solve_chunks_then(
     problem: IKProblem,
     markers: MarkerTrajectories,
-    then: Callable[[ChunkResult], object] | None,
+    then: Callable[[ChunkInput, ChunkResult], object] | None,
     *,
     workers: int | None = None,
     on_frames: Callable[[int], None] | None = None,
     pool: ChunkPool | None = None,
 ) -> Iterator[tuple[int, ChunkResult, object]]:
-    """solve_chunks' (first frame, result), plus then(result), computed by the process that
-    solved the chunk (a picklable callable; None gives None): a chunk's outputs made in the
-    workers leave this process, which writes them, less to do."""
+    """solve_chunks' (first frame, result), plus then(chunk input, result), computed by the
+    process that solved the chunk (a picklable callable; None gives None): a chunk's outputs
+    made in the workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunks = iter_chunks(problem, markers)
     n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
@@ -268,9 +272,14 @@ def join_chunks(parts: list):
     if len(parts) == 1:
         return parts[0]
     fields = type(parts[0]).__dataclass_fields__
-    return type(parts[0])(
-        **{name: np.concatenate([getattr(p, name) for p in parts]) for name in fields}
-    )
+    return type(parts[0])(**{name: _join([getattr(p, name) for p in parts]) for name in fields})
+
+
+def _join(values: list):
+    """Records (dataclasses of per-frame arrays, nested ones too) or arrays, concatenated."""
+    if dataclasses.is_dataclass(values[0]):
+        return join_chunks(values)
+    return np.concatenate(values)
 
 
 def batched(chunks: Iterator[tuple], *, min_frames: int) -> Iterator[tuple]:

@@ -105,7 +105,7 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
 
 def static_pose_mot(subject: ScaledSubject) -> str:
     """The static pose after marker placement as a one-row OpenSim .mot (degrees, metres)."""
-    from roofing_pipeline.ik import io as ik_io
+    from roofing_pipeline.ik import text as ik_text
     from roofing_pipeline.ik.pose import coordinate_names, coordinate_rotational
 
     human, pose = subject.human, subject.fit_after.pose
@@ -113,9 +113,9 @@ def static_pose_mot(subject: ScaledSubject) -> str:
     root = human.root.coordinates(pose.p_lab_root_m, pose.R_lab_root, R_model_lab)
     values = np.concatenate([root, human.coordinate_map.full(pose.coordinates)])[None]
     names = coordinate_names(human)
-    rows = ik_io.mot_rows(np.zeros(1), coordinate_rotational(human), values)
+    rows = ik_text.mot_rows(np.zeros(1), coordinate_rotational(human), values)
     body = "\n".join("\t".join(f"{v:.10g}" for v in row) for row in rows)
-    return ik_io.mot_header("static pose", 1, names) + body + "\n"
+    return ik_text.mot_header("static pose", 1, names) + body + "\n"
 
 
 def write_subject(subject: ScaledSubject, out_dir: str | Path, report: dict) -> Path:

@@ -16,6 +16,7 @@ from tqdm import tqdm
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import io as ik_io
+from roofing_pipeline.ik import text as ik_text
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
@@ -24,6 +25,7 @@ from roofing_pipeline.ik.pose import (
     root_angle_columns,
     unwrap_columns,
 )
+from roofing_pipeline.ik.pose_maker import ChunkOutputMaker, ChunkOutputs
 from roofing_pipeline.ik.problem import build_ik_problem, undetermined_coordinates
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.ik.trial import (
@@ -177,22 +179,22 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             ) as bar,
         ):
             writer = _h5_writer(h5, subject, problem, attrs)
-            mot.write(ik_io.mot_header(trial_path.stem, markers.n_frames, names))
-            sto.write(ik_io.marker_errors_header(trial_path.stem, markers.n_frames))
+            mot.write(ik_text.mot_header(trial_path.stem, markers.n_frames, names))
+            sto.write(ik_text.marker_errors_header(trial_path.stem, markers.n_frames))
             angles, last = root_angle_columns(subject.human), None
-            # a chunk's pose outputs made where it was solved (workers too, when that needs
-            # no Pinocchio): this process writes every output
-            then = maker if maker.worker_safe else None
+            # A chunk's outputs are made where it was solved (in the workers too, when that
+            # needs no Pinocchio): this process writes them.
+            make = ChunkOutputMaker(maker, rotational, writer.hinge)
+            then = make if maker.worker_safe else None
             chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
-            for start, chunk, pose in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
+            for start, chunk, made in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
                 t = time_s[start : start + len(chunk.flags)]
-                pose = pose or maker(chunk)
-                coordinates, last = unwrap_columns(pose.coordinates, angles, last)
-                pose = dataclasses.replace(pose, coordinates=coordinates)
-                writer.append(t, pose, chunk)
-                ik_io.append_rows(mot, ik_io.mot_rows(t, rotational, pose.coordinates))
-                ik_io.append_rows(sto, ik_io.marker_error_rows(t, chunk.marker_errors_m))
+                made = made or make(_Times(t), chunk)
+                pose, last = _unwrapped(made, angles, last, t, rotational)
+                writer.append(t, pose, chunk, made.rotations)
+                mot.write("".join(made.mot_lines))
+                sto.write("".join(made.sto_lines))
                 solved = np.isfinite(pose.q[:, 0])
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
                 if options.ik.model_fill:
@@ -251,6 +253,25 @@ def _model_masks(names: tuple[str, ...], fill: ModelFillResult) -> dict[str, np.
         "markers/model_filled": model,
         "markers/measured_lab_m": positions,
     }
+
+
+@dataclass(frozen=True)
+class _Times:
+    """The times (s) of a batch, where ChunkOutputMaker reads a chunk's."""
+
+    time_s: np.ndarray
+
+
+def _unwrapped(made: ChunkOutputs, angles, last, time_s, rotational):
+    """The batch's pose with its root angles unwrapped (pose.unwrap_columns) and its .mot
+    lines rewritten where that changed a row; returns (pose, the last unwrapped row)."""
+    pose = made.pose
+    coordinates, last = unwrap_columns(pose.coordinates, angles, last)
+    changed = np.flatnonzero(np.any(coordinates[:, angles] != pose.coordinates[:, angles], axis=1))
+    if len(changed):  # a subject turned past 180 deg: rare
+        rows = ik_text.mot_rows(time_s[changed], rotational, coordinates[changed])
+        made.mot_lines[changed] = ik_text.format_lines(rows)
+    return dataclasses.replace(pose, coordinates=coordinates), last
 
 
 def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) -> dict:
