@@ -172,3 +172,24 @@ def test_local_minimum_is_detected_and_resolved(setup):
     _, errors, flags, _ = tracker.solve_frame(markers.positions_m[1], sqrt_w, False)
     assert flags & FrameFlag.RESOLVED
     assert np.nanmax(errors) < 1e-3
+
+
+def test_restarts_stop_once_they_stop_helping(setup):
+    """A marker far from where any pose puts it (0.3 m off) is an outlier that no branch
+    fixes: the restarts stop after `restart_patience` fruitless ones, not all of them."""
+    human, markerset, problem = setup
+    markers, _ = _trial(human, markerset, problem, n_frames=1)
+    targets = markers.positions_m[0].copy()
+    segments = problem.marker_segments
+    hand = next(k for k, s in enumerate(segments) if "hand" in s or "forearm" in s)
+    targets[hand] += np.array([0.3, 0.0, 0.0])
+    sqrt_w = np.sqrt(problem.weights)
+    present = np.ones(problem.n_markers, bool)
+    counts = {}
+    for patience in (2, 4, 12):
+        settings = dataclasses.replace(problem.settings, restart_patience=patience)
+        tracker = TrialTracker(dataclasses.replace(problem, settings=settings))
+        tracker.restarts = 0
+        tracker.cold_solve(targets, sqrt_w, present)
+        counts[patience] = tracker.restarts
+    assert counts == {2: 2, 4: 4, 12: 12}, counts

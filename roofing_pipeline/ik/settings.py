@@ -9,7 +9,7 @@ from roofing_pipeline.errors import ConfigError
 # counts that must be at least 1, and at least 0
 _AT_LEAST_ONE = (
     "max_iterations", "first_frame_iterations", "min_root_markers", "chunk_frames",
-    "retry_every", "workers", "model_fill_min_segment_markers",
+    "retry_every", "workers", "model_fill_min_segment_markers", "restart_patience",
 )  # fmt: skip
 _AT_LEAST_ZERO = ("cold_restarts", "min_parallel_frames")
 
@@ -39,6 +39,10 @@ class IKSettings:
         marker error: a model fitting every marker a few cm off is not in a wrong branch.
     cold_restarts: random restarts of badly fitted limbs after a cold start (0 = none): the
         last resort, counted per frame in ik.h5 (`restarts`).
+    restart_patience: the restarts stop after this many in a row that lower the best cost
+        by less than 0.1 % (a marker no branch fits, not a wrong branch). On the real ktk and
+        pycgm trials every restart that helped was among the first five, the 2nd to 5th
+        after up to three that did not; 4 keeps every one of them.
     chunk_frames: frames per work chunk: the memory bound and the parallel unit. Every chunk
         starts cold, so results do not depend on how many workers solve them.
     workers: processes solving chunks in parallel (1 = in process).
@@ -63,6 +67,7 @@ class IKSettings:
     min_root_markers: int = 2
     chunk_frames: int = 250
     cold_restarts: int = 12
+    restart_patience: int = 4
     retry_every: int = 10
     restart_error_factor: float = 3.0
     workers: int = 2

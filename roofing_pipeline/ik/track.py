@@ -172,8 +172,10 @@ class TrialTracker:
         joints = np.abs(rows[bad, :, 6:]).sum(axis=(0, 1)) > 0
         rng = np.random.default_rng(0)
         lower, upper = self.problem.sample_lower, self.problem.sample_upper
-        best = solution
+        best, fruitless = solution, 0
         for _ in range(s.cold_restarts):
+            if fruitless >= s.restart_patience:
+                break
             self.restarts += 1
             coordinates = best.pose.coordinates.copy()
             coordinates[joints] = rng.uniform(lower[joints], upper[joints])
@@ -181,6 +183,7 @@ class TrialTracker:
             trial = self.cold_solver.solve(
                 targets, sqrt_w, start, max_iterations=s.first_frame_iterations
             )
+            fruitless = 0 if trial.cost < (1.0 - 1e-3) * best.cost else fruitless + 1
             if trial.cost < best.cost:
                 best = trial
             if not _outliers(_marker_errors(best, targets, sqrt_w), s.high_error_m,
