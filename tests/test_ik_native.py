@@ -245,8 +245,12 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
     chunk, result, made = pickle.loads(out.read_bytes())
     here = pose_outputs(human, result)
     assert np.isfinite(made.pose.keypoints_lab_m).all()
-    for name in ("q", "coordinates", "keypoints_lab_m", "local_rotations"):
+    for name in ("q", "coordinates"):  # float64, as stored
         np.testing.assert_array_equal(getattr(made.pose, name), getattr(here, name), name)
+    for name in ("keypoints_lab_m", "local_rotations"):  # float32, as stored
+        value = getattr(made.pose, name)
+        assert value.dtype == np.float32
+        np.testing.assert_array_equal(value, getattr(here, name).astype(np.float32), name)
     mot = mot_rows(chunk.time_s, rotational, here.coordinates)
     assert "".join(made.mot_lines) == "".join(format_lines(mot))
     assert len(made.sto_lines) == len(chunk.time_s) == len(made.rotations.quat_wxyz)

@@ -9,6 +9,7 @@ import numpy as np
 
 from roofing_pipeline.ik.pose_maker import DerivedRotations, PoseOutputs, derived_rotations
 from roofing_pipeline.ik.track import ChunkResult
+from roofing_pipeline.rotations import matrix_to_6d
 
 COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
@@ -97,7 +98,7 @@ class IKH5Writer:
             "rotations/matrix": R,
             "rotations/zxy_deg": rotations.zxy_deg,
             "rotations/quat_wxyz": rotations.quat_wxyz,
-            "rotations/6d": rotations.six_d,
+            "rotations/6d": matrix_to_6d(R),
             "marker_errors_m": chunk.marker_errors_m,
             "markers/model_lab_m": chunk.model_markers_lab_m,
             "flags": chunk.flags,

@@ -8,13 +8,13 @@ model's coordinate functions travel with the problem, pickled once per worker.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from roofing_pipeline.ik.compiled import CompiledFunction
 from roofing_pipeline.ik.track import ChunkResult
-from roofing_pipeline.rotations import matrix_to_6d, matrix_to_quat_wxyz, matrix_to_zxy_deg
+from roofing_pipeline.rotations import matrix_to_quat_wxyz, matrix_to_zxy_deg
 
 
 @dataclass(frozen=True)
@@ -185,25 +185,33 @@ def keypoint_zxy_deg(local_rotations: np.ndarray, *, solved: np.ndarray, hinge: 
 class DerivedRotations:
     """The keypoints' R_parent_child in ik.h5's other forms (NaN rows where not solved).
 
-    zxy_deg: (F, K, 3) keypoint_zxy_deg; quat_wxyz: (F, K, 4) scalar first, w >= 0;
-    six_d: (F, K, 6) the first two matrix columns.
+    zxy_deg: (F, K, 3) keypoint_zxy_deg; quat_wxyz: (F, K, 4) scalar first, w >= 0
+    (the first two matrix columns, ik.h5's rotations/6d, are sliced where written).
     """
 
     zxy_deg: np.ndarray
     quat_wxyz: np.ndarray
-    six_d: np.ndarray
 
 
 def derived_rotations(pose: PoseOutputs, hinge: np.ndarray) -> DerivedRotations:
     """ik.h5's rotation forms of a chunk's keypoint rotations; hinge: (K,) bool."""
-    R = pose.local_rotations
+    R = np.asarray(pose.local_rotations, dtype=float)
     solved = np.isfinite(pose.q[:, 0])
     quat = matrix_to_quat_wxyz(np.where(solved[:, None, None, None], R, np.eye(3)))
     return DerivedRotations(
         zxy_deg=keypoint_zxy_deg(R, solved=solved, hinge=hinge),
         quat_wxyz=np.where(solved[:, None, None], quat, np.nan),
-        six_d=matrix_to_6d(R),
     )
+
+
+def stored_precision(pose: PoseOutputs, rotations: DerivedRotations):
+    """The pose and rotations with the arrays ik.h5 stores as float32 made float32 (what
+    writing them does anyway): a worker sends half the bytes back. q and coordinates stay
+    float64 (stored so, and written to ik.mot)."""
+    f4 = np.float32
+    pose = replace(pose, keypoints_lab_m=pose.keypoints_lab_m.astype(f4),
+                   local_rotations=pose.local_rotations.astype(f4))  # fmt: skip
+    return pose, DerivedRotations(rotations.zxy_deg.astype(f4), rotations.quat_wxyz.astype(f4))
 
 
 @dataclass(frozen=True)
@@ -237,9 +245,10 @@ class ChunkOutputMaker:
         from roofing_pipeline.ik.text import format_lines, marker_error_rows, mot_rows
 
         pose = self.pose(result)
+        pose, rotations = stored_precision(pose, derived_rotations(pose, self.hinge))
         return ChunkOutputs(
             pose=pose,
-            rotations=derived_rotations(pose, self.hinge),
+            rotations=rotations,
             mot_lines=format_lines(mot_rows(chunk.time_s, self.rotational, pose.coordinates)),
             sto_lines=format_lines(marker_error_rows(chunk.time_s, result.marker_errors_m)),
         )
