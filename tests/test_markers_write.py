@@ -173,6 +173,22 @@ def test_trc_frame_count_disagreeing_with_rows_warns_and_trusts_rows(tmp_path):
     assert m.n_frames == 3
 
 
+def test_trc_values_with_blanks_read_and_a_bad_value_is_named(tmp_path):
+    path = tmp_path / "t.trc"
+    rows = [r.copy() for r in ROWS]
+    rows[0][2], rows[2][7] = " 1 ", "6.5 "  # a full row and a row with zeros, blanks kept
+    rows[1][5:] = [" ", "", "  "]  # a missing sample written as blanks
+    path.write_text(_trc_text(rows))
+    m = read_trc(path)
+    assert np.isnan(m.marker("B")[1]).all()
+    np.testing.assert_allclose(m.marker("A")[0], [0.001, 0.002, 0.003])
+    np.testing.assert_allclose(m.marker("B")[2], [0.004, 0.005, 0.0065])
+    rows[2][3] = "2,5"  # a decimal comma
+    path.write_text(_trc_text(rows))
+    with pytest.raises(InputFileError, match="line 9: '2,5' is not a number"):
+        read_trc(path)
+
+
 def test_trc_with_a_missing_column_is_an_error(tmp_path):
     path = tmp_path / "t.trc"
     path.write_text(_trc_text([r[:-1] for r in ROWS]))

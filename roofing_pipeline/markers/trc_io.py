@@ -103,14 +103,17 @@ def _data(path: Path, lines: list[str], n_markers: int) -> tuple[np.ndarray, int
     for line_no, line in enumerate(lines[5:], start=6):
         if not line.strip():
             continue
-        fields = _fields(line)
-        if len(fields) < width or any(fields[width:]):
+        fields = line.rstrip("\r\n").split("\t")
+        if len(fields) < width or any(f.strip() for f in fields[width:]):
             raise InputFileError(
                 path,
                 f"line {line_no} has {len(fields)} fields, expected {width} (Frame#, Time, "
                 f"X Y Z of {n_markers} markers)",
             )
-        table[n_rows] = [_number(path, f, line_no) for f in fields[:width]]
+        try:  # NumPy parses a full row at C speed (surrounding blanks allowed, as float's)
+            table[n_rows] = fields[:width]
+        except ValueError:  # empty fields (missing samples), or a bad value to name
+            table[n_rows] = [_number(path, f.strip(), line_no) for f in fields[:width]]
         line_numbers[n_rows] = line_no
         n_rows += 1
     if not n_rows:
