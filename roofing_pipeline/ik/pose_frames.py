@@ -1,11 +1,12 @@
-"""Lab placements of a model's Pinocchio frames for many configurations, in compiled C.
+"""The compiled lab placements of a model's Pinocchio frames (pose_maker.FramePlacements).
 
 The outputs of a solved trial (keypoints, segment rotations) need the placements of two dozen
 frames in every frame of the trial. Forward kinematics in NumPy, batched over frames, cost
-as much per frame as a third of the solve; the same joint tree as a CasADi function,
+as much per frame as a fifth of the solve; the same joint tree as a CasADi function,
 compiled like the IK residual and evaluated row by row in C (CompiledFunction.rows), costs
-a tenth of it. Without a compiler the NumPy path (model.kinematics.joint_placements_batch)
-is used; both agree with Pinocchio's framesForwardKinematics to rounding (tests).
+a fifth of that (1.6 against 7-8 ms per 1000 frames). Without a compiler the NumPy path
+(model.kinematics.joint_placements_batch) is used; both agree with Pinocchio's
+framesForwardKinematics to rounding (tests).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""From a solved chunk to its pose outputs, in any process: no Pinocchio, SciPy or CasADi.
+"""From a solved chunk to its outputs, in any process: no Pinocchio, h5py, SciPy or CasADi.
 
 A chunk's outputs (keypoints, segment rotations, coordinates) are computed by the process
 that solved it, a pool worker as well as `ik`'s own, so that `ik` itself only writes them
