@@ -276,3 +276,39 @@ def test_viewer_data_holds_markers_and_flags(run):
     flagged = flagged_samples(trial, Thresholds())
     assert {f["sample"] for f in flagged} >= set(range(start + 2, stop - 2))
     assert all("HIGH_ERROR" in f["flags"] for f in flagged if start + 2 <= f["sample"] < stop - 2)
+
+
+def test_video_views_see_the_lab_frame_of_a_y_up_trial(run, monkeypatch):
+    """The reprojection figures and the viewer's thumbnails both draw with the cameras turned
+    into the trial's lab frame (R_cam_lab = R_cam_file R_lab_file^T), as the export does."""
+    import dataclasses
+
+    from roofing_pipeline.cameras import read_rig
+    from roofing_pipeline.markers.lab_frame import R_LAB_FILE
+    from roofing_pipeline.report import reprojection, viewer_video
+    from roofing_pipeline.report.session import trial_config, trial_videos
+
+    session = load_session(run.session_toml)
+    videos = trial_videos(trial_config(session, "S1", run.trial_dir.name))
+    R_lab_file = R_LAB_FILE["Y"]
+    trial = read_trial(run.trial_dir)
+    trial = dataclasses.replace(trial, attrs={**trial.attrs, "R_lab_file": R_lab_file.tolist()})
+    seen: dict[str, list] = {"reprojection": [], "viewer_video": []}
+
+    def spying(key, real):
+        def spy(camera, points):
+            seen[key].append((camera.name, camera.R_cam_world))
+            return real(camera, points)
+
+        return spy
+
+    for key, module in (("reprojection", reprojection), ("viewer_video", viewer_video)):
+        monkeypatch.setattr(module, "project_points", spying(key, module.project_points))
+    reprojection.reprojection_views(videos, trial)
+    viewer_video.video_thumbnails(videos, trial)
+    rig = read_rig(videos.calibration)
+    for key, calls in seen.items():
+        assert calls, key
+        for name, R in calls:
+            expected = rig.camera(name).R_cam_world @ R_lab_file.T
+            np.testing.assert_allclose(R, expected, atol=1e-12, err_msg=f"{key} {name}")

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from roofing_pipeline.cameras import project_points, read_rig
-from roofing_pipeline.cameras.rig import Camera
+from roofing_pipeline.cameras.rig import Camera, CameraRig
 from roofing_pipeline.cameras.sync import VideoSync, frames_with_mocap
 from roofing_pipeline.cameras.video import VideoReader
 from roofing_pipeline.dataset.inputs import cameras_in_lab
@@ -143,6 +143,20 @@ def _camera_views(
     return views
 
 
+def rig_and_sync(videos: TrialVideos, trial: TrialData) -> tuple[CameraRig, VideoSync]:
+    """The trial's camera rig and its video-mocap sync (RoofingError if unreadable)."""
+    rig = read_rig(videos.calibration)
+    return rig, VideoSync(videos.sync_offset_s, trial.rate_hz, videos.rate_ratio)
+
+
+def camera_in_lab(rig: CameraRig, name: str, trial: TrialData) -> Camera:
+    """Camera `name` of the rig, seeing the trial's lab frame: a Y-up lab's calibration sees
+    the lab-frame keypoints once turned as its markers were (ik.h5's R_lab_file)."""
+    R_lab_file = np.asarray(trial.attrs.get("R_lab_file", np.eye(3)), dtype=np.float64)
+    (camera,) = cameras_in_lab((rig.camera(name),), R_lab_file)
+    return camera
+
+
 def reprojection_views(
     videos: TrialVideos,
     trial: TrialData,
@@ -153,18 +167,15 @@ def reprojection_views(
 ) -> Reprojection:
     """Draw the trial's keypoints over `frames_per_camera` frames of every video."""
     try:
-        rig = read_rig(videos.calibration)
-        sync = VideoSync(videos.sync_offset_s, trial.rate_hz, videos.rate_ratio)
+        rig, sync = rig_and_sync(videos, trial)
     except RoofingError as exc:
         return Reprojection((), (str(exc),))
     views: list[ReprojectionView] = []
     notes: list[str] = []
-    # A Y-up lab's calibration sees the lab-frame keypoints once turned as its markers were.
-    R_lab_file = np.asarray(trial.attrs.get("R_lab_file", np.eye(3)), dtype=np.float64)
     for name, path in videos.videos.items():
         truth_px = truth.video.keypoints_px.get(name) if truth and truth.video else None
         try:
-            (camera,) = cameras_in_lab((rig.camera(name),), R_lab_file)
+            camera = camera_in_lab(rig, name, trial)
             found = _camera_views(camera, Path(path), trial, sync, truth_px,
                                   count=frames_per_camera, width_px=width_px)  # fmt: skip
         except RoofingError as exc:

@@ -15,11 +15,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from roofing_pipeline.cameras import project_points, read_rig
+from roofing_pipeline.cameras import project_points
 from roofing_pipeline.cameras.sync import VideoSync
 from roofing_pipeline.cameras.video import VideoReader
 from roofing_pipeline.errors import RoofingError
-from roofing_pipeline.report.reprojection import TrialVideos, chosen_frames, draw_skeleton
+from roofing_pipeline.report.reprojection import (
+    TrialVideos,
+    camera_in_lab,
+    chosen_frames,
+    draw_skeleton,
+    rig_and_sync,
+)
 from roofing_pipeline.report.trial_data import TrialData
 
 BUDGET_BYTES = 4_000_000  # base64 thumbnails of all cameras together
@@ -101,15 +107,14 @@ def video_thumbnails(
 ) -> VideoThumbnails:
     """Thumbnails of every video of the trial, the budget (bytes of base64) shared evenly."""
     try:
-        rig = read_rig(videos.calibration)
-        sync = VideoSync(videos.sync_offset_s, trial.rate_hz, videos.rate_ratio)
+        rig, sync = rig_and_sync(videos, trial)
     except RoofingError as exc:
         return VideoThumbnails((), (str(exc),))
     cameras, notes = [], []
     share = budget_bytes // max(len(videos.videos), 1)
     for name, path in videos.videos.items():
         try:
-            found = _camera(rig.camera(name), Path(path), trial, sync, share)
+            found = _camera(camera_in_lab(rig, name, trial), Path(path), trial, sync, share)
         except RoofingError as exc:
             notes.append(f"camera {name}: {exc}")
             continue
