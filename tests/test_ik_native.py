@@ -10,6 +10,7 @@ import pickle
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -182,15 +183,14 @@ def test_unwrap_for_the_chunk_equals_the_frame_by_frame_rule():
 
 
 def test_text_rows_are_what_savetxt_writes():
-    from roofing_pipeline.ik.text import append_rows
-
     rng = np.random.default_rng(6)
     rows = rng.normal(size=(40, 7)) * 10.0 ** rng.integers(-9, 9, size=(40, 7))
     rows[3, 2], rows[5, 0] = np.nan, -np.inf
-    ours, numpy_ = io.StringIO(), io.StringIO()
-    append_rows(ours, rows)
+    numpy_ = io.StringIO()
     np.savetxt(numpy_, rows, delimiter="\t", fmt="%.8g")
-    assert ours.getvalue() == numpy_.getvalue()
+    lines = format_lines(rows)
+    assert len(lines) == 40 and "".join(lines) == numpy_.getvalue()
+    assert len(format_lines(np.zeros((0, 7)))) == 0
 
 
 def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
@@ -209,7 +209,8 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(monkeypatch):
     future = cf.Future()
     future.set_result(trial_module._solve_in_worker("T", b"", "C"))  # what the pool hands back
     with pytest.warns(UserWarning, match="chunk C of P"):
-        assert trial_module._collect((7, future), None) == (7, "result", ("C", 6))
+        chunk = SimpleNamespace(start=7)  # the pending chunk: only its first frame is read
+        assert trial_module._collect((chunk, future), None) == (7, "result", ("C", 6))
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):

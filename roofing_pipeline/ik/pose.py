@@ -23,11 +23,6 @@ def coordinate_rotational(human: HumanModel) -> np.ndarray:
     return np.array(human.root.rotational() + tuple(c.rotational for c in human.coordinates))
 
 
-def q_from_chunk(human: HumanModel, chunk: ChunkResult) -> np.ndarray:
-    """(F, nq) Pinocchio q from a chunk's root poses and free coordinates."""
-    return pose_maker(human).q(chunk)
-
-
 def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> FramePlacements:
     """The compiled placements pose_outputs needs: the keypoints' joint frames, then their
     parent and child bodies, and per keypoint the pair (parent body, child body). Made once

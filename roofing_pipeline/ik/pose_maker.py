@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from roofing_pipeline.ik.compiled import CompiledFunction
+from roofing_pipeline.ik.text import format_lines, marker_error_rows, mot_rows
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.rotations import matrix_to_quat_wxyz, matrix_to_zxy_deg
 
@@ -241,14 +242,16 @@ class ChunkOutputMaker:
     hinge: np.ndarray
 
     def __call__(self, chunk, result: ChunkResult) -> ChunkOutputs:
-        """chunk: its ik.trial.ChunkInput (time_s: the frames' times, s)."""
-        from roofing_pipeline.ik.text import format_lines, marker_error_rows, mot_rows
+        """chunk: its ik.trial.ChunkInput."""
+        return self.outputs(chunk.time_s, result)
 
+    def outputs(self, time_s: np.ndarray, result: ChunkResult) -> ChunkOutputs:
+        """The outputs of solved frames at times time_s (s)."""
         pose = self.pose(result)
         pose, rotations = stored_precision(pose, derived_rotations(pose, self.hinge))
         return ChunkOutputs(
             pose=pose,
             rotations=rotations,
-            mot_lines=format_lines(mot_rows(chunk.time_s, self.rotational, pose.coordinates)),
-            sto_lines=format_lines(marker_error_rows(chunk.time_s, result.marker_errors_m)),
+            mot_lines=format_lines(mot_rows(time_s, self.rotational, pose.coordinates)),
+            sto_lines=format_lines(marker_error_rows(time_s, result.marker_errors_m)),
         )

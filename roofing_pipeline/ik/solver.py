@@ -176,10 +176,11 @@ class FrameSolver:
                 factor = None
                 lam = max(lam * 10.0, 1e-6)
                 continue
-            factor = (U, free, lam, np.diag(Hf).copy())
+            h = np.diag(Hf).copy()
+            factor = (U, free, lam, h)
             dx = np.zeros(self._n_x)
             dx[free] = step
-            if self._negligible(pose, dx, step, g[free], np.diag(Hf), lam, cost):
+            if self._negligible(pose, dx, step, g[free], h, lam, cost):
                 converged = True
                 break
             candidate = self._step(pose, dx)

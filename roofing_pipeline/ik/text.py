@@ -50,23 +50,15 @@ def marker_error_rows(time_s: np.ndarray, errors_m: np.ndarray) -> np.ndarray:
     return np.column_stack([time_s, total, rms, peak])
 
 
-def append_rows(fh, rows: np.ndarray) -> None:
-    """Tab-separated rows with 8 significant digits (NaN written as nan)."""
+def format_lines(rows: np.ndarray) -> np.ndarray:
+    """(F,) object array of the tab-separated lines of rows (F, C), 8 significant digits,
+    NaN as nan, each ending in a newline."""
     # What np.savetxt(fh, rows, delimiter="\t", fmt="%.8g") writes, formatted in one go
     # rather than row by row (a quarter faster).
     rows = np.asarray(rows, dtype=float)
-    if not rows.size:
-        return
-    rows = rows.reshape(len(rows), -1)
-    line = "\t".join(["%.8g"] * rows.shape[1]) + "\n"
-    fh.write((line * len(rows)) % tuple(rows.ravel().tolist()))
-
-
-def format_lines(rows: np.ndarray) -> np.ndarray:
-    """(F,) object array of append_rows' lines (each ending in a newline) of rows (F, C)."""
-    rows = np.asarray(rows, dtype=float).reshape(len(rows), -1)
     lines = np.empty(len(rows), dtype=object)
     if len(rows):
+        rows = rows.reshape(len(rows), -1)
         line = "\t".join(["%.8g"] * rows.shape[1]) + "\n"
         lines[:] = ((line * len(rows)) % tuple(rows.ravel().tolist())).splitlines(keepends=True)
     return lines

@@ -199,7 +199,7 @@ def solve_chunks_then(
     if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
         with _one_blas_thread():
             for chunk in chunks:
-                yield _collect((chunk.start, _solve_then(problem, then, chunk)), on_frames)
+                yield _collect((chunk, _solve_then(problem, then, chunk)), on_frames)
         return
     # a pool given to us stays open for its owner; ours is closed when the trial is done
     owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
@@ -215,37 +215,33 @@ def _in_order(pool: ChunkPool, problem, then, chunks, window: int, on_frames):
     solves the next chunk itself until a worker is up and whenever `window` are out. Every
     chunk starts cold, so who solves it does not change its result."""
     token, job_bytes = uuid.uuid4().hex, pickle.dumps((problem, then))
-    pending: deque[tuple[int, cf.Future | tuple]] = deque()
-    sent: dict[int, ChunkInput] = {}  # the chunks in the pool, by first frame
+    # (chunk, its result or the future of it): the chunk kept to take it back (_take_back)
+    pending: deque[tuple[ChunkInput, cf.Future | tuple]] = deque()
     for chunk in chunks:
         # Results back are handed on (memory stays bounded on long trials).
         while pending and (len(pending) >= 2 * window or _done(pending[0][1])):
-            sent.pop(pending[0][0], None)
             yield _collect(pending.popleft(), on_frames)
         out = sum(isinstance(p, cf.Future) for _, p in pending)
         if any(f.done() for f in pool.started) and out < window:
-            task = pool.submit(_solve_in_worker, token, job_bytes, chunk)
-            pending.append((chunk.start, task))
-            sent[chunk.start] = chunk
+            pending.append((chunk, pool.submit(_solve_in_worker, token, job_bytes, chunk)))
         else:
-            pending.append((chunk.start, _solve_then(problem, then, chunk)))
+            pending.append((chunk, _solve_then(problem, then, chunk)))
     while pending:
         # The trial's last chunks: rather than wait for the workers' queue, this process
         # takes back the chunks they have not started (up to `window` of them otherwise
         # kept it idle at the end: 60-120 ms of a 6000-frame trial's 0.45 s).
-        if not _done(pending[0][1]) and _take_back(pending, sent, problem, then):
+        if not _done(pending[0][1]) and _take_back(pending, problem, then):
             continue
-        sent.pop(pending[0][0], None)
         yield _collect(pending.popleft(), on_frames)
 
 
-def _take_back(pending: deque, sent: dict, problem, then) -> bool:
+def _take_back(pending: deque, problem, then) -> bool:
     """Solve here the last chunk of `pending` still queued for the pool (cancelled there);
     False when every one has started."""
     for k in range(len(pending) - 1, -1, -1):
-        start, item = pending[k]
+        chunk, item = pending[k]
         if isinstance(item, cf.Future) and item.cancel():
-            pending[k] = (start, _solve_then(problem, then, sent.pop(start)))
+            pending[k] = (chunk, _solve_then(problem, then, chunk))
             return True
     return False
 
@@ -258,12 +254,13 @@ def _done(item: cf.Future | tuple) -> bool:
     return not isinstance(item, cf.Future) or item.done()
 
 
-def _collect(item: tuple[int, cf.Future | tuple], on_frames) -> tuple[int, ChunkResult, object]:
-    start, value = item
+def _collect(item: tuple[ChunkInput, cf.Future | tuple], on_frames):
+    """(first frame, result, then's) of a pending (chunk, result or future)."""
+    chunk, value = item
     result, extra = reraise(value.result()) if isinstance(value, cf.Future) else value
     if on_frames:
         on_frames(len(result.flags))
-    return start, result, extra
+    return chunk.start, result, extra
 
 
 def join_chunks(parts: list):

@@ -190,7 +190,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
             for start, chunk, made in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
                 t = time_s[start : start + len(chunk.flags)]
-                made = made or make(_Times(t), chunk)
+                made = made or make.outputs(t, chunk)
                 pose, last = _unwrapped(made, angles, last, t, rotational)
                 writer.append(t, pose, chunk, made.rotations)
                 mot.write("".join(made.mot_lines))
@@ -253,13 +253,6 @@ def _model_masks(names: tuple[str, ...], fill: ModelFillResult) -> dict[str, np.
         "markers/model_filled": model,
         "markers/measured_lab_m": positions,
     }
-
-
-@dataclass(frozen=True)
-class _Times:
-    """The times (s) of a batch, where ChunkOutputMaker reads a chunk's."""
-
-    time_s: np.ndarray
 
 
 def _unwrapped(made: ChunkOutputs, angles, last, time_s, rotational):
