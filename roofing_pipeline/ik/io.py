@@ -109,4 +109,6 @@ class IKH5Writer:
             ds = self._datasets[name]
             n0 = ds.shape[0]
             ds.resize(n0 + len(value), axis=0)
-            ds[n0:] = value
+            # converted by NumPy: HDF5's float64 -> float32 conversion took 5x as long
+            # (0.8 ms for the model markers of 1000 frames)
+            ds[n0:] = np.asarray(value, dtype=ds.dtype)

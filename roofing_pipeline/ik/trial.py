@@ -2,109 +2,20 @@
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import dataclasses
-import multiprocessing
-import pickle
 import time
-import uuid
-from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from roofing_pipeline.errors import SolverError
+from roofing_pipeline.ik.chunks import ChunkInput, TrialInputs, one_blas_thread, solve_then
 from roofing_pipeline.ik.core import IKProblem
-from roofing_pipeline.ik.track import ChunkResult, TrialTracker, frame_weights
+from roofing_pipeline.ik.pool import ChunkPool, solve_in_pool
+from roofing_pipeline.ik.track import ChunkResult, frame_weights
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.worker_warnings import recording_warnings, reraise
-
-
-@dataclass(frozen=True)
-class ChunkInput:
-    """What a worker needs for one chunk: frames [start, stop) of the trial's marker arrays
-    and their times (s)."""
-
-    start: int
-    targets_m: np.ndarray
-    sqrt_w: np.ndarray
-    filled: np.ndarray
-    time_s: np.ndarray
-
-
-# The last problem's tracker: made once per process (its solvers and their buffers take
-# milliseconds), reset for every chunk, since every chunk starts cold.
-_TRACKER: list = [None, None]
-
-
-def _solve(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
-    if _TRACKER[0] is not problem:
-        _TRACKER[:] = [problem, TrialTracker(problem)]
-    tracker = _TRACKER[1]
-    tracker.reset()
-    return tracker.solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
-
-
-def _one_blas_thread():
-    """The per-frame matrices are tiny: BLAS threads only contend with the other workers
-    (two processes x two OpenBLAS threads on two cores ran 30x slower). Set once per process
-    or solve: finding the BLAS libraries takes 8 ms."""
-    return threadpool_limits(limits=1, user_api="blas")
-
-
-# A worker process's copy of the problem, unpickled from the first chunk that brings it rather
-# than from every chunk: unpickling reloads the compiled code and rebuilds the solver's layout
-# (2 ms, 15% of a 250-frame chunk's solve). The pool starts before the problem exists (while
-# the trial is read), so the problem travels with the chunks, pickled once, 22 kB.
-_WORKER: dict = {}
-
-
-def _start_worker() -> None:
-    _one_blas_thread()  # for the life of the worker
-
-
-def _solve_then(problem: IKProblem, then, chunk: ChunkInput) -> tuple[ChunkResult, object]:
-    result = _solve(problem, chunk)
-    return result, None if then is None else then(chunk, result)
-
-
-def _solve_in_worker(token: str, job_bytes: bytes, chunk: ChunkInput):
-    """((result, then's), warnings): a worker's warnings are raised again in the caller
-    (_collect). job_bytes: the pickled (problem, then)."""
-    if _WORKER.get("token") != token:
-        problem, then = pickle.loads(job_bytes)
-        _WORKER.update(token=token, problem=problem, then=then)
-    return recording_warnings(_solve_then, _WORKER["problem"], _WORKER["then"], chunk)
-
-
-class ChunkPool:
-    """Worker processes for a trial's chunks, started ahead of the solve (by `ik` while it
-    reads and cleans the trial: a spawned worker takes 0.2-0.5 s to start). This process
-    solves chunks too, so the pool has `workers - 1` processes. A context manager."""
-
-    def __init__(self, workers: int) -> None:
-        self.size = max(workers - 1, 1)
-        self._pool = cf.ProcessPoolExecutor(
-            max_workers=self.size,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_start_worker,
-        )
-        self.started = [self._pool.submit(_worker_started) for _ in range(self.size)]
-
-    def submit(self, *args) -> cf.Future:
-        return self._pool.submit(*args)
-
-    def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
-
-    def __enter__(self) -> ChunkPool:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
@@ -151,14 +62,16 @@ def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> s
     return f"{source}: IK solved no frame, although frames hold {most} root markers ({names})"
 
 
+def trial_inputs(problem: IKProblem, markers: MarkerTrajectories) -> TrialInputs:
+    """The trial's solver inputs (trial_arrays), in chunks of `settings.chunk_frames`."""
+    targets, sqrt_w, filled = trial_arrays(problem, markers)
+    return TrialInputs(targets, sqrt_w, filled, markers.time_s, problem.settings.chunk_frames)
+
+
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
     """The trial cut into chunks of `settings.chunk_frames` frames."""
-    targets, sqrt_w, filled = trial_arrays(problem, markers)
-    time_s, step = markers.time_s, problem.settings.chunk_frames
-    for start in range(0, markers.n_frames, step):
-        stop = min(start + step, markers.n_frames)
-        rows = slice(start, stop)
-        yield ChunkInput(start, targets[rows], sqrt_w[rows], filled[rows], time_s[rows])
+    inputs = trial_inputs(problem, markers)
+    return (inputs.chunk(k) for k in range(inputs.n_chunks))
 
 
 def solve_chunks(
@@ -194,73 +107,35 @@ def solve_chunks_then(
     process that solved the chunk (a picklable callable; None gives None): a chunk's outputs
     made in the workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
-    chunks = iter_chunks(problem, markers)
-    n_chunks = -(-markers.n_frames // problem.settings.chunk_frames)
-    if workers <= 1 or n_chunks <= 1 or markers.n_frames < problem.settings.min_parallel_frames:
-        with _one_blas_thread():
-            for chunk in chunks:
-                yield _collect((chunk, _solve_then(problem, then, chunk)), on_frames)
-        return
-    # a pool given to us stays open for its owner; ours is closed when the trial is done
-    owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
-    with _one_blas_thread(), owned as used:
-        # Eight chunks out per worker: this process also writes every output, so it solves
-        # only what the workers leave (2 out: 1.2-1.4x one process; 8 out: 1.4-1.6x on 2
-        # cores).
-        yield from _in_order(used, problem, then, chunks, 8 * used.size, on_frames)
+    inputs = trial_inputs(problem, markers)
+    single = workers <= 1 or inputs.n_chunks <= 1
+    with one_blas_thread():
+        if single or markers.n_frames < problem.settings.min_parallel_frames:
+            chunks = range(inputs.n_chunks)
+            solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in chunks)
+            yield from _handed_on(solved, inputs.chunk_frames, on_frames)
+            return
+        # a pool given to us stays open for its owner; ours is closed when the trial is done
+        owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, inputs.n_chunks))
+        with owned as used:
+            window = WINDOW_CHUNKS_PER_PROCESS * (used.size + 1)
+            solved = solve_in_pool(used, problem, then, inputs, window=window)
+            chunk_frames = inputs.chunk_frames
+            del inputs  # the pool keeps the trial's inputs in shared files, not twice
+            yield from _handed_on(solved, chunk_frames, on_frames)
 
 
-def _in_order(pool: ChunkPool, problem, then, chunks, window: int, on_frames):
-    """Chunk results in frame order, `window` chunks in the pool at most. This process
-    solves the next chunk itself until a worker is up and whenever `window` are out. Every
-    chunk starts cold, so who solves it does not change its result."""
-    token, job_bytes = uuid.uuid4().hex, pickle.dumps((problem, then))
-    # (chunk, its result or the future of it): the chunk kept to take it back (_take_back)
-    pending: deque[tuple[ChunkInput, cf.Future | tuple]] = deque()
-    for chunk in chunks:
-        # Results back are handed on (memory stays bounded on long trials).
-        while pending and (len(pending) >= 2 * window or _done(pending[0][1])):
-            yield _collect(pending.popleft(), on_frames)
-        out = sum(isinstance(p, cf.Future) for _, p in pending)
-        if any(f.done() for f in pool.started) and out < window:
-            pending.append((chunk, pool.submit(_solve_in_worker, token, job_bytes, chunk)))
-        else:
-            pending.append((chunk, _solve_then(problem, then, chunk)))
-    while pending:
-        # The trial's last chunks: rather than wait for the workers' queue, this process
-        # takes back the chunks they have not started (up to `window` of them otherwise
-        # kept it idle at the end: 60-120 ms of a 6000-frame trial's 0.45 s).
-        if not _done(pending[0][1]) and _take_back(pending, problem, then):
-            continue
-        yield _collect(pending.popleft(), on_frames)
+# Chunks ahead of the last one written that may be solved (by workers at the front, this
+# process at the back): this process holds their outputs, 1 MB per 250-frame chunk.
+WINDOW_CHUNKS_PER_PROCESS = 4
 
 
-def _take_back(pending: deque, problem, then) -> bool:
-    """Solve here the last chunk of `pending` still queued for the pool (cancelled there);
-    False when every one has started."""
-    for k in range(len(pending) - 1, -1, -1):
-        chunk, item = pending[k]
-        if isinstance(item, cf.Future) and item.cancel():
-            pending[k] = (chunk, _solve_then(problem, then, chunk))
-            return True
-    return False
-
-
-def _worker_started() -> None:
-    """A no-op task: done once a worker process has started."""
-
-
-def _done(item: cf.Future | tuple) -> bool:
-    return not isinstance(item, cf.Future) or item.done()
-
-
-def _collect(item: tuple[ChunkInput, cf.Future | tuple], on_frames):
-    """(first frame, result, then's) of a pending (chunk, result or future)."""
-    chunk, value = item
-    result, extra = reraise(value.result()) if isinstance(value, cf.Future) else value
-    if on_frames:
-        on_frames(len(result.flags))
-    return chunk.start, result, extra
+def _handed_on(solved, chunk_frames: int, on_frames):
+    """(first frame, result, then's) of (chunk index, (result, then's))."""
+    for k, (result, extra) in solved:
+        if on_frames:
+            on_frames(len(result.flags))
+        yield k * chunk_frames, result, extra
 
 
 def join_chunks(parts: list):

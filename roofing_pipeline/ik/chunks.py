@@ -1,0 +1,93 @@
+"""A trial's marker arrays cut into chunks, and the solve of one chunk in any process."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from roofing_pipeline.ik.core import IKProblem
+from roofing_pipeline.ik.track import ChunkResult, TrialTracker
+from roofing_pipeline.worker_warnings import recording_warnings
+
+
+@dataclass(frozen=True)
+class ChunkInput:
+    """What a process needs for one chunk: frames [start, stop) of the trial's marker arrays
+    and their times (s)."""
+
+    start: int
+    targets_m: np.ndarray
+    sqrt_w: np.ndarray
+    filled: np.ndarray
+    time_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class TrialInputs:
+    """A whole trial's solver inputs in the problem's marker order, cut into chunks.
+
+    targets_m: (F, M, 3) lab (m), NaN where missing; sqrt_w: (F, M) sqrt of the frame's
+    marker weights; filled: (F, M) gap-filled; time_s: (F,) s; chunk_frames: frames per
+    chunk (the last may be shorter).
+    """
+
+    targets_m: np.ndarray
+    sqrt_w: np.ndarray
+    filled: np.ndarray
+    time_s: np.ndarray
+    chunk_frames: int
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.time_s)
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_frames // self.chunk_frames)
+
+    def chunk(self, k: int) -> ChunkInput:
+        """Chunk k (0-based), its arrays copied (inputs may be read-only file maps)."""
+        start = k * self.chunk_frames
+        rows = slice(start, min(start + self.chunk_frames, self.n_frames))
+        return ChunkInput(
+            start,
+            np.array(self.targets_m[rows]),
+            np.array(self.sqrt_w[rows]),
+            np.array(self.filled[rows]),
+            np.array(self.time_s[rows]),
+        )
+
+
+# The last problem's tracker: made once per process (its solvers and their buffers take
+# milliseconds), reset for every chunk, since every chunk starts cold.
+_TRACKER: list = [None, None]
+
+
+def solve_chunk(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
+    """One chunk's frames, from a cold start: who solves it does not change its result."""
+    if _TRACKER[0] is not problem:
+        _TRACKER[:] = [problem, TrialTracker(problem)]
+    tracker = _TRACKER[1]
+    tracker.reset()
+    return tracker.solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
+
+
+def solve_then(problem: IKProblem, then, chunk: ChunkInput) -> tuple[ChunkResult, object]:
+    """(the chunk's result, then(chunk, result)); then None gives None."""
+    result = solve_chunk(problem, chunk)
+    return result, None if then is None else then(chunk, result)
+
+
+def solve_recording(problem: IKProblem, then, chunk: ChunkInput):
+    """((result, then's), warnings): solve_then with the warnings it raised, which the
+    process that writes the outputs raises again (worker_warnings.reraise)."""
+    return recording_warnings(solve_then, problem, then, chunk)
+
+
+def one_blas_thread():
+    """The per-frame matrices are tiny: BLAS threads only contend with the other workers
+    (two processes x two OpenBLAS threads on two cores ran 30x slower). Set once per process
+    or solve: finding the BLAS libraries takes 8 ms."""
+    return threadpool_limits(limits=1, user_api="blas")

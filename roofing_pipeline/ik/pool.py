@@ -1,0 +1,219 @@
+"""Worker processes that solve a trial's chunks beside `ik`'s own process.
+
+The workers take chunks from the front of the trial, `ik`'s process from the back of a
+window ahead of what it has written (shared_files.Claims); outputs come back through files,
+and only short messages through the pipes. Measured against a process pool that was sent
+every chunk (6000-frame bench trial, 2 processes): the worker had waited 8-12 ms between
+chunks and `ik`'s process for the worker's chunks, 20-30 ms at a time.
+
+Messages, each a tuple, the trial's token second:
+  to a worker: ("trial", token, folder, chunk_frames), ("go", token), ("end", token),
+  ("stop",); the folder holds the trial's files and its pickled (problem, then), `job`.
+  from a worker: ("done", token, chunk, sizes), ("waiting", token),
+  ("error", token, chunk, exception).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import multiprocessing.connection
+import pickle
+import shutil
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+from roofing_pipeline.errors import SolverError
+from roofing_pipeline.ik.chunks import TrialInputs, one_blas_thread, solve_recording
+from roofing_pipeline.ik.shared_files import (
+    Claims,
+    inputs_nbytes,
+    read_inputs,
+    ship,
+    trial_folder,
+    unship,
+    write_inputs,
+)
+from roofing_pipeline.worker_warnings import reraise
+
+
+class ChunkPool:
+    """`workers - 1` worker processes (`ik`'s process solves chunks too), started ahead of
+    the solve: a spawned worker takes 0.2-0.5 s to start, which `ik` spends reading and
+    cleaning the trial. A context manager."""
+
+    def __init__(self, workers: int) -> None:
+        self.size = max(workers - 1, 1)
+        context = multiprocessing.get_context("spawn")
+        self.lock = context.Lock()
+        self.connections, self._processes = [], []
+        for _ in range(self.size):
+            here, there = context.Pipe()
+            process = context.Process(target=_worker_main, args=(there, self.lock), daemon=True)
+            process.start()
+            there.close()
+            self.connections.append(here)
+            self._processes.append(process)
+
+    def close(self) -> None:
+        for connection in self.connections:
+            with contextlib.suppress(OSError):
+                connection.send(("stop",))
+        for process in self._processes:
+            process.join(timeout=2.0)
+            if process.is_alive():
+                process.terminate()
+                process.join()
+        for connection in self.connections:
+            connection.close()
+
+    def __enter__(self) -> ChunkPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def solve_in_pool(
+    pool: ChunkPool, problem, then, inputs: TrialInputs, *, window: int
+) -> Iterator[tuple[int, tuple]]:
+    """(chunk index, (result, then's)) of every chunk, in order. This process solves chunks
+    from the back of the `window` chunks after the last one handed on, while the workers
+    take them from the front; a worker's warnings are raised here."""
+    with _PoolTrial(pool, problem, then, inputs) as run:
+        # this process reads the shared files too: the trial's inputs are in RAM once
+        inputs = run.inputs
+        done: dict[int, tuple] = {}
+        n, handed = inputs.n_chunks, 0
+        run.claims.set_ceiling(min(n, window))
+        while handed < n:
+            run.receive(done, block=False)
+            if handed in done:
+                yield handed, done.pop(handed)
+                handed += 1
+                run.claims.set_ceiling(min(n, handed + window))
+                run.wake_waiting()
+                continue
+            k = run.claims.take_back()
+            if k is not None:
+                done[k] = reraise(solve_recording(problem, then, inputs.chunk(k)))
+            else:  # every chunk up to the ceiling is taken: the next is a worker's
+                run.receive(done, block=True)
+
+
+class _PoolTrial:
+    """One trial's shared files and the messages about it (a context manager that removes
+    the files and lets the workers go, however the trial ends)."""
+
+    def __init__(self, pool: ChunkPool, problem, then, inputs: TrialInputs) -> None:
+        self.pool, self.token = pool, uuid.uuid4().hex
+        self.folder = trial_folder(inputs_nbytes(inputs))
+        self.waiting: set[int] = set()
+        try:
+            write_inputs(self.folder, inputs)
+            self.inputs = read_inputs(self.folder, inputs.chunk_frames)
+            self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=inputs.n_chunks)
+            # a file, not a message: a worker still starting would not read it for 0.5 s
+            (self.folder / "job").write_bytes(pickle.dumps((problem, then)))
+            for connection in pool.connections:
+                connection.send(("trial", self.token, str(self.folder), inputs.chunk_frames))
+        except BaseException:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            raise
+
+    def receive(self, done: dict, *, block: bool) -> None:
+        """Read the workers' messages (waiting for one if block), their chunks into done."""
+        ready = multiprocessing.connection.wait(self.pool.connections, None if block else 0)
+        for connection in ready:
+            k = self.pool.connections.index(connection)
+            while connection.poll():
+                self._handle(k, _receive(connection, k), done)
+
+    def _handle(self, k: int, message: tuple, done: dict) -> None:
+        kind, token, *rest = message
+        if token != self.token:  # from a trial given up
+            return
+        if kind == "done":
+            chunk, sizes = rest
+            done[chunk] = reraise(unship(self.folder / f"chunk-{chunk}", sizes))
+        elif kind == "waiting":
+            self.waiting.add(k)
+            self.wake_waiting()
+        elif kind == "error":
+            raise rest[1]
+
+    def wake_waiting(self) -> None:
+        if self.waiting and self.claims.any_free_below_ceiling():
+            for k in self.waiting:
+                self.pool.connections[k].send(("go", self.token))
+            self.waiting.clear()
+
+    def __enter__(self) -> _PoolTrial:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.claims.cancel()
+        for connection in self.pool.connections:
+            with contextlib.suppress(OSError):
+                connection.send(("end", self.token))
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def _receive(connection, k: int) -> tuple:
+    try:
+        return connection.recv()
+    except EOFError:
+        raise SolverError(f"IK worker process {k + 1} ended unexpectedly") from None
+
+
+def _worker_main(connection, lock) -> None:
+    """A worker's life: trials as they come, until ("stop",) or the pipe closes."""
+    one_blas_thread()  # for the life of the worker
+    with contextlib.suppress(EOFError, KeyboardInterrupt):
+        while True:
+            message = connection.recv()
+            if message[0] == "stop":
+                return
+            if message[0] != "trial":  # the end of a trial this worker has left
+                continue
+            _, token, folder, chunk_frames = message
+            try:  # unpickled once per trial: it reloads the compiled code (2 ms)
+                job = pickle.loads((Path(folder) / "job").read_bytes())
+            except FileNotFoundError:  # solved and gone before this worker was up
+                continue
+            if not _work_on_trial(connection, lock, token, job, Path(folder), chunk_frames):
+                return
+
+
+def _work_on_trial(connection, lock, token, job, folder: Path, chunk_frames: int) -> bool:
+    """Solve the trial's chunks from the front; False when told to stop."""
+    problem, then = job
+    claims = Claims(folder / "claims", lock)
+    inputs = read_inputs(folder, chunk_frames)
+    while True:
+        k = claims.take_front()
+        if k == Claims.DONE:
+            return True
+        if k == Claims.WAIT:
+            connection.send(("waiting", token))
+            reply = connection.recv()
+            if reply[0] == "stop":
+                return False
+            if reply[0] == "end" and reply[1] == token:
+                return True
+            continue
+        try:
+            sizes = ship(solve_recording(problem, then, inputs.chunk(k)), folder / f"chunk-{k}")
+        except Exception as error:  # raised again in ik's process
+            connection.send(("error", token, k, _picklable(error)))
+            return True
+        connection.send(("done", token, k, sizes))
+
+
+def _picklable(error: Exception) -> Exception:
+    try:
+        pickle.loads(pickle.dumps(error))
+    except Exception:  # whatever failed to pickle
+        return SolverError(f"IK worker: {type(error).__name__}: {error}")
+    return error

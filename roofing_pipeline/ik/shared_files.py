@@ -1,0 +1,123 @@
+"""Files that `ik`'s process and its workers share: a trial's inputs, its chunk claims, and
+chunk outputs, in RAM (/dev/shm) where there is room.
+
+Arrays cross between processes as files mapped or read by each rather than pickled through
+pipes: a 250-frame chunk's outputs (1 MB) took a worker 3-4 ms to pickle and push through
+a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.3 ms.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from roofing_pipeline.ik.chunks import TrialInputs
+
+SHM = Path("/dev/shm")
+_INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")
+
+
+def trial_folder(nbytes: int) -> Path:
+    """A new folder for one trial's shared files: in /dev/shm when it has room for twice
+    nbytes (containers often give it 64 MB), else in the temporary directory."""
+    where = None
+    if SHM.is_dir() and os.access(SHM, os.W_OK) and shutil.disk_usage(SHM).free > 2 * nbytes:
+        where = SHM
+    return Path(tempfile.mkdtemp(prefix="roofing-ik-", dir=where))
+
+
+def inputs_nbytes(inputs: TrialInputs) -> int:
+    return sum(getattr(inputs, name).nbytes for name in _INPUTS)
+
+
+def write_inputs(folder: Path, inputs: TrialInputs) -> None:
+    for name in _INPUTS:
+        np.save(folder / f"{name}.npy", getattr(inputs, name))
+
+
+def read_inputs(folder: Path, chunk_frames: int) -> TrialInputs:
+    """The trial's inputs as read-only maps of write_inputs' files."""
+    arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in _INPUTS}
+    return TrialInputs(**arrays, chunk_frames=chunk_frames)
+
+
+class Claims:
+    """Which chunks of a trial are taken, by whom it does not record: a file of int64
+    [ceiling, cancelled, taken per chunk] mapped by every process, changed under one lock.
+
+    Workers take chunks from the front, `ik`'s process from the back, both below the ceiling
+    (the chunks `ik` may hold at once: it writes outputs in order).
+    """
+
+    WAIT, DONE = -1, -2
+
+    def __init__(self, path: Path, lock, *, n_chunks: int | None = None) -> None:
+        if n_chunks is not None:  # make the file
+            np.zeros(2 + n_chunks, np.int64).tofile(path)
+        self._table = np.memmap(path, dtype=np.int64, mode="r+")
+        self._lock = lock
+
+    def set_ceiling(self, ceiling: int) -> None:
+        with self._lock:
+            self._table[0] = ceiling
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._table[1] = 1
+
+    def take_front(self) -> int:
+        """The first free chunk below the ceiling, now taken; WAIT when every one below is
+        taken but some above are free; DONE when all are taken or the trial is cancelled."""
+        with self._lock:
+            taken = self._table[2:]
+            free = np.flatnonzero(taken == 0)
+            if self._table[1] or not len(free):
+                return self.DONE
+            if free[0] >= self._table[0]:
+                return self.WAIT
+            taken[free[0]] = 1
+            return int(free[0])
+
+    def take_back(self) -> int | None:
+        """The last free chunk below the ceiling, now taken; None when there is none."""
+        with self._lock:
+            taken = self._table[2:]
+            free = np.flatnonzero(taken[: self._table[0]] == 0)
+            if not len(free):
+                return None
+            taken[free[-1]] = 1
+            return int(free[-1])
+
+    def any_free_below_ceiling(self) -> bool:
+        with self._lock:
+            return bool(np.any(self._table[2:][: self._table[0]] == 0))
+
+
+def ship(value, path: Path) -> tuple[int, ...]:
+    """Write value to path (pickle protocol 5, arrays out of band); the sizes of its parts,
+    which `unship` needs."""
+    buffers: list[pickle.PickleBuffer] = []
+    head = pickle.dumps(value, protocol=5, buffer_callback=buffers.append)
+    parts = [memoryview(head), *(b.raw() for b in buffers)]
+    with open(path, "wb") as fh:
+        for part in parts:
+            fh.write(part)
+    return tuple(part.nbytes for part in parts)
+
+
+def unship(path: Path, sizes: tuple[int, ...]):
+    """The value `ship` wrote to path (its arrays writable, owned here); removes the file."""
+    data = bytearray(sum(sizes))
+    with open(path, "rb") as fh:
+        fh.readinto(data)
+    path.unlink()
+    view, parts, at = memoryview(data), [], 0
+    for size in sizes:
+        parts.append(view[at : at + size])
+        at += size
+    return pickle.loads(parts[0], buffers=parts[1:])
