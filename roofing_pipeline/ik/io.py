@@ -35,7 +35,11 @@ class IKH5Writer:
         hinge: np.ndarray,
         nq: int,
         attrs: dict,
+        chunk_rows: int = 250,
     ) -> None:
+        """chunk_rows: frames per HDF5 chunk, best the IK chunk's length: appends of whole IK
+        chunks then fill whole HDF5 chunks (250 rows of model markers: 48 us against 135 us
+        into chunks of 256)."""
         self.h5 = h5
         K, M, C = len(keypoint_names), len(marker_names), len(coordinate_names)
         shapes = {
@@ -62,7 +66,7 @@ class IKH5Writer:
                 shape=(0, *shape),
                 maxshape=(None, *shape),
                 dtype=dtype,
-                chunks=(256, *shape),
+                chunks=(chunk_rows, *shape),
                 **compression_for(dtype),
             )
             ds.attrs["units"] = units
@@ -75,6 +79,7 @@ class IKH5Writer:
         h5.create_dataset("keypoint_names", data=np.array(keypoint_names, dtype="S"))
         h5.create_dataset("marker_names", data=np.array(marker_names, dtype="S"))
         self.hinge = hinge.astype(bool)
+        self._rows = 0  # frames written, the length of every per-frame dataset
         h5.create_dataset("hinge", data=self.hinge)
         for key, value in attrs.items():
             h5.attrs[key] = value if isinstance(value, str | int | float) else json.dumps(value)
@@ -105,10 +110,20 @@ class IKH5Writer:
             "iterations": chunk.iterations,
             "restarts": chunk.restarts,
         }
+        if not len(time_s):
+            return
         for name, value in values.items():
-            ds = self._datasets[name]
-            n0 = ds.shape[0]
-            ds.resize(n0 + len(value), axis=0)
-            # converted by NumPy: HDF5's float64 -> float32 conversion took 5x as long
-            # (0.8 ms for the model markers of 1000 frames)
-            ds[n0:] = np.asarray(value, dtype=ds.dtype)
+            _append_rows(self._datasets[name], self._rows, value)
+        self._rows += len(time_s)
+
+
+def _append_rows(ds: h5py.Dataset, start: int, value: np.ndarray) -> None:
+    """Write value as rows [start, start + len) of ds, extending it. Through h5py's low-level
+    calls: its slicing took 150 us a dataset, 2 ms a 13-dataset append, whatever the rows."""
+    # converted by NumPy: HDF5's float64 -> float32 conversion took 5x as long (0.8 ms
+    # for the model markers of 1000 frames)
+    value = np.ascontiguousarray(value, dtype=ds.dtype)
+    ds.id.set_extent((start + len(value), *value.shape[1:]))
+    rows = ds.id.get_space()
+    rows.select_hyperslab((start,) + (0,) * (value.ndim - 1), value.shape)
+    ds.id.write(h5py.h5s.create_simple(value.shape), rows, value)

@@ -95,7 +95,9 @@ def solve_in_pool(
                 run.claims.set_ceiling(min(n, handed + window))
                 run.wake_waiting()
                 continue
-            k = run.claims.take_back()
+            # from the back while the window moves on; in the trial's last window from the
+            # front, so that its outputs are written while its last chunks are solved
+            k = run.claims.take(first=handed + window >= n)
             if k is not None:
                 done[k] = reraise(solve_recording(problem, then, inputs.chunk(k)))
             else:  # every chunk up to the ceiling is taken: the next is a worker's

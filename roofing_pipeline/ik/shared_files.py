@@ -83,15 +83,17 @@ class Claims:
             taken[free[0]] = 1
             return int(free[0])
 
-    def take_back(self) -> int | None:
-        """The last free chunk below the ceiling, now taken; None when there is none."""
+    def take(self, *, first: bool = False) -> int | None:
+        """The last (first) free chunk below the ceiling, now taken; None when there is
+        none."""
         with self._lock:
             taken = self._table[2:]
             free = np.flatnonzero(taken[: self._table[0]] == 0)
             if not len(free):
                 return None
-            taken[free[-1]] = 1
-            return int(free[-1])
+            k = int(free[0] if first else free[-1])
+            taken[k] = 1
+            return k
 
     def any_free_below_ceiling(self) -> bool:
         with self._lock:

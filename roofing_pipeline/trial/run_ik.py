@@ -85,6 +85,7 @@ def _h5_writer(h5, subject: SubjectFolder, problem, attrs: dict) -> ik_io.IKH5Wr
         hinge=np.array([k.hinge for k in kps]),
         nq=subject.human.model.nq,
         attrs=attrs,
+        chunk_rows=problem.settings.chunk_frames,
     )
 
 
