@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.track import ChunkResult, TrialTracker
@@ -65,11 +66,16 @@ class TrialInputs:
 _TRACKER: list = [None, None]
 
 
-def solve_chunk(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
-    """One chunk's frames, from a cold start: who solves it does not change its result."""
+def prepare_tracker(problem: IKProblem) -> TrialTracker:
+    """This process's tracker of problem, made if it is new (3-6 ms)."""
     if _TRACKER[0] is not problem:
         _TRACKER[:] = [problem, TrialTracker(problem)]
-    tracker = _TRACKER[1]
+    return _TRACKER[1]
+
+
+def solve_chunk(problem: IKProblem, chunk: ChunkInput) -> ChunkResult:
+    """One chunk's frames, from a cold start: who solves it does not change its result."""
+    tracker = prepare_tracker(problem)
     tracker.reset()
     return tracker.solve_chunk(chunk.targets_m, chunk.sqrt_w, chunk.filled)
 
@@ -86,8 +92,16 @@ def solve_recording(problem: IKProblem, then, chunk: ChunkInput):
     return recording_warnings(solve_then, problem, then, chunk)
 
 
+# This process's ThreadpoolController and the number of modules loaded when it was made:
+# finding the BLAS libraries takes 1-8 ms (more with more libraries loaded), limiting them
+# then 20 us. A module imported since may have loaded another BLAS: found again then.
+_BLAS: list = [None, -1]
+
+
 def one_blas_thread():
     """The per-frame matrices are tiny: BLAS threads only contend with the other workers
-    (two processes x two OpenBLAS threads on two cores ran 30x slower). Set once per process
-    or solve: finding the BLAS libraries takes 8 ms."""
-    return threadpool_limits(limits=1, user_api="blas")
+    (two processes x two OpenBLAS threads on two cores ran 30x slower). A context manager:
+    BLAS libraries on one thread inside it."""
+    if _BLAS[1] != len(sys.modules):
+        _BLAS[:] = [ThreadpoolController(), len(sys.modules)]
+    return _BLAS[0].limit(limits=1, user_api="blas")

@@ -6,9 +6,10 @@ and only short messages through the pipes. Measured against a process pool that 
 every chunk (6000-frame bench trial, 2 processes): the worker had waited 8-12 ms between
 chunks and `ik`'s process for the worker's chunks, 20-30 ms at a time.
 
-Messages, each a tuple, the trial's token second:
-  to a worker: ("trial", token, folder, chunk_frames), ("go", token), ("end", token),
-  ("stop",); the folder holds the trial's files and its pickled (problem, then), `job`.
+Messages, each a tuple, a token second:
+  to a worker: ("job", job token, path of the pickled (problem, then)),
+  ("trial", token, job token, folder, chunk_frames), ("go", token), ("end", token),
+  ("stop",); the folder holds the trial's files.
   from a worker: ("done", token, chunk, sizes), ("waiting", token),
   ("error", token, chunk, exception).
 """
@@ -20,12 +21,18 @@ import multiprocessing
 import multiprocessing.connection
 import pickle
 import shutil
+import tempfile
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 from roofing_pipeline.errors import SolverError
-from roofing_pipeline.ik.chunks import TrialInputs, one_blas_thread, solve_recording
+from roofing_pipeline.ik.chunks import (
+    TrialInputs,
+    one_blas_thread,
+    prepare_tracker,
+    solve_recording,
+)
 from roofing_pipeline.ik.shared_files import (
     Claims,
     inputs_nbytes,
@@ -55,6 +62,22 @@ class ChunkPool:
             there.close()
             self.connections.append(here)
             self._processes.append(process)
+        self._jobs = Path(tempfile.mkdtemp(prefix="roofing-ik-jobs-"))
+        self._job: tuple = (None, None, "")
+
+    def prepare(self, problem, then) -> str:
+        """Hand the workers a job, (problem, then), ahead of its trials; its token. They
+        load it while this process gets the trial ready: unpickled in a new worker, with
+        the imports and compiled code it brings, and a tracker made, it took 25-35 ms."""
+        if self._job[0] is problem and self._job[1] is then:
+            return self._job[2]
+        token = uuid.uuid4().hex
+        path = self._jobs / f"job-{token}"
+        path.write_bytes(pickle.dumps((problem, then)))
+        for connection in self.connections:
+            connection.send(("job", token, str(path)))
+        self._job = (problem, then, token)
+        return token
 
     def close(self) -> None:
         for connection in self.connections:
@@ -67,6 +90,7 @@ class ChunkPool:
                 process.join()
         for connection in self.connections:
             connection.close()
+        shutil.rmtree(self._jobs, ignore_errors=True)
 
     def __enter__(self) -> ChunkPool:
         return self
@@ -81,12 +105,12 @@ def solve_in_pool(
     """(chunk index, (result, then's)) of every chunk, in order. This process solves chunks
     from the back of the `window` chunks after the last one handed on, while the workers
     take them from the front; a worker's warnings are raised here."""
-    with _PoolTrial(pool, problem, then, inputs) as run:
+    # BLAS limited once the workers have the trial (finding it can take 8 ms)
+    with _PoolTrial(pool, problem, then, inputs, window) as run, one_blas_thread():
         # this process reads the shared files too: the trial's inputs are in RAM once
         inputs = run.inputs
         done: dict[int, tuple] = {}
         n, handed = inputs.n_chunks, 0
-        run.claims.set_ceiling(min(n, window))
         while handed < n:
             run.receive(done, block=False)
             if handed in done:
@@ -108,7 +132,7 @@ class _PoolTrial:
     """One trial's shared files and the messages about it (a context manager that removes
     the files and lets the workers go, however the trial ends)."""
 
-    def __init__(self, pool: ChunkPool, problem, then, inputs: TrialInputs) -> None:
+    def __init__(self, pool: ChunkPool, problem, then, inputs: TrialInputs, window: int) -> None:
         self.pool, self.token = pool, uuid.uuid4().hex
         self.folder = trial_folder(inputs_nbytes(inputs))
         self.waiting: set[int] = set()
@@ -116,10 +140,10 @@ class _PoolTrial:
             write_inputs(self.folder, inputs)
             self.inputs = read_inputs(self.folder, inputs.chunk_frames)
             self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=inputs.n_chunks)
-            # a file, not a message: a worker still starting would not read it for 0.5 s
-            (self.folder / "job").write_bytes(pickle.dumps((problem, then)))
+            self.claims.set_ceiling(min(inputs.n_chunks, window))  # before a worker looks
+            job = pool.prepare(problem, then)
             for connection in pool.connections:
-                connection.send(("trial", self.token, str(self.folder), inputs.chunk_frames))
+                connection.send(("trial", self.token, job, str(self.folder), inputs.chunk_frames))
         except BaseException:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise
@@ -170,27 +194,41 @@ def _receive(connection, k: int) -> tuple:
 
 
 def _worker_main(connection, lock) -> None:
-    """A worker's life: trials as they come, until ("stop",) or the pipe closes."""
+    """A worker's life: jobs and trials as they come, until ("stop",) or the pipe closes."""
     one_blas_thread()  # for the life of the worker
+    job: tuple = ("", None)  # (token, (problem, then) or the exception loading it raised)
     with contextlib.suppress(EOFError, KeyboardInterrupt):
         while True:
             message = connection.recv()
             if message[0] == "stop":
                 return
-            if message[0] != "trial":  # the end of a trial this worker has left
-                continue
-            _, token, folder, chunk_frames = message
-            try:  # unpickled once per trial: it reloads the compiled code (2 ms)
-                job = pickle.loads((Path(folder) / "job").read_bytes())
-            except FileNotFoundError:  # solved and gone before this worker was up
-                continue
-            if not _work_on_trial(connection, lock, token, job, Path(folder), chunk_frames):
-                return
+            if message[0] == "job":
+                job = (message[1], _load_job(Path(message[2])))
+            elif message[0] == "trial":  # else the end of a trial this worker has left
+                _, token, job_token, folder, chunk_frames = message
+                if job[0] != job_token or isinstance(job[1], Exception):
+                    failed = job[1] if job[0] == job_token else SolverError("no IK job")
+                    connection.send(("error", token, -1, _picklable(failed)))
+                    continue
+                trial = (token, Path(folder), chunk_frames)
+                if not _work_on_trial(connection, lock, trial, job[1]):
+                    return
 
 
-def _work_on_trial(connection, lock, token, job, folder: Path, chunk_frames: int) -> bool:
-    """Solve the trial's chunks from the front; False when told to stop."""
-    problem, then = job
+def _load_job(path: Path):
+    """(problem, then) unpickled and its tracker made; or the exception that raised."""
+    try:
+        problem, then = pickle.loads(path.read_bytes())
+        prepare_tracker(problem)
+    except Exception as error:  # raised in ik's process with the first trial
+        return error
+    return problem, then
+
+
+def _work_on_trial(connection, lock, trial: tuple, job: tuple) -> bool:
+    """Solve the trial's chunks from the front; False when told to stop. trial: (token,
+    folder, chunk_frames); job: (problem, then)."""
+    (token, folder, chunk_frames), (problem, then) = trial, job
     claims = Claims(folder / "claims", lock)
     inputs = read_inputs(folder, chunk_frames)
     while True:

@@ -45,7 +45,9 @@ class IKSettings:
         after up to three that did not; 4 keeps every one of them.
     chunk_frames: frames per work chunk: the memory bound and the parallel unit. Every chunk
         starts cold, so results do not depend on how many workers solve them.
-    workers: processes solving chunks in parallel (1 = in process).
+    workers: processes solving chunks in parallel (1 = in process): `ik`'s own and
+        workers - 1 worker processes, which read the trial from files in /dev/shm (the
+        temporary folder when /dev/shm lacks room) and write their chunks' outputs there.
     min_parallel_frames: trials shorter than this are solved in process: starting worker
         processes costs about a second, more than one core needs for a few thousand frames.
     model_fill: after the IK, place markers that cleaning left missing where the solved pose

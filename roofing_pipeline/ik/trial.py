@@ -15,7 +15,7 @@ from roofing_pipeline.ik.chunks import ChunkInput, TrialInputs, one_blas_thread,
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.pool import ChunkPool, solve_in_pool
 from roofing_pipeline.ik.track import ChunkResult, frame_weights
-from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.trajectories import MarkerTrajectories, finite_points
 
 
 def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
@@ -39,7 +39,7 @@ def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
             j = markers.index(name)
             targets[:, k] = markers.positions_m[:, j]
             filled[:, k] = markers.filled[:, j]
-    valid = np.all(np.isfinite(targets), axis=2)
+    valid = finite_points(targets)
     if not valid.any():
         raise SolverError(f"{source}: every marker is missing in every frame")
     return targets, frame_weights(problem, valid, filled), filled
@@ -109,20 +109,20 @@ def solve_chunks_then(
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     inputs = trial_inputs(problem, markers)
     single = workers <= 1 or inputs.n_chunks <= 1
-    with one_blas_thread():
-        if single or markers.n_frames < problem.settings.min_parallel_frames:
+    if single or markers.n_frames < problem.settings.min_parallel_frames:
+        with one_blas_thread():
             chunks = range(inputs.n_chunks)
             solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in chunks)
             yield from _handed_on(solved, inputs.chunk_frames, on_frames)
-            return
-        # a pool given to us stays open for its owner; ours is closed when the trial is done
-        owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, inputs.n_chunks))
-        with owned as used:
-            window = WINDOW_CHUNKS_PER_PROCESS * (used.size + 1)
-            solved = solve_in_pool(used, problem, then, inputs, window=window)
-            chunk_frames = inputs.chunk_frames
-            del inputs  # the pool keeps the trial's inputs in shared files, not twice
-            yield from _handed_on(solved, chunk_frames, on_frames)
+        return
+    # a pool given to us stays open for its owner; ours is closed when the trial is done
+    owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, inputs.n_chunks))
+    with owned as used:
+        window = WINDOW_CHUNKS_PER_PROCESS * (used.size + 1)
+        solved = solve_in_pool(used, problem, then, inputs, window=window)
+        chunk_frames = inputs.chunk_frames
+        del inputs  # the pool keeps the trial's inputs in shared files, not twice
+        yield from _handed_on(solved, chunk_frames, on_frames)
 
 
 # Chunks ahead of the last one written that may be solved (by workers at the front, this

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.markers.gaps import runs
-from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.trajectories import MarkerTrajectories, finite_points
 
 _SIDE = re.compile(r"^([LR])([._\-]?)(.+)$")
 _FRAMES_SHOWN = 5
@@ -106,7 +106,7 @@ def _lateral_flips(d: np.ndarray) -> np.ndarray:
     minority of the frames where both are known. d: (frames, pairs, 3) right minus left."""
     norm = np.linalg.norm(d, axis=2, keepdims=True)
     unit = d / np.where(norm > 0, norm, np.nan)
-    present = np.all(np.isfinite(unit), axis=2)
+    present = finite_points(unit)
     unit = np.where(present[..., None], unit, 0.0)
     total = unit.sum(axis=1)
     n_present = present.sum(axis=1)
@@ -156,7 +156,7 @@ def check_left_right(markers: MarkerTrajectories) -> list[DataWarning]:
         return []
     d = np.stack([markers.marker(r) - markers.marker(lft) for lft, r in pairs], axis=1)
     flips = _lateral_flips(d)
-    tracked = np.all(np.isfinite(d), axis=2)
+    tracked = finite_points(d)
     out = []
     for p, (left, right) in enumerate(pairs):
         swaps = _label_swaps(markers.marker(left), markers.marker(right))

@@ -18,6 +18,7 @@ import warnings
 import numpy as np
 
 from roofing_pipeline.errors import ConfigError
+from roofing_pipeline.markers.trajectories import finite_points
 
 LAB_UP_AXES = ("Z", "Y")
 DEFAULT_LAB_UP = "Z"
@@ -96,7 +97,7 @@ def body_axis_tilt_deg(positions_m: np.ndarray) -> float | None:
     positions_m: (frames, markers, 3) in the pipeline's lab frame; the long axis is the first
     principal direction of the markers' mean positions. None with fewer than 4 markers.
     """
-    valid = np.all(np.isfinite(positions_m), axis=2)
+    valid = finite_points(positions_m)
     counts = valid.sum(axis=0)
     sums = np.where(valid[..., None], positions_m, 0.0).sum(axis=0)
     points = sums[counts > 0] / counts[counts > 0, None]

@@ -21,7 +21,11 @@ import numpy as np
 from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.errors import InputFileError, MarkerError
 from roofing_pipeline.markers.labels import RAISE, select_markers
-from roofing_pipeline.markers.trajectories import MarkerTrajectories, TrajectoryMetadata
+from roofing_pipeline.markers.trajectories import (
+    MarkerTrajectories,
+    TrajectoryMetadata,
+    finite_points,
+)
 from roofing_pipeline.markers.units import metres_per_unit
 
 _HEADER_KEYS = (
@@ -179,7 +183,7 @@ def read_trc(
     xyz = table[:, 2:].reshape(len(table), len(raw_labels), 3)[:, list(selection.columns)]
     xyz = xyz * scale
     xyz[np.all(xyz == 0.0, axis=2)] = np.nan
-    xyz[~np.all(np.isfinite(xyz), axis=2)] = np.nan
+    xyz[~finite_points(xyz)] = np.nan
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),

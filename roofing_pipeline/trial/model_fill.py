@@ -20,7 +20,7 @@ from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.track import ChunkResult
 from roofing_pipeline.markers.gaps import MODEL, NONE, GapFill
-from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.trajectories import MarkerTrajectories, finite_points
 
 # A frame whose pose is in doubt predicts nothing.
 _DOUBTFUL = (
@@ -90,7 +90,7 @@ class ModelFiller:
         # counts of a few markers: exact in floating point, and a BLAS product
         support = present.astype(float) @ self._same.T.astype(float)
         wanted = ~present & has[None, :] & trusted[:, None] & (support >= self._min)
-        wanted &= np.all(np.isfinite(chunk.model_markers_lab_m), axis=2)
+        wanted &= finite_points(chunk.model_markers_lab_m)
         frames, markers = np.nonzero(wanted)
         self._frames.append(frames + start)
         self._cols.append(self._columns[markers])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import json
 import time
 from dataclasses import dataclass
@@ -134,12 +135,19 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     markers = cleaned.markers
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
     maker = pose_maker(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
+    rotational = coordinate_rotational(subject.human)
+    # A chunk's outputs are made where it was solved (in the workers too, when that needs
+    # no Pinocchio): this process writes them.
+    hinge = np.array([k.hinge for k in subject.human.definition.keypoints], bool)
+    make = ChunkOutputMaker(maker, rotational, hinge)
+    then = make if maker.worker_safe else None
+    if pool:
+        pool.prepare(problem, then)  # the workers load it while this process reads on
     masks = _masks(problem.marker_names, raw)
     subject_name, input_sha256 = raw.metadata.subject, sha256_file(trial_path)
     file_up, file_up_source = raw.metadata.lab_up, raw.metadata.lab_up_source
     del raw  # long trials: keep one copy of the positions, the cleaned one
     names = coordinate_names(subject.human)
-    rotational = coordinate_rotational(subject.human)
     free_names = tuple(c.name for c in subject.human.free_coordinates)
     undetermined = undetermined_coordinates(problem, free_names)
     attrs = {
@@ -179,17 +187,17 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 total=markers.n_frames, unit="frame", desc=trial_path.name, disable=not progress
             ) as bar,
         ):
+            angles, last = root_angle_columns(subject.human), None
+            chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
+            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
+            batches = batched(chunks, min_frames=OUTPUT_BATCH_FRAMES)
+            # the first batch before ik.h5's datasets are made (10 ms): the workers are on
+            # the trial meanwhile
+            first = next(batches, None)
             writer = _h5_writer(h5, subject, problem, attrs)
             mot.write(ik_text.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_text.marker_errors_header(trial_path.stem, markers.n_frames))
-            angles, last = root_angle_columns(subject.human), None
-            # A chunk's outputs are made where it was solved (in the workers too, when that
-            # needs no Pinocchio): this process writes them.
-            make = ChunkOutputMaker(maker, rotational, writer.hinge)
-            then = make if maker.worker_safe else None
-            chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
-            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
-            for start, chunk, made in batched(chunks, min_frames=OUTPUT_BATCH_FRAMES):
+            for start, chunk, made in itertools.chain([first] if first else [], batches):
                 t = time_s[start : start + len(chunk.flags)]
                 made = made or make.outputs(t, chunk)
                 pose, last = _unwrapped(made, angles, last, t, rotational)
