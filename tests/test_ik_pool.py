@@ -22,9 +22,22 @@ from roofing_pipeline.ik import chunks as chunks_module
 from roofing_pipeline.ik import pool as pool_module
 from roofing_pipeline.ik.pose import coordinate_rotational, pose_maker, pose_outputs
 from roofing_pipeline.ik.pose_maker import ChunkOutputMaker
-from roofing_pipeline.ik.shared_files import Claims, ship, unship
+from roofing_pipeline.ik.shared_files import (
+    Claims,
+    TrialShape,
+    create_inputs,
+    read_inputs,
+    ship,
+    unship,
+)
 from roofing_pipeline.ik.text import format_lines, mot_rows
-from roofing_pipeline.ik.trial import iter_chunks, solve_chunks_then, solve_trial
+from roofing_pipeline.ik.trial import (
+    fill_inputs,
+    iter_chunks,
+    solve_chunks_then,
+    solve_trial,
+    trial_arrays,
+)
 from roofing_pipeline.model.build import build_human_model
 
 
@@ -113,6 +126,33 @@ def test_claims_share_out_the_chunks_below_the_ceiling(tmp_path):
     last_window = Claims(tmp_path / "last", threading.Lock(), n_chunks=4)
     last_window.set_ceiling(4)
     assert [last_window.take(first=True), last_window.take(), last_window.take_front()] == [0, 3, 1]
+
+
+def test_inputs_filled_piecewise_into_shared_files_are_the_in_memory_ones(trial, tmp_path):
+    """The pool's inputs, written by frame ranges into the files the workers map (as
+    solve_in_pool does: a chunk first, the rest later), equal trial_arrays'."""
+    problem, markers = trial
+    filled = np.zeros(markers.positions_m.shape[:2], bool)
+    filled[30:40, 2] = True  # gap-filled samples weigh less
+    markers = dataclasses.replace(markers, filled=filled)
+    shape = TrialShape(markers.n_frames, problem.n_markers, problem.settings.chunk_frames)
+    shared = create_inputs(tmp_path, shape)
+    for frames in (slice(0, 3), slice(3, 41), slice(41, None)):
+        fill_inputs(problem, markers, shared, frames)
+    seen = read_inputs(tmp_path, shape.chunk_frames)  # a worker's read-only maps
+    targets, sqrt_w, filled = trial_arrays(problem, markers)
+    assert np.isnan(targets).any() and (sqrt_w == 0).any() and filled.any()
+    np.testing.assert_array_equal(seen.targets_m, targets)
+    np.testing.assert_array_equal(seen.sqrt_w, sqrt_w)
+    np.testing.assert_array_equal(seen.filled, filled)
+    np.testing.assert_array_equal(seen.time_s, markers.time_s)
+    assert seen.chunk(19).start == 57 and len(seen.chunk(19).time_s) == 3
+    # and what they hold, by hand: the marker-set order, weights reduced where filled
+    k = problem.marker_names.index(markers.labels[2])
+    np.testing.assert_array_equal(seen.targets_m[:, k], markers.positions_m[:, 2])
+    factor = np.where(filled[:, 2], problem.settings.filled_weight_factor, 1.0)
+    valid = np.isfinite(markers.positions_m[:, 2, 0])
+    np.testing.assert_allclose(seen.sqrt_w[:, k], np.sqrt(problem.weights[k] * factor * valid))
 
 
 def test_shipped_outputs_come_back_whole_and_writable(tmp_path):

@@ -23,7 +23,7 @@ import pickle
 import shutil
 import tempfile
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from roofing_pipeline.errors import SolverError
@@ -35,12 +35,12 @@ from roofing_pipeline.ik.chunks import (
 )
 from roofing_pipeline.ik.shared_files import (
     Claims,
-    inputs_nbytes,
+    TrialShape,
+    create_inputs,
     read_inputs,
     ship,
     trial_folder,
     unship,
-    write_inputs,
 )
 from roofing_pipeline.worker_warnings import reraise
 
@@ -100,17 +100,30 @@ class ChunkPool:
 
 
 def solve_in_pool(
-    pool: ChunkPool, problem, then, inputs: TrialInputs, *, window: int
+    pool: ChunkPool,
+    problem,
+    then,
+    shape: TrialShape,
+    fill: Callable[[TrialInputs, slice], None],
+    *,
+    window: int,
 ) -> Iterator[tuple[int, tuple]]:
     """(chunk index, (result, then's)) of every chunk, in order. This process solves chunks
     from the back of the `window` chunks after the last one handed on, while the workers
-    take them from the front; a worker's warnings are raised here."""
+    take them from the front; a worker's warnings are raised here.
+
+    fill(inputs, frames): writes the trial's inputs of those frames into inputs (maps of
+    the shared files, which this process reads too: the inputs are in RAM once); a chunk
+    per worker before the workers are told of the trial, the rest while they solve.
+    """
     # BLAS limited once the workers have the trial (finding it can take 8 ms)
-    with _PoolTrial(pool, problem, then, inputs, window) as run, one_blas_thread():
-        # this process reads the shared files too: the trial's inputs are in RAM once
+    with _PoolTrial(pool, problem, then, shape, fill, window) as run, one_blas_thread():
         inputs = run.inputs
+        fill(inputs, slice(run.ready_frames, None))
         done: dict[int, tuple] = {}
-        n, handed = inputs.n_chunks, 0
+        n, handed = shape.n_chunks, 0
+        run.claims.set_ceiling(min(n, window))
+        run.wake_waiting()
         while handed < n:
             run.receive(done, block=False)
             if handed in done:
@@ -132,18 +145,21 @@ class _PoolTrial:
     """One trial's shared files and the messages about it (a context manager that removes
     the files and lets the workers go, however the trial ends)."""
 
-    def __init__(self, pool: ChunkPool, problem, then, inputs: TrialInputs, window: int) -> None:
+    def __init__(self, pool: ChunkPool, problem, then, shape: TrialShape, fill, window: int):
         self.pool, self.token = pool, uuid.uuid4().hex
-        self.folder = trial_folder(inputs_nbytes(inputs))
+        self.folder = trial_folder(shape.nbytes)
         self.waiting: set[int] = set()
         try:
-            write_inputs(self.folder, inputs)
-            self.inputs = read_inputs(self.folder, inputs.chunk_frames)
-            self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=inputs.n_chunks)
-            self.claims.set_ceiling(min(inputs.n_chunks, window))  # before a worker looks
+            self.inputs = create_inputs(self.folder, shape)
+            # a chunk per worker to begin with: filling takes 3 us a frame
+            ceiling = min(shape.n_chunks, pool.size)
+            self.ready_frames = min(shape.n_frames, ceiling * shape.chunk_frames)
+            fill(self.inputs, slice(0, self.ready_frames))
+            self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=shape.n_chunks)
+            self.claims.set_ceiling(ceiling)  # before a worker looks
             job = pool.prepare(problem, then)
             for connection in pool.connections:
-                connection.send(("trial", self.token, job, str(self.folder), inputs.chunk_frames))
+                connection.send(("trial", self.token, job, str(self.folder), shape.chunk_frames))
         except BaseException:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise

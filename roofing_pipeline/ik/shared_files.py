@@ -12,6 +12,7 @@ import os
 import pickle
 import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from roofing_pipeline.ik.chunks import TrialInputs
 
 SHM = Path("/dev/shm")
-_INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")
+_INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")  # TrialShape.arrays
 
 
 def trial_folder(nbytes: int) -> Path:
@@ -31,17 +32,44 @@ def trial_folder(nbytes: int) -> Path:
     return Path(tempfile.mkdtemp(prefix="roofing-ik-", dir=where))
 
 
-def inputs_nbytes(inputs: TrialInputs) -> int:
-    return sum(getattr(inputs, name).nbytes for name in _INPUTS)
+@dataclass(frozen=True)
+class TrialShape:
+    """A trial's size: frames, markers of the set, frames per chunk."""
+
+    n_frames: int
+    n_markers: int
+    chunk_frames: int
+
+    def arrays(self) -> dict[str, tuple[tuple[int, ...], type]]:
+        """TrialInputs' arrays: name -> (shape, dtype)."""
+        F, M = self.n_frames, self.n_markers
+        return {
+            "targets_m": ((F, M, 3), np.float64),
+            "sqrt_w": ((F, M), np.float64),
+            "filled": ((F, M), np.bool_),
+            "time_s": ((F,), np.float64),
+        }
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_frames // self.chunk_frames)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(int(np.prod(s)) * np.dtype(t).itemsize for s, t in self.arrays().values())
 
 
-def write_inputs(folder: Path, inputs: TrialInputs) -> None:
-    for name in _INPUTS:
-        np.save(folder / f"{name}.npy", getattr(inputs, name))
+def create_inputs(folder: Path, shape: TrialShape) -> TrialInputs:
+    """A trial's inputs as writable maps of new files in folder, for the caller to fill."""
+    arrays = {
+        name: np.lib.format.open_memmap(folder / f"{name}.npy", mode="w+", dtype=t, shape=s)
+        for name, (s, t) in shape.arrays().items()
+    }
+    return TrialInputs(**arrays, chunk_frames=shape.chunk_frames)
 
 
 def read_inputs(folder: Path, chunk_frames: int) -> TrialInputs:
-    """The trial's inputs as read-only maps of write_inputs' files."""
+    """The trial's inputs as read-only maps of create_inputs' files."""
     arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in _INPUTS}
     return TrialInputs(**arrays, chunk_frames=chunk_frames)
 

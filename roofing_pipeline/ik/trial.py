@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik.chunks import ChunkInput, TrialInputs, one_blas_thread, solve_then
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.pool import ChunkPool, solve_in_pool
+from roofing_pipeline.ik.shared_files import TrialShape
 from roofing_pipeline.ik.track import ChunkResult, frame_weights
 from roofing_pipeline.markers.trajectories import MarkerTrajectories, finite_points
 
@@ -23,26 +25,54 @@ def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
 
     Markers of the set that the trial lacks are missing in every frame (weight 0).
     """
-    shared = [n for n in problem.marker_names if n in markers.labels]
+    inputs = _in_memory(problem, markers)
+    return inputs.targets_m, inputs.sqrt_w, inputs.filled
+
+
+def check_trial(problem: IKProblem, markers: MarkerTrajectories) -> None:
+    """SolverError naming the trial when it shares no marker with the set, or has none."""
     source = markers.metadata.source_file or "trial"
-    if not shared:
+    if not any(n in markers.labels for n in problem.marker_names):
         trial_names, set_names = ", ".join(markers.labels[:5]), ", ".join(problem.marker_names[:5])
         raise SolverError(
             f"{source}: no marker shares a name with the marker set "
             f"(trial: {trial_names}...; set: {set_names}...)"
         )
-    F, M = markers.n_frames, problem.n_markers
-    targets = np.full((F, M, 3), np.nan)
-    filled = np.zeros((F, M), dtype=bool)
+    used = (markers.index(n) for n in problem.marker_names if n in markers.labels)
+    if not any(finite_points(markers.positions_m[:, j]).any() for j in used):
+        raise SolverError(f"{source}: every marker is missing in every frame")
+
+
+def fill_inputs(
+    problem: IKProblem, markers: MarkerTrajectories, out: TrialInputs, frames: slice
+) -> None:
+    """Write the trial's solver inputs of `frames` into out (arrays of the whole trial's
+    shape): the marker-set order, NaN and weight 0 for markers the trial lacks."""
+    targets = out.targets_m[frames]
+    targets[:] = np.nan
+    filled = out.filled[frames]
+    filled[:] = False
     for k, name in enumerate(problem.marker_names):
         if name in markers.labels:
             j = markers.index(name)
-            targets[:, k] = markers.positions_m[:, j]
-            filled[:, k] = markers.filled[:, j]
-    valid = finite_points(targets)
-    if not valid.any():
-        raise SolverError(f"{source}: every marker is missing in every frame")
-    return targets, frame_weights(problem, valid, filled), filled
+            targets[:, k] = markers.positions_m[frames, j]
+            filled[:, k] = markers.filled[frames, j]
+    out.sqrt_w[frames] = frame_weights(problem, finite_points(targets), filled)
+    out.time_s[frames] = markers.time_s[frames]
+
+
+def _in_memory(problem: IKProblem, markers: MarkerTrajectories) -> TrialInputs:
+    check_trial(problem, markers)
+    F, M = markers.n_frames, problem.n_markers
+    inputs = TrialInputs(
+        np.empty((F, M, 3)),
+        np.empty((F, M)),
+        np.empty((F, M), bool),
+        np.empty(F),
+        problem.settings.chunk_frames,
+    )
+    fill_inputs(problem, markers, inputs, slice(None))
+    return inputs
 
 
 def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> str:
@@ -62,15 +92,9 @@ def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> s
     return f"{source}: IK solved no frame, although frames hold {most} root markers ({names})"
 
 
-def trial_inputs(problem: IKProblem, markers: MarkerTrajectories) -> TrialInputs:
-    """The trial's solver inputs (trial_arrays), in chunks of `settings.chunk_frames`."""
-    targets, sqrt_w, filled = trial_arrays(problem, markers)
-    return TrialInputs(targets, sqrt_w, filled, markers.time_s, problem.settings.chunk_frames)
-
-
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
     """The trial cut into chunks of `settings.chunk_frames` frames."""
-    inputs = trial_inputs(problem, markers)
+    inputs = _in_memory(problem, markers)
     return (inputs.chunk(k) for k in range(inputs.n_chunks))
 
 
@@ -107,21 +131,23 @@ def solve_chunks_then(
     process that solved the chunk (a picklable callable; None gives None): a chunk's outputs
     made in the workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
-    inputs = trial_inputs(problem, markers)
-    single = workers <= 1 or inputs.n_chunks <= 1
+    chunk_frames = problem.settings.chunk_frames
+    n_chunks = -(-markers.n_frames // chunk_frames)
+    single = workers <= 1 or n_chunks <= 1
     if single or markers.n_frames < problem.settings.min_parallel_frames:
+        inputs = _in_memory(problem, markers)
         with one_blas_thread():
-            chunks = range(inputs.n_chunks)
-            solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in chunks)
-            yield from _handed_on(solved, inputs.chunk_frames, on_frames)
+            solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in range(n_chunks))
+            yield from _handed_on(solved, chunk_frames, on_frames)
         return
+    check_trial(problem, markers)
     # a pool given to us stays open for its owner; ours is closed when the trial is done
-    owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, inputs.n_chunks))
+    owned = contextlib.nullcontext(pool) if pool else ChunkPool(min(workers, n_chunks))
     with owned as used:
         window = WINDOW_CHUNKS_PER_PROCESS * (used.size + 1)
-        solved = solve_in_pool(used, problem, then, inputs, window=window)
-        chunk_frames = inputs.chunk_frames
-        del inputs  # the pool keeps the trial's inputs in shared files, not twice
+        shape = TrialShape(markers.n_frames, problem.n_markers, chunk_frames)
+        fill = functools.partial(fill_inputs, problem, markers)
+        solved = solve_in_pool(used, problem, then, shape, fill, window=window)
         yield from _handed_on(solved, chunk_frames, on_frames)
 
 
