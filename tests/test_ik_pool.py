@@ -112,20 +112,19 @@ def test_a_worker_that_fails_or_dies_stops_the_trial_with_a_clear_error(
 def test_claims_share_out_the_chunks_below_the_ceiling(tmp_path):
     claims = Claims(tmp_path / "claims", threading.Lock(), n_chunks=6)
     other = Claims(tmp_path / "claims", threading.Lock())  # another process's map of it
-    assert claims.take_front() == Claims.WAIT and claims.take() is None  # ceiling 0
+    assert claims.take() is None and not other.finished()  # ceiling 0: wait
     claims.set_ceiling(4)
     assert other.any_free_below_ceiling()
-    assert [other.take_front(), claims.take(), other.take_front()] == [0, 3, 1]
-    assert claims.take() == 2 and claims.take() is None
-    assert other.take_front() == Claims.WAIT and not other.any_free_below_ceiling()
+    assert [other.take(), claims.take(), other.take(), claims.take()] == [0, 1, 2, 3]
+    assert other.take() is None and not other.any_free_below_ceiling()
+    assert not other.finished()  # 4 and 5 are above the ceiling
     claims.set_ceiling(6)
-    assert other.take_front() == 4
+    assert other.take() == 4
     claims.cancel()
-    assert other.take_front() == Claims.DONE and claims.take() == 5  # its own end
-    assert other.take_front() == Claims.DONE
-    last_window = Claims(tmp_path / "last", threading.Lock(), n_chunks=4)
-    last_window.set_ceiling(4)
-    assert [last_window.take(first=True), last_window.take(), last_window.take_front()] == [0, 3, 1]
+    assert other.take() is None and other.finished() and claims.take() is None
+    done = Claims(tmp_path / "done", threading.Lock(), n_chunks=2)
+    done.set_ceiling(2)
+    assert [done.take(), done.take(), done.take(), done.finished()] == [0, 1, None, True]
 
 
 def test_inputs_filled_piecewise_into_shared_files_are_the_in_memory_ones(trial, tmp_path):

@@ -1,10 +1,13 @@
 """Worker processes that solve a trial's chunks beside `ik`'s own process.
 
-The workers take chunks from the front of the trial, `ik`'s process from the back of a
-window ahead of what it has written (shared_files.Claims); outputs come back through files,
-and only short messages through the pipes. Measured against a process pool that was sent
-every chunk (6000-frame bench trial, 2 processes): the worker had waited 8-12 ms between
-chunks and `ik`'s process for the worker's chunks, 20-30 ms at a time.
+Every process takes the next free chunk of a window past the last one `ik` has written
+(shared_files.Claims), whose inputs `ik` writes into shared files as the window moves on;
+outputs come back through files, and only short messages through the pipes. Measured
+against a process pool that was sent every chunk (6000-frame bench trial, 2 processes):
+the worker had waited 8-12 ms between chunks and `ik`'s process for the worker's chunks,
+20-30 ms at a time. `ik`'s process once took chunks from the window's back: its done chunks
+then filled the window behind the worker's and the worker waited, 209 ms of a 48,000-frame
+trial's 2.2 s.
 
 Messages, each a tuple, a token second:
   to a worker: ("job", job token, path of the pickled (problem, then)),
@@ -108,35 +111,37 @@ def solve_in_pool(
     *,
     window: int,
 ) -> Iterator[tuple[int, tuple]]:
-    """(chunk index, (result, then's)) of every chunk, in order. This process solves chunks
-    from the back of the `window` chunks after the last one handed on, while the workers
-    take them from the front; a worker's warnings are raised here.
+    """(chunk index, (result, then's)) of every chunk, in order. This process and the
+    workers solve the `window` chunks after the last one handed on, each the next free
+    one; a worker's warnings are raised here.
 
     fill(inputs, frames): writes the trial's inputs of those frames into inputs (maps of
     the shared files, which this process reads too: the inputs are in RAM once); a chunk
-    per worker before the workers are told of the trial, the rest while they solve.
+    per worker before the workers are told of the trial, then each window's new chunks.
     """
     # BLAS limited once the workers have the trial (finding it can take 8 ms)
     with _PoolTrial(pool, problem, then, shape, fill, window) as run, one_blas_thread():
-        inputs = run.inputs
-        fill(inputs, slice(run.ready_frames, None))
         done: dict[int, tuple] = {}
         n, handed = shape.n_chunks, 0
-        run.claims.set_ceiling(min(n, window))
-        run.wake_waiting()
+        ready = ceiling = run.ready_chunks
         while handed < n:
+            top = min(n, handed + window)
+            if ready < top:  # the inputs a window ahead (a call costs 0.3 ms), then the ceiling
+                ahead = min(n, top + window)
+                fill(run.inputs, slice(ready * shape.chunk_frames, ahead * shape.chunk_frames))
+                ready = ahead
+            if ceiling < top:
+                ceiling = top
+                run.claims.set_ceiling(ceiling)
+                run.wake_waiting()
             run.receive(done, block=False)
             if handed in done:
                 yield handed, done.pop(handed)
                 handed += 1
-                run.claims.set_ceiling(min(n, handed + window))
-                run.wake_waiting()
                 continue
-            # from the back while the window moves on; in the trial's last window from the
-            # front, so that its outputs are written while its last chunks are solved
-            k = run.claims.take(first=handed + window >= n)
+            k = run.claims.take()
             if k is not None:
-                done[k] = reraise(solve_recording(problem, then, inputs.chunk(k)))
+                done[k] = reraise(solve_recording(problem, then, run.inputs.chunk(k)))
             else:  # every chunk up to the ceiling is taken: the next is a worker's
                 run.receive(done, block=True)
 
@@ -151,12 +156,11 @@ class _PoolTrial:
         self.waiting: set[int] = set()
         try:
             self.inputs = create_inputs(self.folder, shape)
-            # a chunk per worker to begin with: filling takes 3 us a frame
-            ceiling = min(shape.n_chunks, pool.size)
-            self.ready_frames = min(shape.n_frames, ceiling * shape.chunk_frames)
-            fill(self.inputs, slice(0, self.ready_frames))
+            # a chunk per worker to begin with: filling takes 3-4 us a frame
+            self.ready_chunks = min(shape.n_chunks, pool.size)
+            fill(self.inputs, slice(0, self.ready_chunks * shape.chunk_frames))
             self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=shape.n_chunks)
-            self.claims.set_ceiling(ceiling)  # before a worker looks
+            self.claims.set_ceiling(self.ready_chunks)  # before a worker looks
             job = pool.prepare(problem, then)
             for connection in pool.connections:
                 connection.send(("trial", self.token, job, str(self.folder), shape.chunk_frames))
@@ -248,10 +252,10 @@ def _work_on_trial(connection, lock, trial: tuple, job: tuple) -> bool:
     claims = Claims(folder / "claims", lock)
     inputs = read_inputs(folder, chunk_frames)
     while True:
-        k = claims.take_front()
-        if k == Claims.DONE:
+        k = claims.take()
+        if k is None and claims.finished():
             return True
-        if k == Claims.WAIT:
+        if k is None:  # below the ceiling all taken: this process moves it up
             connection.send(("waiting", token))
             reply = connection.recv()
             if reply[0] == "stop":

@@ -78,11 +78,9 @@ class Claims:
     """Which chunks of a trial are taken, by whom it does not record: a file of int64
     [ceiling, cancelled, taken per chunk] mapped by every process, changed under one lock.
 
-    Workers take chunks from the front, `ik`'s process from the back, both below the ceiling
-    (the chunks `ik` may hold at once: it writes outputs in order).
+    Every process takes the first free chunk below the ceiling: the chunks whose inputs
+    are written and whose outputs `ik`'s process may hold (it writes them in order).
     """
-
-    WAIT, DONE = -1, -2
 
     def __init__(self, path: Path, lock, *, n_chunks: int | None = None) -> None:
         if n_chunks is not None:  # make the file
@@ -98,30 +96,21 @@ class Claims:
         with self._lock:
             self._table[1] = 1
 
-    def take_front(self) -> int:
-        """The first free chunk below the ceiling, now taken; WAIT when every one below is
-        taken but some above are free; DONE when all are taken or the trial is cancelled."""
-        with self._lock:
-            taken = self._table[2:]
-            free = np.flatnonzero(taken == 0)
-            if self._table[1] or not len(free):
-                return self.DONE
-            if free[0] >= self._table[0]:
-                return self.WAIT
-            taken[free[0]] = 1
-            return int(free[0])
-
-    def take(self, *, first: bool = False) -> int | None:
-        """The last (first) free chunk below the ceiling, now taken; None when there is
-        none."""
+    def take(self) -> int | None:
+        """The first free chunk below the ceiling, now taken; None when there is none or
+        the trial is cancelled."""
         with self._lock:
             taken = self._table[2:]
             free = np.flatnonzero(taken[: self._table[0]] == 0)
-            if not len(free):
+            if self._table[1] or not len(free):
                 return None
-            k = int(free[0] if first else free[-1])
-            taken[k] = 1
-            return k
+            taken[free[0]] = 1
+            return int(free[0])
+
+    def finished(self) -> bool:
+        """Every chunk taken, or the trial cancelled: nothing left to wait for."""
+        with self._lock:
+            return bool(self._table[1] or np.all(self._table[2:]))
 
     def any_free_below_ceiling(self) -> bool:
         with self._lock:
