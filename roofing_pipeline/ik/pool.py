@@ -77,10 +77,22 @@ class ChunkPool:
         token = uuid.uuid4().hex
         path = self._jobs / f"job-{token}"
         path.write_bytes(pickle.dumps((problem, then)))
-        for connection in self.connections:
-            connection.send(("job", token, str(path)))
+        if self._job[2]:  # a worker still to read the last job's message skips it
+            (self._jobs / f"job-{self._job[2]}").unlink(missing_ok=True)
+        self.send_all(("job", token, str(path)))
         self._job = (problem, then, token)
         return token
+
+    def send(self, k: int, message: tuple) -> None:
+        """Send worker k a message; SolverError naming it when it has ended."""
+        try:
+            self.connections[k].send(message)
+        except OSError:
+            raise SolverError(f"IK worker process {k + 1} ended unexpectedly") from None
+
+    def send_all(self, message: tuple) -> None:
+        for k in range(self.size):
+            self.send(k, message)
 
     def close(self) -> None:
         for connection in self.connections:
@@ -162,8 +174,7 @@ class _PoolTrial:
             self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=shape.n_chunks)
             self.claims.set_ceiling(self.ready_chunks)  # before a worker looks
             job = pool.prepare(problem, then)
-            for connection in pool.connections:
-                connection.send(("trial", self.token, job, str(self.folder), shape.chunk_frames))
+            pool.send_all(("trial", self.token, job, str(self.folder), shape.chunk_frames))
         except BaseException:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise
@@ -192,7 +203,7 @@ class _PoolTrial:
     def wake_waiting(self) -> None:
         if self.waiting and self.claims.any_free_below_ceiling():
             for k in self.waiting:
-                self.pool.connections[k].send(("go", self.token))
+                self.pool.send(k, ("go", self.token))
             self.waiting.clear()
 
     def __enter__(self) -> _PoolTrial:
@@ -241,7 +252,7 @@ def _load_job(path: Path):
         problem, then = pickle.loads(path.read_bytes())
         prepare_tracker(problem)
     except Exception as error:  # raised in ik's process with the first trial
-        return error
+        return SolverError(f"IK worker: the job would not load: {type(error).__name__}: {error}")
     return problem, then
 
 
