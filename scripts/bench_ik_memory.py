@@ -61,7 +61,7 @@ def main() -> None:
             subject, work / "subject", scale_report(subject, static_file="", static_sha256="")
         )
         t0 = time.perf_counter()
-        q = smooth_motion(human, frames=args.frames, rate_hz=100.0, seed=1)
+        q, _ = smooth_motion(human, frames=args.frames, rate_hz=100.0, seed=1)
         trial = write_markers(
             _markers(human, markerset, q, rng=rng, rate_hz=100.0), work / "long.trc"
         )
