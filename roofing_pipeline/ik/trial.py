@@ -151,8 +151,8 @@ def solve_chunks_then(
         yield from _handed_on(solved, chunk_frames, on_frames)
 
 
-# Chunks ahead of the last one written that may be solved (by workers at the front, this
-# process at the back): this process holds their outputs, 1 MB per 250-frame chunk.
+# Chunks past the last one written that may be solved, by any process: this process holds
+# their outputs, 1 MB per 250-frame chunk.
 WINDOW_CHUNKS_PER_PROCESS = 4
 
 
