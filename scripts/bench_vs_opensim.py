@@ -143,6 +143,8 @@ def run_ours(work: Path, data: dict, workers: int) -> dict:
         "restarts": report["random_restarts"],
         "flags": report["flag_counts"],
         "q": q,
+        "by_workers": report["chunks_by_workers"],
+        "chunks": report["chunks"],
     }
 
 
@@ -263,6 +265,8 @@ def _print_trial(data: dict, theirs: list[dict], ours: dict[int, list[dict]]) ->
     print(f"2 vs 1 process: {_ratios(two, one)}; coordinates equal to {same:.1e}; random "
           f"restarts {ours[1][0]['restarts']}; flags {ours[1][0]['flags']}")  # fmt: skip
     print(f"`ik` command, 1 process: {ours[1][0]['seconds_command']:.1f} s end to end")
+    shares = ", ".join(f"{r['by_workers']} of {r['chunks']}" for r in ours[2])
+    print(f"chunks solved by the worker, per 2-process round (frames/s {two}): {shares}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from ik_trials import FailsInWorker, WarnsWhere, small_trial
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import chunks as chunks_module
 from roofing_pipeline.ik import pool as pool_module
+from roofing_pipeline.ik.pool import ChunkPool
 from roofing_pipeline.ik.pose import coordinate_rotational, pose_maker, pose_outputs
 from roofing_pipeline.ik.pose_maker import ChunkOutputMaker
 from roofing_pipeline.ik.shared_files import (
@@ -74,6 +75,18 @@ def test_pool_gives_what_one_process_gives(trial, workers, slow_here):
     assert 0 < len(slow_here) < 20
     for name in ("coordinates", "R_lab_root", "marker_errors_m", "flags", "iterations"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
+
+
+def test_the_pool_counts_the_chunks_its_workers_solved(trial, slow_here):
+    """ik_report.json's chunks_by_workers: with this process's chunks, every chunk once."""
+    problem, markers = trial
+    with ChunkPool(3) as pool:
+        list(solve_chunks_then(problem, markers, None, pool=pool))
+        assert len(pool.worker_chunks) == 2 and sum(pool.worker_chunks) > 0
+        assert sum(pool.worker_chunks) + len(slow_here) == 20
+        slow_here.clear()
+        list(solve_chunks_then(problem, markers, None, pool=pool))  # counted per trial
+        assert sum(pool.worker_chunks) + len(slow_here) == 20
 
 
 def test_a_workers_warnings_are_raised_again_in_the_caller(trial, slow_here):

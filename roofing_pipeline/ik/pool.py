@@ -67,6 +67,9 @@ class ChunkPool:
             self._processes.append(process)
         self._jobs = Path(tempfile.mkdtemp(prefix="roofing-ik-jobs-"))
         self._job: tuple = (None, None, "")
+        # chunks of the last trial solved by each worker (by index): ik_report.json's
+        # record of how parallel a solve was
+        self.worker_chunks: list[int] = [0] * self.size
 
     def prepare(self, problem, then) -> str:
         """Hand the workers a job, (problem, then), ahead of its trials; its token. They
@@ -164,6 +167,7 @@ class _PoolTrial:
 
     def __init__(self, pool: ChunkPool, problem, then, shape: TrialShape, fill, window: int):
         self.pool, self.token = pool, uuid.uuid4().hex
+        pool.worker_chunks = [0] * pool.size
         self.folder = trial_folder(shape.nbytes)
         self.waiting: set[int] = set()
         try:
@@ -194,6 +198,7 @@ class _PoolTrial:
         if kind == "done":
             chunk, sizes = rest
             done[chunk] = reraise(unship(self.folder / f"chunk-{chunk}", sizes))
+            self.pool.worker_chunks[k] += 1
         elif kind == "waiting":
             self.waiting.add(k)
             self.wake_waiting()

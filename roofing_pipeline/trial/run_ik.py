@@ -222,6 +222,9 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 "fills (markers/model_filled) included, NaN where missing"
             )
         report = _report(stats, seconds, trial_path, attrs)
+        # who solved the chunks: a worker that got few tells of a slow start or a busy machine
+        report["chunks"] = len(range(0, markers.n_frames, options.ik.chunk_frames))
+        report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
         report["model_filled_samples"] = fill.samples
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
         clean_report = dataclasses.replace(
