@@ -13,6 +13,11 @@ from roofing_pipeline.ik.track import ChunkResult, TrialTracker
 from roofing_pipeline.worker_warnings import recording_warnings
 
 
+def chunk_count(n_frames: int, chunk_frames: int) -> int:
+    """Chunks of chunk_frames frames in a trial of n_frames (the last may be shorter)."""
+    return -(-n_frames // chunk_frames)
+
+
 @dataclass(frozen=True)
 class ChunkInput:
     """What a process needs for one chunk: frames [start, stop) of the trial's marker arrays
@@ -46,7 +51,7 @@ class TrialInputs:
 
     @property
     def n_chunks(self) -> int:
-        return -(-self.n_frames // self.chunk_frames)
+        return chunk_count(self.n_frames, self.chunk_frames)
 
     def chunk(self, k: int) -> ChunkInput:
         """Chunk k (0-based), its arrays copied (inputs may be read-only file maps)."""

@@ -135,7 +135,7 @@ def solve_in_pool(
     per worker before the workers are told of the trial, then each window's new chunks.
     """
     # BLAS limited once the workers have the trial (finding it can take 8 ms)
-    with _PoolTrial(pool, problem, then, shape, fill, window) as run, one_blas_thread():
+    with _PoolTrial(pool, problem, then, shape, fill) as run, one_blas_thread():
         done: dict[int, tuple] = {}
         n, handed = shape.n_chunks, 0
         ready = ceiling = run.ready_chunks
@@ -165,7 +165,7 @@ class _PoolTrial:
     """One trial's shared files and the messages about it (a context manager that removes
     the files and lets the workers go, however the trial ends)."""
 
-    def __init__(self, pool: ChunkPool, problem, then, shape: TrialShape, fill, window: int):
+    def __init__(self, pool: ChunkPool, problem, then, shape: TrialShape, fill) -> None:
         self.pool, self.token = pool, uuid.uuid4().hex
         pool.worker_chunks = [0] * pool.size
         self.folder = trial_folder(shape.nbytes)

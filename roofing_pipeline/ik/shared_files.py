@@ -3,7 +3,8 @@ chunk outputs, in RAM (/dev/shm) where there is room.
 
 Arrays cross between processes as files mapped or read by each rather than pickled through
 pipes: a 250-frame chunk's outputs (1 MB) took a worker 3-4 ms to pickle and push through
-a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.3 ms.
+a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.7-0.9 ms to write
+and as much to read back.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from roofing_pipeline.ik.chunks import TrialInputs
+from roofing_pipeline.ik.chunks import TrialInputs, chunk_count
 
 SHM = Path("/dev/shm")
-_INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")  # TrialShape.arrays
+_INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")  # TrialInputs' arrays, file by file
 
 
 def trial_folder(nbytes: int) -> Path:
@@ -43,16 +44,13 @@ class TrialShape:
     def arrays(self) -> dict[str, tuple[tuple[int, ...], type]]:
         """TrialInputs' arrays: name -> (shape, dtype)."""
         F, M = self.n_frames, self.n_markers
-        return {
-            "targets_m": ((F, M, 3), np.float64),
-            "sqrt_w": ((F, M), np.float64),
-            "filled": ((F, M), np.bool_),
-            "time_s": ((F,), np.float64),
-        }
+        f8 = np.float64
+        specs = (((F, M, 3), f8), ((F, M), f8), ((F, M), np.bool_), ((F,), f8))
+        return dict(zip(_INPUTS, specs, strict=True))
 
     @property
     def n_chunks(self) -> int:
-        return -(-self.n_frames // self.chunk_frames)
+        return chunk_count(self.n_frames, self.chunk_frames)
 
     @property
     def nbytes(self) -> int:

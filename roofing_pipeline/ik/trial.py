@@ -12,7 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.errors import SolverError
-from roofing_pipeline.ik.chunks import ChunkInput, TrialInputs, one_blas_thread, solve_then
+from roofing_pipeline.ik.chunks import (
+    ChunkInput,
+    TrialInputs,
+    chunk_count,
+    one_blas_thread,
+    solve_then,
+)
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.pool import ChunkPool, solve_in_pool
 from roofing_pipeline.ik.shared_files import TrialShape
@@ -132,7 +138,7 @@ def solve_chunks_then(
     made in the workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunk_frames = problem.settings.chunk_frames
-    n_chunks = -(-markers.n_frames // chunk_frames)
+    n_chunks = chunk_count(markers.n_frames, chunk_frames)
     single = workers <= 1 or n_chunks <= 1
     if single or markers.n_frames < problem.settings.min_parallel_frames:
         inputs = _in_memory(problem, markers)

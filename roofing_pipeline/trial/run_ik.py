@@ -18,6 +18,7 @@ from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik import text as ik_text
+from roofing_pipeline.ik.chunks import chunk_count
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
@@ -75,7 +76,7 @@ class IKOptions:
     ik: IKSettings = dataclasses.field(default_factory=IKSettings)
 
 
-def _h5_writer(h5, subject: SubjectFolder, problem, attrs: dict) -> ik_io.IKH5Writer:
+def _h5_writer(h5, subject: SubjectFolder, problem, hinge, attrs: dict) -> ik_io.IKH5Writer:
     kps = subject.human.definition.keypoints
     return ik_io.IKH5Writer(
         h5,
@@ -83,7 +84,7 @@ def _h5_writer(h5, subject: SubjectFolder, problem, attrs: dict) -> ik_io.IKH5Wr
         coordinate_rotational=coordinate_rotational(subject.human),
         marker_names=problem.marker_names,
         keypoint_names=tuple(k.name for k in kps),
-        hinge=np.array([k.hinge for k in kps]),
+        hinge=hinge,
         nq=subject.human.model.nq,
         attrs=attrs,
         chunk_rows=problem.settings.chunk_frames,
@@ -194,15 +195,15 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             # the first batch before ik.h5's datasets are made (10 ms): the workers are on
             # the trial meanwhile
             first = next(batches, None)
-            writer = _h5_writer(h5, subject, problem, attrs)
+            writer = _h5_writer(h5, subject, problem, hinge, attrs)
             mot.write(ik_text.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_text.marker_errors_header(trial_path.stem, markers.n_frames))
             for start, chunk, made in itertools.chain([first] if first else [], batches):
                 t = time_s[start : start + len(chunk.flags)]
                 made = made or make.outputs(t, chunk)
-                pose, last = _unwrapped(made, angles, last, t, rotational)
+                pose, mot_lines, last = _unwrapped(made, angles, last, t, rotational)
                 writer.append(t, pose, chunk, made.rotations)
-                mot.write("".join(made.mot_lines))
+                mot.write("".join(mot_lines))
                 sto.write("".join(made.sto_lines))
                 solved = np.isfinite(pose.q[:, 0])
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
@@ -223,7 +224,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             )
         report = _report(stats, seconds, trial_path, attrs)
         # who solved the chunks: a worker that got few tells of a slow start or a busy machine
-        report["chunks"] = len(range(0, markers.n_frames, options.ik.chunk_frames))
+        report["chunks"] = chunk_count(markers.n_frames, options.ik.chunk_frames)
         report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
         report["model_filled_samples"] = fill.samples
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
@@ -269,14 +270,17 @@ def _model_masks(names: tuple[str, ...], fill: ModelFillResult) -> dict[str, np.
 
 def _unwrapped(made: ChunkOutputs, angles, last, time_s, rotational):
     """The batch's pose with its root angles unwrapped (pose.unwrap_columns) and its .mot
-    lines rewritten where that changed a row; returns (pose, the last unwrapped row)."""
-    pose = made.pose
+    lines, rewritten where that changed a row; returns (pose, lines, the last unwrapped
+    row)."""
+    pose, lines = made.pose, made.mot_lines
     coordinates, last = unwrap_columns(pose.coordinates, angles, last)
     changed = np.flatnonzero(np.any(coordinates[:, angles] != pose.coordinates[:, angles], axis=1))
-    if len(changed):  # a subject turned past 180 deg: rare
+    # a subject past 180 deg of heading (every batch of the bench trial, which faces near it)
+    if len(changed):
         rows = ik_text.mot_rows(time_s[changed], rotational, coordinates[changed])
-        made.mot_lines[changed] = ik_text.format_lines(rows)
-    return dataclasses.replace(pose, coordinates=coordinates), last
+        lines = lines.copy()
+        lines[changed] = ik_text.format_lines(rows)
+    return dataclasses.replace(pose, coordinates=coordinates), lines, last
 
 
 def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) -> dict:
