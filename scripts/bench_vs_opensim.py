@@ -9,10 +9,15 @@ IK setup's; its L5_S1 coordinate task is left out, see tests/test_osim_ik.py).
 Prints both tools' frames/s (solve only, models loaded) and their ratio, our figure on 1 and 2
 processes, both tools' error against the truth (coordinates in degrees, keypoint joint centres
 in mm), and our frames/s on the real recordings (pycgm movement, ktk serve; Plug-in Gait set).
-Also our 1- and 2-process figures on a long trial (the trial --repeats times over), and what
-two processes can reach on this machine at all (scripts/parallel_ceiling.py).
+Then 1 against 2 processes, on the trial and on a long trial (the trial --repeats times
+over), in --scaling-rounds rounds each: the ratio of the fastest runs, the median of the
+rounds' ratios, and what two processes can reach on this machine at all
+(scripts/parallel_ceiling.py: two copies of one solve at once, the fastest of 5). The
+machine's two cores slow down by up to a half, one or both, in spells of seconds, which a
+0.3 s run of the 6000-frame trial on 2 processes meets or misses: the fastest runs are the
+code's figure, the medians the machine's.
 Usage: .venv/bin/python scripts/bench_vs_opensim.py [--frames 6000] [--repeats 8] [--runs 3]
-[--work DIR]
+[--scaling-rounds 7] [--work DIR]
 OpenSim runs in a child process (scripts/opensim_oracle.py).
 """
 
@@ -148,29 +153,50 @@ def run_ours(work: Path, data: dict, workers: int) -> dict:
     }
 
 
-def long_trial_scaling(work: Path, data: dict, repeats: int, runs: int) -> dict:
-    """Our frames/s on 1 and 2 processes on the trial played `repeats` times over (the
-    motion goes forth and back, so its copies join), `runs` rounds of both, and the largest
-    difference between their coordinates."""
+def _long_trial(work: Path, repeats: int) -> Path:
+    """The trial played `repeats` times over (the motion goes forth and back, so its
+    copies join)."""
     trial = read_markers(work / "trial_lab.trc")
     positions = np.concatenate([trial.positions_m] * repeats)
     long = MarkerTrajectories(trial.labels, positions, rate_hz=trial.rate_hz)
     write_trc(long, work / "long_lab.trc")
-    fps, coords = {1: [], 2: []}, {}
-    for _ in range(runs):
-        for workers in (1, 2):
-            target = work / f"long_{workers}"
+    return work / "long_lab.trc"
+
+
+def scaling(work: Path, trc: Path, data: dict, rounds: int) -> dict:
+    """Our frames/s on 1 and 2 processes, `rounds` rounds of both, one after the other and
+    in turn first (this machine's speed drifts: the order must not favour either), and the
+    largest difference between their coordinates."""
+    fps, coords, busy = {1: [], 2: []}, {}, []
+    for r in range(rounds):
+        for workers in (1, 2) if r % 2 == 0 else (2, 1):
+            target = work / f"scaling_{workers}"
             if target.exists():
                 shutil.rmtree(target)
             config = work / f"workers_{workers}.toml"
-            _cli("ik", str(work / "long_lab.trc"), "--subject", str(data["subject"]), "-o",
-                 str(target), "--no-progress", "--config", str(config))  # fmt: skip
+            _cli("ik", str(trc), "--subject", str(data["subject"]), "-o", str(target),
+                 "--no-progress", "--config", str(config))  # fmt: skip
             report = json.loads((target / "ik_report.json").read_text())
             fps[workers].append(report["frames_per_second"])
+            if workers == 2:
+                busy.append(report["processes_busy"])
             with h5py.File(target / "ik.h5") as h5:
                 coords[workers] = h5["coordinates"][:]
     same = float(np.nanmax(np.abs(coords[1] - coords[2])))
-    return {"frames": len(positions), "fps": fps, "same": same}
+    return {"frames": len(coords[1]), "fps": fps, "same": same, "busy": busy}
+
+
+def _print_scaling(label: str, found: dict, ceiling: float) -> None:
+    """Both readings of 2 vs 1 process: the fastest run of each (what the code does when the
+    machine lets it: best-of, as timeit takes), and the median of the rounds' ratios."""
+    one, two = (np.asarray(found["fps"][w], dtype=float) for w in (1, 2))
+    best = two.max() / one.max()
+    print(f"{label} ({found['frames']} frames), {len(one)} rounds: 1 process {_spread(one)} "
+          f"frames/s, 2 processes {_spread(two)}; 2 vs 1: fastest runs {best:.2f}x "
+          f"({100 * best / ceiling:.0f} % of the machine's ceiling), rounds "
+          f"{_ratios(two, one)}; 2 processes busy {100 * np.median(found['busy']):.1f} % "
+          f"(median; ik_report.json processes_busy); coordinates equal to "
+          f"{found['same']:.1e}")  # fmt: skip
 
 
 def real_speed(work: Path, runs: int) -> dict:
@@ -215,7 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=6000)
     parser.add_argument("--repeats", type=int, default=8, help="copies in the long trial")
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
-    parser.add_argument("--runs", type=int, default=3, help="rounds of every measurement")
+    parser.add_argument("--runs", type=int, default=3, help="rounds of OpenSim against ours")
+    parser.add_argument("--scaling-rounds", type=int, default=7, help="rounds of 1 vs 2 processes")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_vs_opensim_"))
     work.mkdir(parents=True, exist_ok=True)
@@ -230,13 +257,12 @@ def main(argv: list[str] | None = None) -> int:
     _print_trial(data, theirs, ours)
     ceiling = parallel_ceiling.measure(work / "trial_lab.trc", data["subject"])
     alone, together = ceiling["alone_s"], max(ceiling["together_s"])
-    print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once {together:.3f} s "
-          f"each: 2 processes can reach {ceiling['ceiling']:.2f}x one here")  # fmt: skip
-    long = long_trial_scaling(work, data, args.repeats, args.runs)
-    fps = long["fps"]
-    print(f"long trial ({long['frames']} frames, the trial {args.repeats} times): 1 process "
-          f"{_spread(fps[1])} frames/s, 2 processes {_spread(fps[2])}; 2 vs 1 "
-          f"{_ratios(fps[2], fps[1])}; coordinates equal to {long['same']:.1e}")  # fmt: skip
+    print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once {together:.3f} "
+          f"s each (fastest of 5): 2 processes reach {ceiling['ceiling']:.2f}x one")  # fmt: skip
+    trial = scaling(work, work / "trial_lab.trc", data, args.scaling_rounds)
+    _print_scaling("the trial", trial, ceiling["ceiling"])
+    long = scaling(work, _long_trial(work, args.repeats), data, args.scaling_rounds)
+    _print_scaling(f"long trial (the trial {args.repeats} times)", long, ceiling["ceiling"])
     for (model, label), (fps, rms) in real_speed(work, args.runs).items():
         print(f"real {label} ({model}, Plug-in Gait): {_spread(fps)} frames/s, "
               f"marker RMS {rms:.1f} mm")  # fmt: skip
@@ -261,9 +287,9 @@ def _print_trial(data: dict, theirs: list[dict], ours: dict[int, list[dict]]) ->
         print(f"| {label} | {_spread(fps)} | {_ratios(fps, their_fps)} | "
               f"{runs[0]['deg']:.2f} deg | {runs[0]['mm']:.2f} mm |")  # fmt: skip
     same = float(np.nanmax(np.abs(ours[1][0]["q"] - ours[2][0]["q"])))
-    one, two = ([r["fps"] for r in ours[w]] for w in (1, 2))
-    print(f"2 vs 1 process: {_ratios(two, one)}; coordinates equal to {same:.1e}; random "
-          f"restarts {ours[1][0]['restarts']}; flags {ours[1][0]['flags']}")  # fmt: skip
+    two = [r["fps"] for r in ours[2]]
+    print(f"1 and 2 processes: coordinates equal to {same:.1e}; random restarts "
+          f"{ours[1][0]['restarts']}; flags {ours[1][0]['flags']}")  # fmt: skip
     print(f"`ik` command, 1 process: {ours[1][0]['seconds_command']:.1f} s end to end")
     shares = ", ".join(f"{r['by_workers']} of {r['chunks']}" for r in ours[2])
     print(f"chunks solved by the worker, per 2-process round (frames/s {two}): {shares}")

@@ -76,6 +76,10 @@ def test_real_movement_ik_meets_the_marker_error_targets(pycgm_trial):
     assert report["marker_rms_mean_m"] <= 0.0150
     assert report["marker_max_m"] <= 0.0385
     assert report["worst_marker"] in report["per_marker_rms_m"]
+    # one process (a short trial): its CPU seconds are the solve's, busy all along
+    (cpu_s,) = report["cpu_seconds_by_process"]
+    assert 0 < cpu_s <= 1.05 * report["solve_seconds"]
+    assert 0.5 < report["processes_busy"] <= 1.05
 
 
 def test_ik_outputs_state_units_and_conventions(pycgm_trial):

@@ -41,10 +41,13 @@ from roofing_pipeline.ik.trial import (
 )
 from roofing_pipeline.model.build import build_human_model
 
+N_CHUNKS = 22  # of the trial fixture
+
 
 @pytest.fixture(scope="module")
 def trial():
-    """60 frames in 20 chunks of 3, every one handed to the pool."""
+    """60 frames in chunks of 3 (the last two cut in halves: 22 chunks), every one handed to
+    the pool."""
     problem, markers = small_trial(chunk_frames=3)
     settings = dataclasses.replace(problem.settings, min_parallel_frames=0)
     return dataclasses.replace(problem, settings=settings), markers
@@ -72,7 +75,7 @@ def test_pool_gives_what_one_process_gives(trial, workers, slow_here):
     one = solve_trial(problem, markers, workers=1).result
     slow_here.clear()
     many = solve_trial(problem, markers, workers=workers).result
-    assert 0 < len(slow_here) < 20
+    assert 0 < len(slow_here) < N_CHUNKS
     for name in ("coordinates", "R_lab_root", "marker_errors_m", "flags", "iterations"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name))
 
@@ -83,10 +86,13 @@ def test_the_pool_counts_the_chunks_its_workers_solved(trial, slow_here):
     with ChunkPool(3) as pool:
         list(solve_chunks_then(problem, markers, None, pool=pool))
         assert len(pool.worker_chunks) == 2 and sum(pool.worker_chunks) > 0
-        assert sum(pool.worker_chunks) + len(slow_here) == 20
+        assert sum(pool.worker_chunks) + len(slow_here) == N_CHUNKS
+        # CPU seconds on the trial of each worker that solved a chunk (none: 0)
+        for chunks, cpu_s in zip(pool.worker_chunks, pool.worker_cpu_s, strict=True):
+            assert (cpu_s > 0) == (chunks > 0) and cpu_s < 60
         slow_here.clear()
         list(solve_chunks_then(problem, markers, None, pool=pool))  # counted per trial
-        assert sum(pool.worker_chunks) + len(slow_here) == 20
+        assert sum(pool.worker_chunks) + len(slow_here) == N_CHUNKS
 
 
 def test_a_workers_warnings_are_raised_again_in_the_caller(trial, slow_here):
@@ -95,7 +101,7 @@ def test_a_workers_warnings_are_raised_again_in_the_caller(trial, slow_here):
     problem, markers = trial
     with pytest.warns(UserWarning) as caught:
         made = list(solve_chunks_then(problem, markers, WarnsWhere(), workers=2))
-    assert [start for start, _, _ in made] == list(range(0, 60, 3))
+    assert [start for start, _, _ in made] == [*range(0, 54, 3), 54, 55, 57, 58]
     pids = [pid for _, _, pid in made]
     workers = {pid for pid in pids if pid != os.getpid()}
     assert len(workers) == 1 and os.getpid() in pids
@@ -158,7 +164,8 @@ def test_inputs_filled_piecewise_into_shared_files_are_the_in_memory_ones(trial,
     np.testing.assert_array_equal(seen.sqrt_w, sqrt_w)
     np.testing.assert_array_equal(seen.filled, filled)
     np.testing.assert_array_equal(seen.time_s, markers.time_s)
-    assert seen.chunk(19).start == 57 and len(seen.chunk(19).time_s) == 3
+    assert seen.chunk(17).start == 51 and len(seen.chunk(17).time_s) == 3
+    assert seen.chunk(21).start == 58 and len(seen.chunk(21).time_s) == 2  # a half
     # and what they hold, by hand: the marker-set order, weights reduced where filled
     k = problem.marker_names.index(markers.labels[2])
     np.testing.assert_array_equal(seen.targets_m[:, k], markers.positions_m[:, 2])
@@ -184,7 +191,10 @@ def test_shipped_outputs_come_back_whole_and_writable(tmp_path):
         np.testing.assert_array_equal(back[key], value[key])
         assert back[key].dtype == value[key].dtype
     assert back["text"] == "a note"
-    back["floats"][0, 0, 0] = 1.0  # owned here, not a read-only map
+    # aligned as NumPy's own arrays (the parts are padded to 64 bytes)
+    assert back["floats"].ctypes.data % 64 == 0 and back["float32"].ctypes.data % 64 == 0
+    back["floats"][0, 0, 0] = 1.0  # private here: writable, the file's pages untouched
+    assert value["floats"][0, 0, 0] != 1.0
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):

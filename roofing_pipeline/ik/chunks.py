@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 from dataclasses import dataclass
 
@@ -12,10 +13,30 @@ from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.track import ChunkResult, TrialTracker
 from roofing_pipeline.worker_warnings import recording_warnings
 
+# Trials of at least this many chunks have their last two split in halves.
+SPLIT_FROM_CHUNKS = 4
+
+
+@functools.lru_cache(maxsize=16)
+def chunk_bounds(n_frames: int, chunk_frames: int) -> tuple[int, ...]:
+    """First frames of a trial's chunks, then n_frames: chunks of chunk_frames frames (the
+    last may be shorter), except that a trial of at least SPLIT_FROM_CHUNKS chunks has its
+    last two cut in halves. The layout depends on the trial alone, never on the workers.
+
+    Why the halves: a process that has finished waits for the chunks the others are on,
+    half a chunk on average; on 2 processes the bench trial's ends waited 3-20 ms (of
+    0.25 s) for its 17 ms chunks. Two more cold starts cost 1-2 ms.
+    """
+    bounds = [*range(0, n_frames, chunk_frames), n_frames]
+    if len(bounds) - 1 >= SPLIT_FROM_CHUNKS:
+        a, b, c = bounds[-3:]
+        bounds[-3:] = sorted({a, (a + b) // 2, b, (b + c) // 2, c})  # a 1-frame chunk stays
+    return tuple(bounds)
+
 
 def chunk_count(n_frames: int, chunk_frames: int) -> int:
-    """Chunks of chunk_frames frames in a trial of n_frames (the last may be shorter)."""
-    return -(-n_frames // chunk_frames)
+    """Chunks in a trial of n_frames (chunk_bounds)."""
+    return len(chunk_bounds(n_frames, chunk_frames)) - 1
 
 
 @dataclass(frozen=True)
@@ -36,7 +57,7 @@ class TrialInputs:
 
     targets_m: (F, M, 3) lab (m), NaN where missing; sqrt_w: (F, M) sqrt of the frame's
     marker weights; filled: (F, M) gap-filled; time_s: (F,) s; chunk_frames: frames per
-    chunk (the last may be shorter).
+    chunk (chunk_bounds: the last ones may be shorter).
     """
 
     targets_m: np.ndarray
@@ -55,10 +76,10 @@ class TrialInputs:
 
     def chunk(self, k: int) -> ChunkInput:
         """Chunk k (0-based), its arrays copied (inputs may be read-only file maps)."""
-        start = k * self.chunk_frames
-        rows = slice(start, min(start + self.chunk_frames, self.n_frames))
+        bounds = chunk_bounds(self.n_frames, self.chunk_frames)
+        rows = slice(bounds[k], bounds[k + 1])
         return ChunkInput(
-            start,
+            bounds[k],
             np.array(self.targets_m[rows]),
             np.array(self.sqrt_w[rows]),
             np.array(self.filled[rows]),

@@ -13,7 +13,8 @@ Messages, each a tuple, a token second:
   to a worker: ("job", job token, path of the pickled (problem, then)),
   ("trial", token, job token, folder, chunk_frames), ("go", token), ("end", token),
   ("stop",); the folder holds the trial's files.
-  from a worker: ("done", token, chunk, sizes), ("waiting", token),
+  from a worker: ("done", token, chunk, sizes, its CPU seconds on the trial so far),
+  ("waiting", token),
   ("error", token, chunk, exception).
 """
 
@@ -25,6 +26,7 @@ import multiprocessing.connection
 import pickle
 import shutil
 import tempfile
+import time
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -67,9 +69,11 @@ class ChunkPool:
             self._processes.append(process)
         self._jobs = Path(tempfile.mkdtemp(prefix="roofing-ik-jobs-"))
         self._job: tuple = (None, None, "")
-        # chunks of the last trial solved by each worker (by index): ik_report.json's
-        # record of how parallel a solve was
+        # chunks of the last trial solved by each worker (by index), and the CPU seconds
+        # each spent on it up to its last chunk: ik_report.json's record of how parallel
+        # a solve was
         self.worker_chunks: list[int] = [0] * self.size
+        self.worker_cpu_s: list[float] = [0.0] * self.size
 
     def prepare(self, problem, then) -> str:
         """Hand the workers a job, (problem, then), ahead of its trials; its token. They
@@ -143,7 +147,7 @@ def solve_in_pool(
             top = min(n, handed + window)
             if ready < top:  # the inputs a window ahead (a call costs 0.3 ms), then the ceiling
                 ahead = min(n, top + window)
-                fill(run.inputs, slice(ready * shape.chunk_frames, ahead * shape.chunk_frames))
+                fill(run.inputs, slice(shape.bounds[ready], shape.bounds[ahead]))
                 ready = ahead
             if ceiling < top:
                 ceiling = top
@@ -167,14 +171,14 @@ class _PoolTrial:
 
     def __init__(self, pool: ChunkPool, problem, then, shape: TrialShape, fill) -> None:
         self.pool, self.token = pool, uuid.uuid4().hex
-        pool.worker_chunks = [0] * pool.size
+        pool.worker_chunks, pool.worker_cpu_s = [0] * pool.size, [0.0] * pool.size
         self.folder = trial_folder(shape.nbytes)
         self.waiting: set[int] = set()
         try:
             self.inputs = create_inputs(self.folder, shape)
             # a chunk per worker to begin with: filling takes 3-4 us a frame
             self.ready_chunks = min(shape.n_chunks, pool.size)
-            fill(self.inputs, slice(0, self.ready_chunks * shape.chunk_frames))
+            fill(self.inputs, slice(0, shape.bounds[self.ready_chunks]))
             self.claims = Claims(self.folder / "claims", pool.lock, n_chunks=shape.n_chunks)
             self.claims.set_ceiling(self.ready_chunks)  # before a worker looks
             job = pool.prepare(problem, then)
@@ -196,9 +200,10 @@ class _PoolTrial:
         if token != self.token:  # from a trial given up
             return
         if kind == "done":
-            chunk, sizes = rest
+            chunk, sizes, cpu_s = rest
             done[chunk] = reraise(unship(self.folder / f"chunk-{chunk}", sizes))
             self.pool.worker_chunks[k] += 1
+            self.pool.worker_cpu_s[k] = cpu_s
         elif kind == "waiting":
             self.waiting.add(k)
             self.wake_waiting()
@@ -267,6 +272,7 @@ def _work_on_trial(connection, lock, trial: tuple, job: tuple) -> bool:
     (token, folder, chunk_frames), (problem, then) = trial, job
     claims = Claims(folder / "claims", lock)
     inputs = read_inputs(folder, chunk_frames)
+    cpu_start_s = time.process_time()
     while True:
         k = claims.take()
         if k is None and claims.finished():
@@ -284,7 +290,7 @@ def _work_on_trial(connection, lock, trial: tuple, job: tuple) -> bool:
         except Exception as error:  # raised again in ik's process
             connection.send(("error", token, k, _picklable(error)))
             return True
-        connection.send(("done", token, k, sizes))
+        connection.send(("done", token, k, sizes, time.process_time() - cpu_start_s))
 
 
 def _picklable(error: Exception) -> Exception:

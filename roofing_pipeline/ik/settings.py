@@ -44,7 +44,8 @@ class IKSettings:
         pycgm trials every restart that helped was among the first five, the 2nd to 5th
         after up to three that did not; 4 keeps every one of them.
     chunk_frames: frames per work chunk: the memory bound and the parallel unit. Every chunk
-        starts cold, so results do not depend on how many workers solve them.
+        starts cold, so results do not depend on how many workers solve them; a trial of
+        4 chunks or more has its last two in halves (ik.chunks.chunk_bounds).
     workers: processes solving chunks in parallel (1 = in process): `ik`'s own and
         workers - 1 worker processes, which read the trial from files in /dev/shm (the
         temporary folder when /dev/shm lacks room) and write their chunks' outputs there.

@@ -3,12 +3,13 @@ chunk outputs, in RAM (/dev/shm) where there is room.
 
 Arrays cross between processes as files mapped or read by each rather than pickled through
 pipes: a 250-frame chunk's outputs (1 MB) took a worker 3-4 ms to pickle and push through
-a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.7-0.9 ms to write
-and as much to read back.
+a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.4-0.7 ms to write
+and 0.2 ms to map back.
 """
 
 from __future__ import annotations
 
+import mmap
 import os
 import pickle
 import shutil
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roofing_pipeline.ik.chunks import TrialInputs, chunk_count
+from roofing_pipeline.ik.chunks import TrialInputs, chunk_bounds
 
 SHM = Path("/dev/shm")
 _INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")  # TrialInputs' arrays, file by file
@@ -49,8 +50,13 @@ class TrialShape:
         return dict(zip(_INPUTS, specs, strict=True))
 
     @property
+    def bounds(self) -> tuple[int, ...]:
+        """First frames of the chunks, then n_frames (chunks.chunk_bounds)."""
+        return chunk_bounds(self.n_frames, self.chunk_frames)
+
+    @property
     def n_chunks(self) -> int:
-        return chunk_count(self.n_frames, self.chunk_frames)
+        return len(self.bounds) - 1
 
     @property
     def nbytes(self) -> int:
@@ -115,26 +121,44 @@ class Claims:
             return bool(np.any(self._table[2:][: self._table[0]] == 0))
 
 
+# Parts of a shipped file start at multiples of this (bytes): arrays mapped from it are
+# aligned, as NumPy's own allocations are.
+_ALIGN = 64
+
+
+def _offsets(sizes: tuple[int, ...]) -> list[int]:
+    """Where each part of a shipped file starts (bytes)."""
+    offsets, at = [], 0
+    for size in sizes:
+        offsets.append(at)
+        at = -(-(at + size) // _ALIGN) * _ALIGN
+    return offsets
+
+
 def ship(value, path: Path) -> tuple[int, ...]:
-    """Write value to path (pickle protocol 5, arrays out of band); the sizes of its parts,
-    which `unship` needs."""
+    """Write value to path (pickle protocol 5, arrays out of band, each part aligned); the
+    sizes of its parts, which `unship` needs."""
     buffers: list[pickle.PickleBuffer] = []
     head = pickle.dumps(value, protocol=5, buffer_callback=buffers.append)
     parts = [memoryview(head), *(b.raw() for b in buffers)]
+    sizes = tuple(part.nbytes for part in parts)
     with open(path, "wb") as fh:
-        for part in parts:
+        for part, at in zip(parts, _offsets(sizes), strict=True):
+            fh.seek(at)
             fh.write(part)
-    return tuple(part.nbytes for part in parts)
+    return sizes
 
 
 def unship(path: Path, sizes: tuple[int, ...]):
-    """The value `ship` wrote to path (its arrays writable, owned here); removes the file."""
-    data = bytearray(sum(sizes))
+    """The value `ship` wrote to path (its arrays writable and private to this process);
+    removes the file.
+
+    The file is mapped copy-on-write rather than read into memory: no copy and no new pages
+    until an array is written (0.2 ms for a 250-frame chunk's outputs, read 0.45 ms).
+    """
     with open(path, "rb") as fh:
-        fh.readinto(data)
-    path.unlink()
-    view, parts, at = memoryview(data), [], 0
-    for size in sizes:
-        parts.append(view[at : at + size])
-        at += size
+        mapped = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_COPY)
+    path.unlink()  # the mapping keeps the pages until the arrays are gone
+    view = memoryview(mapped)
+    parts = [view[at : at + size] for at, size in zip(_offsets(sizes), sizes, strict=True)]
     return pickle.loads(parts[0], buffers=parts[1:])

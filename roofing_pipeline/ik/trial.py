@@ -15,6 +15,7 @@ from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik.chunks import (
     ChunkInput,
     TrialInputs,
+    chunk_bounds,
     chunk_count,
     one_blas_thread,
     solve_then,
@@ -99,7 +100,7 @@ def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> s
 
 
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
-    """The trial cut into chunks of `settings.chunk_frames` frames."""
+    """The trial cut into chunks of `settings.chunk_frames` frames (chunks.chunk_bounds)."""
     inputs = _in_memory(problem, markers)
     return (inputs.chunk(k) for k in range(inputs.n_chunks))
 
@@ -144,7 +145,7 @@ def solve_chunks_then(
         inputs = _in_memory(problem, markers)
         with one_blas_thread():
             solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in range(n_chunks))
-            yield from _handed_on(solved, chunk_frames, on_frames)
+            yield from _handed_on(solved, inputs, on_frames)
         return
     check_trial(problem, markers)
     # a pool given to us stays open for its owner; ours is closed when the trial is done
@@ -154,7 +155,7 @@ def solve_chunks_then(
         shape = TrialShape(markers.n_frames, problem.n_markers, chunk_frames)
         fill = functools.partial(fill_inputs, problem, markers)
         solved = solve_in_pool(used, problem, then, shape, fill, window=window)
-        yield from _handed_on(solved, chunk_frames, on_frames)
+        yield from _handed_on(solved, shape, on_frames)
 
 
 # Chunks past the last one written that may be solved, by any process: this process holds
@@ -162,12 +163,14 @@ def solve_chunks_then(
 WINDOW_CHUNKS_PER_PROCESS = 4
 
 
-def _handed_on(solved, chunk_frames: int, on_frames):
-    """(first frame, result, then's) of (chunk index, (result, then's))."""
+def _handed_on(solved, trial, on_frames):
+    """(first frame, result, then's) of (chunk index, (result, then's)); trial: its
+    TrialInputs or TrialShape."""
+    bounds = chunk_bounds(trial.n_frames, trial.chunk_frames)
     for k, (result, extra) in solved:
         if on_frames:
             on_frames(len(result.flags))
-        yield k * chunk_frames, result, extra
+        yield bounds[k], result, extra
 
 
 def join_chunks(parts: list):
@@ -186,17 +189,25 @@ def _join(values: list):
     return np.concatenate(values)
 
 
-def batched(chunks: Iterator[tuple], *, min_frames: int) -> Iterator[tuple]:
+def batched(
+    chunks: Iterator[tuple], *, min_frames: int, alone_from: int | None = None
+) -> Iterator[tuple]:
     """Chunks of (first frame, record, ...) joined into batches of at least `min_frames`
     frames (the last may be shorter), for outputs whose cost is mostly per call (HDF5,
-    NumPy per joint); a record of None stays None."""
+    NumPy per joint); a record of None stays None.
+
+    alone_from: a frame from which every chunk comes alone, the batch before ending there:
+    the last chunks of a trial solved in parallel end in any order, and once the last is
+    solved only the outputs of those after it in frame order are left, while the other
+    processes wait (4-5 ms when they were 3 chunks in a batch, 2 alone).
+    """
     start, parts, frames = 0, [], 0
     for first, *records in chunks:
         if not parts:
             start = first
         parts.append(records)
         frames += len(records[0].flags)
-        if frames >= min_frames:
+        if frames >= min_frames or (alone_from is not None and start + frames >= alone_from):
             yield start, *_joined(parts)
             parts, frames = [], 0
     if parts:

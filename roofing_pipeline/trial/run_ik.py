@@ -18,7 +18,7 @@ from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik import text as ik_text
-from roofing_pipeline.ik.chunks import chunk_count
+from roofing_pipeline.ik.chunks import chunk_bounds, chunk_count
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
@@ -178,7 +178,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         problem, markers, min_segment_markers=options.ik.model_fill_min_segment_markers
     )
     time_s = markers.time_s
-    t0 = time.perf_counter()
+    t0, cpu_start_s = time.perf_counter(), time.process_time()
     with atomic_dir(out_dir) as tmp:
         with (
             h5py.File(tmp / IK_H5, "w") as h5,
@@ -190,8 +190,11 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         ):
             angles, last = root_angle_columns(subject.human), None
             chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
-            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint)
-            batches = batched(chunks, min_frames=OUTPUT_BATCH_FRAMES)
+            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint);
+            # in parallel, the last chunks alone (batched)
+            bounds = chunk_bounds(markers.n_frames, options.ik.chunk_frames)
+            alone = bounds[max(len(bounds) - 4, 0)] if pool else None
+            batches = batched(chunks, min_frames=OUTPUT_BATCH_FRAMES, alone_from=alone)
             # the first batch before ik.h5's datasets are made (10 ms): the workers are on
             # the trial meanwhile
             first = next(batches, None)
@@ -209,7 +212,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
                 if options.ik.model_fill:
                     filler.add(start, chunk)
-            seconds = time.perf_counter() - t0
+            seconds, cpu_s = time.perf_counter() - t0, time.process_time() - cpu_start_s
             if not stats.solved:  # outputs of nothing are an error, not a result
                 raise SolverError(no_frame_solved_reason(problem, markers))
             fill = filler.result(cleaned.report.gaps)
@@ -226,6 +229,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         # who solved the chunks: a worker that got few tells of a slow start or a busy machine
         report["chunks"] = chunk_count(markers.n_frames, options.ik.chunk_frames)
         report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
+        report.update(_busy(seconds, [cpu_s, *(pool.worker_cpu_s if pool else [])]))
         report["model_filled_samples"] = fill.samples
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
         clean_report = dataclasses.replace(
@@ -281,6 +285,15 @@ def _unwrapped(made: ChunkOutputs, angles, last, time_s, rotational):
         lines = lines.copy()
         lines[changed] = ik_text.format_lines(rows)
     return dataclasses.replace(pose, coordinates=coordinates), lines, last
+
+
+def _busy(seconds: float, cpu_s: list[float]) -> dict:
+    """How busy the processes kept while the trial was solved and written: their CPU seconds
+    (`ik`'s process first) and that sum over processes x solve seconds. Below 1 is time a
+    process waited (for another's chunk, at the trial's end); a machine whose cores run
+    slower does not lower it, only the frames/s."""
+    busy = sum(cpu_s) / (len(cpu_s) * seconds) if seconds > 0 else None
+    return {"cpu_seconds_by_process": cpu_s, "processes_busy": busy}
 
 
 def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) -> dict:
