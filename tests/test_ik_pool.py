@@ -20,6 +20,7 @@ from ik_trials import FailsInWorker, WarnsWhere, small_trial
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import chunks as chunks_module
 from roofing_pipeline.ik import pool as pool_module
+from roofing_pipeline.ik import shared_files
 from roofing_pipeline.ik.pool import ChunkPool
 from roofing_pipeline.ik.pose import coordinate_rotational, pose_maker, pose_outputs
 from roofing_pipeline.ik.pose_maker import ChunkOutputMaker
@@ -250,3 +251,23 @@ def test_no_shared_folder_outlives_its_trial(trial, monkeypatch):
     )
     solve_trial(problem, markers, workers=2)
     assert len(folders) == 1 and not folders[0].exists()
+
+
+def test_folders_of_killed_runs_are_removed(tmp_path):
+    """A run killed with SIGKILL leaves its shared folder (in /dev/shm: RAM until reboot);
+    the next pool removes it once it has not changed for a minute, and nothing else."""
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    dead = int(gone.stdout)
+    old = time.time() - 2 * shared_files.STALE_AFTER_S
+    stale = tmp_path / f"roofing-ik-{dead}-abc"
+    fresh = tmp_path / f"roofing-ik-{dead}-def"  # its process may be in another namespace
+    ours = tmp_path / f"{shared_files.folder_prefix()}ghi"
+    other = tmp_path / "roofing-ik-notapid-x"
+    for folder in (stale, fresh, ours, other):
+        folder.mkdir()
+        (folder / "claims").write_bytes(b"x")
+    for folder in (stale, ours, other):
+        os.utime(folder, (old, old))
+    assert shared_files.remove_stale_folders(tmp_path) == [stale]
+    assert not stale.exists() and fresh.exists() and ours.exists() and other.exists()

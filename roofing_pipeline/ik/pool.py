@@ -39,10 +39,13 @@ from roofing_pipeline.ik.chunks import (
     solve_recording,
 )
 from roofing_pipeline.ik.shared_files import (
+    SHM,
     Claims,
     TrialShape,
     create_inputs,
+    folder_prefix,
     read_inputs,
+    remove_stale_folders,
     ship,
     trial_folder,
     unship,
@@ -57,6 +60,9 @@ class ChunkPool:
 
     def __init__(self, workers: int) -> None:
         self.size = max(workers - 1, 1)
+        for where in (SHM, Path(tempfile.gettempdir())):  # what killed runs left
+            if where.is_dir():
+                remove_stale_folders(where)
         context = multiprocessing.get_context("spawn")
         self.lock = context.Lock()
         self.connections, self._processes = [], []
@@ -67,7 +73,7 @@ class ChunkPool:
             there.close()
             self.connections.append(here)
             self._processes.append(process)
-        self._jobs = Path(tempfile.mkdtemp(prefix="roofing-ik-jobs-"))
+        self._jobs = Path(tempfile.mkdtemp(prefix=f"{folder_prefix()}jobs-"))
         self._job: tuple = (None, None, "")
         # chunks of the last trial solved by each worker (by index), and the CPU seconds
         # each spent on it up to its last chunk: ik_report.json's record of how parallel

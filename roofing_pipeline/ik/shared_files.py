@@ -9,11 +9,13 @@ and 0.2 ms to map back.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import pickle
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,13 +27,52 @@ SHM = Path("/dev/shm")
 _INPUTS = ("targets_m", "sqrt_w", "filled", "time_s")  # TrialInputs' arrays, file by file
 
 
+FOLDER_PREFIX = "roofing-ik-"
+# A folder is stale when its process is gone and nothing in it changed for this long (s):
+# a live trial's folder changes with every chunk, and where /dev/shm is shared with other
+# PID namespaces a process there may look gone from here.
+STALE_AFTER_S = 60.0
+
+
+def folder_prefix() -> str:
+    """Prefix of this process's shared folders: it names the process, so that the folders of
+    one that was killed can be told (remove_stale_folders)."""
+    return f"{FOLDER_PREFIX}{os.getpid()}-"
+
+
+def remove_stale_folders(where: Path) -> list[Path]:
+    """Remove the shared folders in `where` of processes that no longer run (killed with
+    SIGKILL, or by the machine running out of memory: their clean-up never ran, and in
+    /dev/shm their files hold RAM until the next boot); the folders removed."""
+    removed = []
+    for folder in where.glob(f"{FOLDER_PREFIX}*-*"):
+        pid = folder.name[len(FOLDER_PREFIX) :].split("-", 1)[0]
+        if not pid.isdigit() or _running(int(pid)):
+            continue
+        with contextlib.suppress(OSError):  # gone meanwhile, or not ours to remove
+            if folder.is_dir() and time.time() - folder.stat().st_mtime > STALE_AFTER_S:
+                shutil.rmtree(folder)
+                removed.append(folder)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def trial_folder(nbytes: int) -> Path:
     """A new folder for one trial's shared files: in /dev/shm when it has room for twice
     nbytes (containers often give it 64 MB), else in the temporary directory."""
     where = None
     if SHM.is_dir() and os.access(SHM, os.W_OK) and shutil.disk_usage(SHM).free > 2 * nbytes:
         where = SHM
-    return Path(tempfile.mkdtemp(prefix="roofing-ik-", dir=where))
+    return Path(tempfile.mkdtemp(prefix=folder_prefix(), dir=where))
 
 
 @dataclass(frozen=True)
