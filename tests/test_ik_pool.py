@@ -194,8 +194,7 @@ def test_shipped_outputs_come_back_whole_and_writable(tmp_path):
     assert back["text"] == "a note"
     # aligned as NumPy's own arrays (the parts are padded to 64 bytes)
     assert back["floats"].ctypes.data % 64 == 0 and back["float32"].ctypes.data % 64 == 0
-    back["floats"][0, 0, 0] = 1.0  # private here: writable, the file's pages untouched
-    assert value["floats"][0, 0, 0] != 1.0
+    back["floats"][0, 0, 0] = 1.0  # owned here, writable
 
 
 def test_a_worker_loads_no_heavy_module(trial, tmp_path):

@@ -4,13 +4,12 @@ chunk outputs, in RAM (/dev/shm) where there is room.
 Arrays cross between processes as files mapped or read by each rather than pickled through
 pipes: a 250-frame chunk's outputs (1 MB) took a worker 3-4 ms to pickle and push through
 a pipe that `ik`'s process drained 64 kB at a time; through a file, 0.4-0.7 ms to write
-and 0.2 ms to map back.
+and as much to read back.
 """
 
 from __future__ import annotations
 
 import contextlib
-import mmap
 import os
 import pickle
 import shutil
@@ -162,7 +161,7 @@ class Claims:
             return bool(np.any(self._table[2:][: self._table[0]] == 0))
 
 
-# Parts of a shipped file start at multiples of this (bytes): arrays mapped from it are
+# Parts of a shipped file start at multiples of this (bytes): the arrays read back are
 # aligned, as NumPy's own allocations are.
 _ALIGN = 64
 
@@ -191,15 +190,21 @@ def ship(value, path: Path) -> tuple[int, ...]:
 
 
 def unship(path: Path, sizes: tuple[int, ...]):
-    """The value `ship` wrote to path (its arrays writable and private to this process);
-    removes the file.
+    """The value `ship` wrote to path (its arrays aligned, writable, owned here); removes
+    the file.
 
-    The file is mapped copy-on-write rather than read into memory: no copy and no new pages
-    until an array is written (0.2 ms for a 250-frame chunk's outputs, read 0.45 ms).
+    Read into memory rather than mapped: mapping it copy-on-write was faster alone (0.5 ms
+    a 250-frame chunk against 0.7, read and joined), but slower in `ik` on 2 processes
+    (48,000 frames, 8 alternating rounds: 17766 frames/s median against 18958), the
+    unmapping of every chunk's pages costing more there than the copy.
     """
+    offsets = _offsets(sizes)
+    total = offsets[-1] + sizes[-1]
+    raw = np.empty(total + _ALIGN, np.uint8)
+    data = raw[-raw.ctypes.data % _ALIGN :][:total]
     with open(path, "rb") as fh:
-        mapped = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_COPY)
-    path.unlink()  # the mapping keeps the pages until the arrays are gone
-    view = memoryview(mapped)
-    parts = [view[at : at + size] for at, size in zip(_offsets(sizes), sizes, strict=True)]
+        fh.readinto(memoryview(data))
+    path.unlink()
+    view = memoryview(data)
+    parts = [view[at : at + size] for at, size in zip(offsets, sizes, strict=True)]
     return pickle.loads(parts[0], buffers=parts[1:])
