@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from roofing_pipeline.ik.chunks import chunk_bounds, chunk_count
+from roofing_pipeline.ik.chunks import chunk_bounds
 from roofing_pipeline.ik.trial import batched
 
 
@@ -26,7 +26,6 @@ from roofing_pipeline.ik.trial import batched
 )
 def test_chunks_are_whole_but_for_the_last_two_halves(n_frames, chunk_frames, bounds):
     assert chunk_bounds(n_frames, chunk_frames) == bounds
-    assert chunk_count(n_frames, chunk_frames) == len(bounds) - 1
 
 
 def test_chunks_cover_the_trial_once_in_order():

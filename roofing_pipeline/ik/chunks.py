@@ -34,11 +34,6 @@ def chunk_bounds(n_frames: int, chunk_frames: int) -> tuple[int, ...]:
     return tuple(bounds)
 
 
-def chunk_count(n_frames: int, chunk_frames: int) -> int:
-    """Chunks in a trial of n_frames (chunk_bounds)."""
-    return len(chunk_bounds(n_frames, chunk_frames)) - 1
-
-
 @dataclass(frozen=True)
 class ChunkInput:
     """What a process needs for one chunk: frames [start, stop) of the trial's marker arrays
@@ -71,12 +66,17 @@ class TrialInputs:
         return len(self.time_s)
 
     @property
+    def bounds(self) -> tuple[int, ...]:
+        """First frames of the chunks, then n_frames (chunk_bounds)."""
+        return chunk_bounds(self.n_frames, self.chunk_frames)
+
+    @property
     def n_chunks(self) -> int:
-        return chunk_count(self.n_frames, self.chunk_frames)
+        return len(self.bounds) - 1
 
     def chunk(self, k: int) -> ChunkInput:
         """Chunk k (0-based), its arrays copied (inputs may be read-only file maps)."""
-        bounds = chunk_bounds(self.n_frames, self.chunk_frames)
+        bounds = self.bounds
         rows = slice(bounds[k], bounds[k + 1])
         return ChunkInput(
             bounds[k],

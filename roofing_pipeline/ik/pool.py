@@ -60,9 +60,6 @@ class ChunkPool:
 
     def __init__(self, workers: int) -> None:
         self.size = max(workers - 1, 1)
-        for where in (SHM, Path(tempfile.gettempdir())):  # what killed runs left
-            if where.is_dir():
-                remove_stale_folders(where)
         context = multiprocessing.get_context("spawn")
         self.lock = context.Lock()
         self.connections, self._processes = [], []
@@ -73,6 +70,10 @@ class ChunkPool:
             there.close()
             self.connections.append(here)
             self._processes.append(process)
+        # what killed runs left, while the workers start
+        for where in (SHM, Path(tempfile.gettempdir())):
+            if where.is_dir():
+                remove_stale_folders(where)
         self._jobs = Path(tempfile.mkdtemp(prefix=f"{folder_prefix()}jobs-"))
         self._job: tuple = (None, None, "")
         # chunks of the last trial solved by each worker (by index), and the CPU seconds

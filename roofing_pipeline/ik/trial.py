@@ -16,7 +16,6 @@ from roofing_pipeline.ik.chunks import (
     ChunkInput,
     TrialInputs,
     chunk_bounds,
-    chunk_count,
     one_blas_thread,
     solve_then,
 )
@@ -139,13 +138,14 @@ def solve_chunks_then(
     made in the workers leave this process, which writes them, less to do."""
     workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunk_frames = problem.settings.chunk_frames
-    n_chunks = chunk_count(markers.n_frames, chunk_frames)
+    bounds = chunk_bounds(markers.n_frames, chunk_frames)
+    n_chunks = len(bounds) - 1
     single = workers <= 1 or n_chunks <= 1
     if single or markers.n_frames < problem.settings.min_parallel_frames:
         inputs = _in_memory(problem, markers)
         with one_blas_thread():
             solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in range(n_chunks))
-            yield from _handed_on(solved, inputs, on_frames)
+            yield from _handed_on(solved, bounds, on_frames)
         return
     check_trial(problem, markers)
     # a pool given to us stays open for its owner; ours is closed when the trial is done
@@ -155,7 +155,7 @@ def solve_chunks_then(
         shape = TrialShape(markers.n_frames, problem.n_markers, chunk_frames)
         fill = functools.partial(fill_inputs, problem, markers)
         solved = solve_in_pool(used, problem, then, shape, fill, window=window)
-        yield from _handed_on(solved, shape, on_frames)
+        yield from _handed_on(solved, bounds, on_frames)
 
 
 # Chunks past the last one written that may be solved, by any process: this process holds
@@ -163,10 +163,9 @@ def solve_chunks_then(
 WINDOW_CHUNKS_PER_PROCESS = 4
 
 
-def _handed_on(solved, trial, on_frames):
-    """(first frame, result, then's) of (chunk index, (result, then's)); trial: its
-    TrialInputs or TrialShape."""
-    bounds = chunk_bounds(trial.n_frames, trial.chunk_frames)
+def _handed_on(solved, bounds: tuple[int, ...], on_frames):
+    """(first frame, result, then's) of (chunk index, (result, then's)); bounds: the
+    chunks' first frames (chunk_bounds)."""
     for k, (result, extra) in solved:
         if on_frames:
             on_frames(len(result.flags))

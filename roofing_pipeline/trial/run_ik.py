@@ -18,7 +18,7 @@ from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import SolverError
 from roofing_pipeline.ik import io as ik_io
 from roofing_pipeline.ik import text as ik_text
-from roofing_pipeline.ik.chunks import chunk_bounds, chunk_count
+from roofing_pipeline.ik.chunks import chunk_bounds
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.pose import (
     coordinate_names,
@@ -227,7 +227,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             )
         report = _report(stats, seconds, trial_path, attrs)
         # who solved the chunks: a worker that got few tells of a slow start or a busy machine
-        report["chunks"] = chunk_count(markers.n_frames, options.ik.chunk_frames)
+        report["chunks"] = len(bounds) - 1
         report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
         report.update(_busy(seconds, [cpu_s, *(pool.worker_cpu_s if pool else [])]))
         report["model_filled_samples"] = fill.samples
