@@ -52,7 +52,8 @@ def _scale_ik(model: str, static: Path, trial: Path, work: Path, *extra: str) ->
     _run("ik", str(trial), "--subject", str(subject), "-o", str(out), "--no-progress")
     scale = json.loads((subject / "scale_report.json").read_text())
     ik = json.loads((out / "ik_report.json").read_text())
-    return {"static_rms_mm": 1000 * scale["static_marker_rms_m"],
+    after = scale["static_fit_after_placement"]
+    return {"static_rms_mm": 1000 * after["rms_m"],
             "ik_rms_mm": 1000 * ik["marker_rms_mean_m"], "ik_h5": out / "ik.h5"}  # fmt: skip
 
 

@@ -17,6 +17,8 @@ REQUESTS is a list of operations; RESULTS the list of their results, in order:
 - {"op": "ik", "setup": PATH}: runs InverseKinematicsTool(PATH); returns {"seconds", "frames"}.
 - {"op": "mot_markers", "model": PATH, "mot": PATH, "markers": [names]}: marker positions in
   ground at every row of a .mot (degrees as its header says), {name: (F, 3)}.
+- {"op": "read", "kind": "scale" | "ik" | "markerset", "file": PATH}: what OpenSim reads in a
+  setup or marker set file (see _read_scale, _read_ik, _read_markerset).
 """
 
 from __future__ import annotations
@@ -201,7 +203,102 @@ def _mot_markers(osim, request: dict) -> dict:
     return out
 
 
-OPERATIONS = {"info": _info, "fk": _fk, "scale": _scale, "ik": _ik, "mot_markers": _mot_markers}
+def _tasks(task_set) -> dict:
+    """{name: [class, apply, weight, value_type or None, value or None]} of an IKTaskSet."""
+    out = {}
+    for i in range(task_set.getSize()):
+        task = task_set.get(i)
+        coordinate = task.getConcreteClassName() == "IKCoordinateTask"
+        if coordinate:
+            task = osim_module().IKCoordinateTask.safeDownCast(task)
+        out[task.getName()] = [
+            task.getConcreteClassName(), bool(task.getApply()), task.getWeight(),
+            int(task.getValueType()) if coordinate else None,
+            task.getValue() if coordinate else None,
+        ]  # fmt: skip
+    return out
+
+
+def _range(array) -> list[float]:
+    return [array.get(0), array.get(1)]
+
+
+def _read_scale(osim, path: str) -> dict:
+    tool = osim.ScaleTool(path)
+    scaler, placer, maker = (
+        tool.getModelScaler(),
+        tool.getMarkerPlacer(),
+        tool.getGenericModelMaker(),
+    )
+    measurements = {}
+    for i in range(scaler.getMeasurementSet().getSize()):
+        m = scaler.getMeasurementSet().get(i)
+        pairs = [[m.getMarkerPair(k).getMarkerName(j) for j in (0, 1)]
+                 for k in range(m.getNumMarkerPairs())]  # fmt: skip
+        bodies = {}
+        for k in range(m.getBodyScaleSet().getSize()):
+            scale = m.getBodyScaleSet().get(k)
+            bodies[scale.getName()] = "".join(
+                scale.getAxisNames().get(a) for a in range(scale.getAxisNames().getSize())
+            )
+        measurements[m.getName()] = {"apply": bool(m.getApply()), "pairs": pairs, "bodies": bodies}
+    manual = {}
+    for i in range(scaler.getScaleSet().getSize()):
+        scale = scaler.getScaleSet().get(i)
+        factors = scale.getScaleFactors()
+        manual[scale.getSegmentName()] = [bool(scale.getApply())] + [
+            factors.get(k) for k in range(3)
+        ]
+    order = scaler.getScalingOrder()
+    return {
+        "mass": tool.getSubjectMass(), "folder": tool.getPathToSubject(),
+        "model_file": maker.getModelFileName(), "marker_set_file": maker.getMarkerSetFileName(),
+        "scaler": {"apply": bool(scaler.getApply()), "marker_file": scaler.getMarkerFileName(),
+                   "time_range": _range(scaler.getTimeRange()),
+                   "order": [order.get(i) for i in range(order.getSize())],
+                   "preserve_mass": bool(scaler.getPreserveMassDist()),
+                   "measurements": measurements, "manual": manual},
+        "placer": {"apply": bool(placer.getApply()), "marker_file": placer.getMarkerFileName(),
+                   "time_range": _range(placer.getTimeRange()),
+                   "tasks": _tasks(placer.getIKTaskSet())},
+    }  # fmt: skip
+
+
+def _read_ik(osim, path: str) -> dict:
+    tool = osim.InverseKinematicsTool(path)
+    return {
+        "model_file": tool.get_model_file(), "marker_file": tool.get_marker_file(),
+        "time_range": [tool.get_time_range(0), tool.get_time_range(1)],
+        "constraint_weight": tool.get_constraint_weight(), "accuracy": tool.get_accuracy(),
+        "tasks": _tasks(tool.getIKTaskSet()),
+    }  # fmt: skip
+
+
+def _read_markerset(osim, path: str) -> dict:
+    markers = osim.MarkerSet(path)
+    out = {}
+    for i in range(markers.getSize()):
+        m = markers.get(i)
+        out[m.getName()] = {"frame": m.getParentFrameName(), "location": _vec(m.get_location()),
+                            "fixed": bool(m.get_fixed())}  # fmt: skip
+    return out
+
+
+def _read(osim, request: dict) -> dict:
+    readers = {"scale": _read_scale, "ik": _read_ik, "markerset": _read_markerset}
+    return readers[request["kind"]](osim, request["file"])
+
+
+def osim_module():
+    import opensim
+
+    return opensim
+
+
+OPERATIONS = {
+    "info": _info, "fk": _fk, "scale": _scale, "ik": _ik, "mot_markers": _mot_markers,
+    "read": _read,
+}  # fmt: skip
 
 
 def main(requests_path: str, results_path: str) -> None:

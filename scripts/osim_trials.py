@@ -367,8 +367,9 @@ def model_with_markers(folder: Path, markerset_toml: Path, out: Path) -> Path:
 
     definition = load_model_definition(folder)
     markerset = load_markerset(markerset_toml, model=build_human_model(definition))
-    tree, version = parse_document(definition.osim_path())
-    write_markers(tree, version, markerset).write(out, encoding="UTF-8", xml_declaration=True)
+    document = parse_document(definition.osim_path())
+    tree = write_markers(document.tree, document.version, markerset)
+    tree.write(out, encoding="UTF-8", xml_declaration=True)
     return out
 
 

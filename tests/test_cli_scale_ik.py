@@ -56,10 +56,13 @@ def pycgm_trial(real_data, pycgm_subject, tmp_path_factory) -> Path:
 
 def test_real_static_scaling_meets_opensim_best_practice(pycgm_subject):
     report = json.loads((pycgm_subject / "scale_report.json").read_text())
-    # Measured: static marker RMS 5.49 mm, max 17.1-17.2 mm (OpenSim's best practice:
-    # below 10 and 20 mm); limits are those figures plus about 10 %.
-    assert report["static_marker_rms_m"] <= 0.0060
-    assert report["static_marker_max_m"] <= 0.0185
+    # Measured after placement: static marker RMS 5.49 mm, max 17.1-17.2 mm (OpenSim's best
+    # practice: below 10 and 20 mm); limits are those figures plus about 10 %.
+    after = report["static_fit_after_placement"]
+    assert after["rms_m"] <= 0.0060
+    assert after["max_m"] <= 0.0185
+    # Before placement the generic markers are further off: the figure a static is judged by.
+    assert report["static_fit_before_placement"]["rms_m"] > after["rms_m"]
     # The file's PROCESSING group records a standing height of 1679 mm; measured 1654 mm
     # (-1.49 %). A 1 % scale error anywhere (units, factors) leaves [-2.0, -1.0] %.
     error_pct = 100 * (report["standing_height_m"] - 1.679) / 1.679

@@ -128,7 +128,7 @@ def _pinned_root(joint):
 
 CASES = [
     "truncated",
-    "version_29999",
+    "version_19999",
     "version_40700",
     "ellipsoid_v4",
     "ellipsoid_v3",

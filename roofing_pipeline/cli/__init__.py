@@ -44,7 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _format_warning(message, category, filename, lineno, line=None) -> str:
-    return f"roofing-pipeline: warning: {message}\n"
+    from roofing_pipeline.osim.xmldoc import DocumentNote
+
+    kind = "note" if issubclass(category, DocumentNote) else "warning"
+    return f"roofing-pipeline: {kind}: {message}\n"
 
 
 def _os_problem(exc: OSError) -> str:

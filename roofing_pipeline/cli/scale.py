@@ -131,13 +131,15 @@ def format_scale_summary(report: dict) -> str:
             lines.append(f"{seg:<14} {factor:6.3f}  {source}")
     for meas, a, b in report["missing_pairs"]:
         lines.append(f"missing pair ({meas}): {a} - {b} seen in no static frame")
-    lines.append(
-        f"static marker RMS {report['static_marker_rms_m'] * 1000:.1f} mm, "
-        f"max {report['static_marker_max_m'] * 1000:.1f} mm ({report['worst_marker']})"
-        + (
-            f"; standing height {report['standing_height_m'] * 1000:.0f} mm"
-            if report["standing_height_m"] is not None
-            else ""
+    for key, label in (
+        ("static_fit_before_placement", "before marker placement (judge the static by it)"),
+        ("static_fit_after_placement", "after marker placement"),
+    ):
+        fit = report[key]
+        lines.append(
+            f"static marker RMS {fit['rms_m'] * 1000:.1f} mm, max {fit['max_m'] * 1000:.1f} mm "
+            f"({fit['worst_marker']}) {label}"
         )
-    )
+    if report["standing_height_m"] is not None:
+        lines.append(f"standing height {report['standing_height_m'] * 1000:.0f} mm")
     return "\n".join(lines)

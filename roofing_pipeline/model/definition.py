@@ -8,6 +8,7 @@ described in docs/models.md.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +51,22 @@ class KeypointDef:
 
 
 @dataclass(frozen=True)
+class SetupWindow:
+    """An OpenSim tool setup's time range and the marker file it is for: the default time
+    range of a trial of that file name (OpenSim applies a setup's range to its own file).
+
+    marker_file: the bare file name; time_range_s: (start, end) in s on the trial's own time
+    base (a TRC's Time column).
+    """
+
+    marker_file: str
+    time_range_s: tuple[float, float]
+
+    def applies_to(self, trial: str | Path) -> bool:
+        return Path(trial).name == self.marker_file
+
+
+@dataclass(frozen=True)
 class ModelDefinition:
     """Everything the pipeline needs to know about the generic model beyond its file.
 
@@ -62,6 +79,9 @@ class ModelDefinition:
     coupled: pairs of coordinates pulled towards equal values (sum determined, split not).
     scale: defaults of the `scale` step read from an OpenSim scale setup (mass_kg,
         preserve_mass_distribution, manual factors).
+    scaler_window, placer_window, ik_window: the time ranges of the ModelScaler, the
+        MarkerPlacer and the IK tool setups, for their marker files (None: none given).
+    constraint_weight: OpenSim's IK constraint_weight (math.inf: coupler constraints exact).
     """
 
     name: str
@@ -76,6 +96,10 @@ class ModelDefinition:
     coupled: tuple[tuple[str, str], ...] = ()
     default_markerset: str | None = None
     scale: dict = field(default_factory=dict)
+    scaler_window: SetupWindow | None = None
+    placer_window: SetupWindow | None = None
+    ik_window: SetupWindow | None = None
+    constraint_weight: float = math.inf
 
     def segment_of_body(self, body: str) -> str:
         """Segment covering a body; ConfigError naming the body if none does."""
@@ -140,6 +164,32 @@ def _rotation(value, source: Path) -> np.ndarray:
     return R
 
 
+def _window(table: dict, prefix: str, source: Path) -> SetupWindow | None:
+    """`<prefix>_marker_file` and `<prefix>_time_range_s` of a table, both or neither."""
+    name, window = table.get(f"{prefix}_marker_file"), table.get(f"{prefix}_time_range_s")
+    if name is None and window is None:
+        return None
+    try:
+        a, b = (float(v) for v in window)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"{source}: {prefix}_time_range_s must be [start, end] in s, got {window!r}"
+        ) from None
+    if not isinstance(name, str) or not name or not a <= b:
+        raise ConfigError(
+            f"{source}: {prefix}_marker_file must name a file and {prefix}_time_range_s "
+            f"must have start <= end, got {name!r}, {window!r}"
+        )
+    return SetupWindow(name, (a, b))
+
+
+def _constraint_weight(ik: dict, source: Path) -> float:
+    value = ik.get("constraint_weight", math.inf)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ConfigError(f"{source}: ik.constraint_weight must be > 0 (inf: exact), got {value!r}")
+    return float(value)
+
+
 def load_model_definition(name_or_path: str | Path = GENERATOR_MODEL) -> ModelDefinition:
     """Read a model definition by name (models/NAME.toml, models/NAME/), folder or path
     (commands and sessions that name no model use DEFAULT_MODEL)."""
@@ -174,6 +224,10 @@ def load_model_definition(name_or_path: str | Path = GENERATOR_MODEL) -> ModelDe
             coupled=tuple((str(a), str(b)) for a, b in ik.get("coupled", ())),
             default_markerset=model.get("markerset"),
             scale=dict(raw.get("scale", {})),
+            scaler_window=_window(raw.get("scale", {}), "scaler", path),
+            placer_window=_window(raw.get("scale", {}), "placer", path),
+            ik_window=_window(ik, "setup", path),
+            constraint_weight=_constraint_weight(ik, path),
         )
     except KeyError as exc:
         raise ConfigError(f"{path}: missing field {exc.args[0]!r}") from None

@@ -1,11 +1,12 @@
-"""Read an OpenSim model file (.osim, document versions 30000 to 40600) into plain records.
+"""Read an OpenSim model file (.osim, document versions 20000 to 40600, bare roots) into records.
 
 Only what kinematics, scaling and marker fitting need is read: bodies (mass properties),
 joints (parent and child frames, coordinates, transform axes), coordinate coupler constraints
-and markers. Version 3 files nest each joint in its child body and name frames by
+and markers. Version 2 and 3 files nest each joint in its child body and name frames by
 location_in_parent / orientation_in_parent; version 4 files list joints in a JointSet whose
-sockets name PhysicalOffsetFrames. Frame orientations are body-fixed X-Y-Z rotations (rad).
-Everything unsupported is a ModelError naming the element and the file.
+sockets name PhysicalOffsetFrames (osim.xmldoc reads the document, osim.layouts the layouts).
+Frame orientations are body-fixed X-Y-Z rotations (rad). Everything unsupported is a
+ModelError naming the element and the file.
 """
 
 from __future__ import annotations
@@ -35,45 +36,21 @@ from roofing_pipeline.osim.records import (
     OsimDocument,
     Placement,
 )
+from roofing_pipeline.osim.xmldoc import Document, parse_document
 
-MIN_VERSION, MAX_VERSION = 30000, 40600
 __all__ = [
     "GROUND", "JOINT_TYPES", "AxisRecord", "BodyRecord", "CoordinateRecord", "CouplerRecord",
-    "JointRecord", "MarkerRecord", "OsimDocument", "Placement", "document_from_tree",
+    "Document", "JointRecord", "MarkerRecord", "OsimDocument", "Placement", "document_from_tree",
     "parse_document", "read_marker_file", "read_osim", "xyz_body_fixed",
 ]  # fmt: skip
 
 
-def parse_document(path: str | Path) -> tuple[ET.ElementTree, int]:
-    """The parsed XML tree and its document version; ModelError for unreadable files."""
+def read_osim(path: str | Path, *, note: bool = False) -> OsimDocument:
+    """Read an .osim model file (see module docstring); `note`: say once when its layout is
+    older than OpenSim 4's (osim.xmldoc.DocumentNote)."""
     path = Path(path)
-    try:
-        tree = ET.parse(path)
-    except FileNotFoundError:
-        raise ModelError(f"{path}: file not found") from None
-    except ET.ParseError as exc:
-        raise ModelError(f"{path}: not a readable OpenSim XML document ({exc})") from None
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    root = tree.getroot()
-    if root.tag != "OpenSimDocument":
-        raise ModelError(f"{path}: not an OpenSim document (root element <{root.tag}>)")
-    try:
-        version = int(root.get("Version", ""))
-    except ValueError:
-        raise ModelError(f"{path}: OpenSimDocument has no numeric Version") from None
-    if not MIN_VERSION <= version <= MAX_VERSION:
-        raise ModelError(
-            f"{path}: document version {version} is not supported ({MIN_VERSION}-{MAX_VERSION})"
-        )
-    return tree, version
-
-
-def read_osim(path: str | Path) -> OsimDocument:
-    """Read an .osim model file (see module docstring)."""
-    path = Path(path)
-    tree, version = parse_document(path)
-    return document_from_tree(tree, version, path)
+    document = parse_document(path, expect=("Model",), note=note)
+    return document_from_tree(document.tree, document.version, path)
 
 
 def document_from_tree(tree: ET.ElementTree, version: int, path: Path) -> OsimDocument:
@@ -104,24 +81,25 @@ def document_from_tree(tree: ET.ElementTree, version: int, path: Path) -> OsimDo
     )
 
 
-def read_marker_file(path: str | Path, doc: OsimDocument) -> tuple[MarkerRecord, ...]:
+def read_marker_file(
+    path: str | Path, doc: OsimDocument, *, note: bool = False
+) -> tuple[MarkerRecord, ...]:
     """The markers of a MarkerSet document (OpenSim's --markers file) on the bodies of `doc`.
 
-    Markers on offset frames of the model are placed on the frames' bodies."""
+    Markers on offset frames of the model are placed on the frames' bodies; a version 2 or 3
+    marker names its body (<body>), a version 4 one its frame (socket_parent_frame)."""
     path = Path(path)
-    tree, version = parse_document(path)
-    holder = tree.getroot().find("MarkerSet")
-    if holder is None:
-        raise ModelError(f"{path}: no <MarkerSet> element")
+    holder = parse_document(path, expect=("MarkerSet",), note=note).object
     bodies = {b.name for b in doc.bodies} | {GROUND}
-    reader = V4Reader(doc.path, parse_document(doc.path)[0].getroot().find("Model"))
+    model_doc = parse_document(doc.path, expect=("Model",))
+    reader = V4Reader(doc.path, model_doc.object)
     out = []
     for m in holder.findall("objects/Marker"):
         where = f"{path}: marker {m.get('name')}"
-        if version < 40000:
+        socket = element_text(m.find("socket_parent_frame"))
+        if socket is None:
             frame = Placement(element_text(m.find("body")) or "", np.eye(3), np.zeros(3))
         else:
-            socket = element_text(m.find("socket_parent_frame"))
             base = f"/markerset/{m.get('name')}"  # where OpenSim adds it to the model
             frame = reader.placement(socket, {}, where=where, base=base)
         out.append(marker_record(m, frame, bodies, where=where))

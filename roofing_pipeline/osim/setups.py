@@ -1,20 +1,24 @@
-"""Read OpenSim tool setups: the IK tool's task weights and the Scale tool's measurements.
+"""Read OpenSim tool setups: the IK tool's and the Scale tool's, as OpenSim 4.6 reads them.
 
-IK setup (InverseKinematicsTool): IKMarkerTask weights (a marker without an applied task
-weighs 0, as OpenSim ignores it) and IKCoordinateTasks. Scale setup (ScaleTool): the subject
-mass, the ModelScaler's MeasurementSet (marker pairs and the bodies and axes each scales), its
-manual ScaleSet and scaling order, preserve_mass_distribution, and the MarkerPlacer's task
-weights and time range.
+IK setup (InverseKinematicsTool, or an OpenSim 2.x IKTool): IKMarkerTask weights (a marker
+without an applied task weighs 0, as OpenSim ignores it), IKCoordinateTasks, the model and
+marker files, the time range and the constraint weight. Scale setup (ScaleTool): the subject
+mass, the generic model and marker set files (GenericModelMaker), the ModelScaler's
+MeasurementSet (marker pairs and the bodies and axes each scales), its manual ScaleSet and
+scaling order, preserve_mass_distribution, its marker file and time range, and the
+MarkerPlacer's task set, marker file and time range. File names are resolved against the
+setup's folder, as OpenSim resolves them. Times are in seconds on the trial's own time base.
 """
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.errors import ModelError
-from roofing_pipeline.osim.document import parse_document
+from roofing_pipeline.osim.xmldoc import file_name, parse_document, resolve_file
 
 AXES = "XYZ"
 
@@ -52,23 +56,66 @@ class Measurement:
 
 
 @dataclass(frozen=True)
+class TrialWindow:
+    """A tool's time range (s, on its trial's time base) and the marker file it is for.
+
+    marker_file: the file as the setup resolves it (None: unassigned); name: its bare name,
+    by which a trial is recognised as the setup's own.
+    """
+
+    marker_file: Path | None
+    name: str | None
+    time_range_s: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class IKSetup:
+    """What an InverseKinematicsTool setup says.
+
+    constraint_weight: OpenSim's weight of the model's constraints against the marker goal
+        (math.inf: enforced exactly, OpenSim's default). accuracy: the solver's (None:
+        unstated). model_file: resolved against the setup's folder (None: unassigned).
+    """
+
+    path: Path
+    tasks: TaskSet
+    model_file: Path | None
+    window: TrialWindow
+    constraint_weight: float
+    accuracy: float | None
+
+
+@dataclass(frozen=True)
 class ScaleSetup:
     """What a ScaleTool setup says (lengths in m, mass in kg, times in s).
 
     manual_scales: body -> (sx, sy, sz) of the ScaleSet; scaling_order: "measurements"
     and/or "manualScale", in order. placer_apply: the setup's MarkerPlacer <apply>.
+    model_file, marker_set_file: the GenericModelMaker's, resolved (None: unassigned).
+    scaler_window, placer_window: the ModelScaler's and the MarkerPlacer's marker file and
+    time range, each its own.
     """
 
     path: Path
     mass_kg: float | None
+    model_file: Path | None
+    marker_set_file: Path | None
     measurements: tuple[Measurement, ...]
     manual_scales: dict[str, tuple[float, float, float]]
     scaling_order: tuple[str, ...]
     preserve_mass_distribution: bool
-    time_range_s: tuple[float, float] | None
+    scaler_window: TrialWindow
     placer_apply: bool
     placer: TaskSet
-    placer_time_range_s: tuple[float, float] | None
+    placer_window: TrialWindow
+
+    @property
+    def time_range_s(self) -> tuple[float, float] | None:
+        return self.scaler_window.time_range_s
+
+    @property
+    def placer_time_range_s(self) -> tuple[float, float] | None:
+        return self.placer_window.time_range_s
 
 
 def _text(element: ET.Element | None) -> str:
@@ -128,14 +175,43 @@ def _task_set(holder: ET.Element | None, *, where: str) -> TaskSet:
     return TaskSet(weights, tuple(tasks))
 
 
-def read_ik_setup(path: str | Path) -> TaskSet:
-    """The IK task set of an InverseKinematicsTool setup file."""
+def _window(holder: ET.Element | None, folder: Path, *, where: str) -> TrialWindow:
+    """The marker file and time range of a tool part (None values where it has none)."""
+    if holder is None:
+        return TrialWindow(None, None, None)
+    text = _text(holder.find("marker_file"))
+    return TrialWindow(resolve_file(text, folder), file_name(text), _range(holder, where=where))
+
+
+def _constraint_weight(tool: ET.Element, *, where: str) -> float:
+    """OpenSim's constraint_weight: Infinity (the default, or written inf/Inf/Infinity) or a
+    positive number."""
+    text = _text(tool.find("constraint_weight")).lower()
+    if text in ("", "inf", "infinity", "+inf"):
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise ModelError(f"{where}: <constraint_weight> must be a number, got {text!r}") from None
+    if not value > 0:
+        raise ModelError(f"{where}: <constraint_weight> must be positive, got {value!r}")
+    return value
+
+
+def read_ik_setup(path: str | Path, *, note: bool = False) -> IKSetup:
+    """An InverseKinematicsTool setup (OpenSimDocument-wrapped or bare, versions 2.x-4.x)."""
     path = Path(path)
-    tree, _ = parse_document(path)
-    tool = tree.getroot().find("InverseKinematicsTool")
-    if tool is None:
-        raise ModelError(f"{path}: no <InverseKinematicsTool> element")
-    return _task_set(tool, where=str(path))
+    tool = parse_document(path, expect=("InverseKinematicsTool",), note=note).object
+    where = str(path)
+    accuracy = _text(tool.find("accuracy"))
+    return IKSetup(
+        path=path,
+        tasks=_task_set(tool, where=where),
+        model_file=resolve_file(_text(tool.find("model_file")), path.parent),
+        window=_window(tool, path.parent, where=where),
+        constraint_weight=_constraint_weight(tool, where=where),
+        accuracy=_number(tool, "accuracy", 0.0, where=where) if accuracy else None,
+    )
 
 
 def _measurement(element: ET.Element, *, where: str) -> Measurement:
@@ -173,18 +249,16 @@ def _manual(scaler: ET.Element, *, where: str) -> dict[str, tuple[float, float, 
     return out
 
 
-def read_scale_setup(path: str | Path) -> ScaleSetup:
-    """The ScaleTool setup file's measurements, manual scales and marker placer settings."""
+def read_scale_setup(path: str | Path, *, note: bool = False) -> ScaleSetup:
+    """A ScaleTool setup's measurements, manual scales, files and marker placer settings
+    (OpenSimDocument-wrapped or bare, versions 2.x-4.x)."""
     path = Path(path)
-    tree, _ = parse_document(path)
-    tool = tree.getroot().find("ScaleTool")
-    if tool is None:
-        raise ModelError(f"{path}: no <ScaleTool> element")
-    where = str(path)
-    scaler = tool.find("ModelScaler")
-    placer = tool.find("MarkerPlacer")
-    measurements, manual, order = (), {}, ("measurements",)
-    preserve, window = True, None
+    tool = parse_document(path, expect=("ScaleTool",), note=note).object
+    where, folder = str(path), path.parent
+    maker, scaler, placer = (
+        tool.find(t) for t in ("GenericModelMaker", "ModelScaler", "MarkerPlacer")
+    )
+    measurements, manual, order, preserve = (), {}, ("measurements",), True
     if scaler is not None and _on(scaler, where=f"{where}: ModelScaler"):
         measurements = tuple(
             _measurement(m, where=where)
@@ -194,17 +268,20 @@ def read_scale_setup(path: str | Path) -> ScaleSetup:
         manual = _manual(scaler, where=where)
         order = tuple(_text(scaler.find("scaling_order")).split()) or order
         preserve = _text(scaler.find("preserve_mass_distribution")).lower() != "false"
-        window = _range(scaler, where=where)
     mass = _number(tool, "mass", -1.0, where=where)
     return ScaleSetup(
         path=path,
         mass_kg=mass if mass > 0 else None,
+        model_file=None if maker is None else resolve_file(_text(maker.find("model_file")), folder),
+        marker_set_file=(
+            None if maker is None else resolve_file(_text(maker.find("marker_set_file")), folder)
+        ),
         measurements=measurements,
         manual_scales=manual,
         scaling_order=order,
         preserve_mass_distribution=preserve,
-        time_range_s=window,
+        scaler_window=_window(scaler, folder, where=f"{where}: ModelScaler"),
         placer_apply=placer is not None and _on(placer, where=f"{where}: MarkerPlacer"),
         placer=_task_set(placer, where=where),
-        placer_time_range_s=_range(placer, where=where),
+        placer_window=_window(placer, folder, where=f"{where}: MarkerPlacer"),
     )

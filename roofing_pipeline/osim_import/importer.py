@@ -1,7 +1,8 @@
 """`import-osim`: turn an OpenSim model, its markers and setups into a model folder.
 
 The folder holds:
-- model.osim: the model, with the --markers MarkerSet merged in (OpenSim opens it as is);
+- model.osim: the model (wrapped and upgraded as read), with the --markers MarkerSet merged
+  in as OpenSim's GenericModelMaker merges it (OpenSim opens it as is);
 - model.toml: the definition (keypoints, segments, lab-to-model rotation, IK coordinate tasks,
   the scale setup's defaults), commented, for a person to read and change;
 - markerset.toml: the markers with their IK weights (IK setup) and placement weights (scale
@@ -11,10 +12,8 @@ The folder holds:
 
 from __future__ import annotations
 
-import copy
 import shutil
 import warnings
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +30,8 @@ from roofing_pipeline.osim.document import (
     read_marker_file,
     read_osim,
 )
-from roofing_pipeline.osim.setups import ScaleSetup, TaskSet, read_ik_setup, read_scale_setup
+from roofing_pipeline.osim.marker_xml import merged_markers, with_markers
+from roofing_pipeline.osim.setups import IKSetup, ScaleSetup, read_ik_setup, read_scale_setup
 from roofing_pipeline.osim_import.keypoints import map_keypoints
 from roofing_pipeline.osim_import.model_toml import definition_toml
 
@@ -44,6 +44,10 @@ class ImportResult:
     """What `import_osim` wrote: the folder and a summary for the user."""
 
     folder: Path
+    model: Path
+    model_from: str
+    markers: Path | None
+    markers_from: str
     n_bodies: int
     n_coordinates: int
     n_free: int
@@ -85,13 +89,13 @@ def _measurements(
 def _markerset(
     name: str,
     markers: tuple[MarkerRecord, ...],
-    ik: TaskSet | None,
+    ik: IKSetup | None,
     setup: ScaleSetup | None,
     doc: OsimDocument,
 ) -> tuple[MarkerSet, list[str]]:
     defs = []
     for m in markers:
-        weight = 1.0 if ik is None else ik.marker_weights.get(m.name, 0.0)
+        weight = 1.0 if ik is None else ik.tasks.marker_weights.get(m.name, 0.0)
         placement = None if setup is None else setup.placer.marker_weights.get(m.name, 0.0)
         defs.append(
             MarkerDef(
@@ -104,7 +108,7 @@ def _markerset(
             )
         )
     measurements, dropped = _measurements(setup, doc, {m.name for m in markers})
-    ik_tasks = () if ik is None else _tasks(ik.coordinate_tasks)
+    ik_tasks = () if ik is None else _tasks(ik.tasks.coordinate_tasks)
     placement_tasks = () if setup is None else _tasks(setup.placer.coordinate_tasks)
     markerset = MarkerSet(name, tuple(defs), measurements, {}, {}, None, ik_tasks, placement_tasks)
     return markerset, dropped
@@ -114,26 +118,47 @@ def _tasks(tasks) -> tuple[CoordinateTask, ...]:
     return tuple(CoordinateTask(t.coordinate, t.weight, t.value) for t in tasks)
 
 
-def _merged_osim(doc: OsimDocument, markers_path: Path | None) -> ET.ElementTree:
-    """The model document with the markers file's MarkerSet in place of its own."""
-    tree, version = parse_document(doc.path)
-    if markers_path is None:
-        return tree
-    marker_tree, marker_version = parse_document(markers_path)
-    if (version >= 40000) != (marker_version >= 40000):
-        raise ModelError(
-            f"{markers_path}: document version {marker_version} does not match the model's "
-            f"{version} (save both with the same OpenSim)"
-        )
-    model = tree.getroot().find("Model")
-    for old in model.findall("MarkerSet"):
-        model.remove(old)
-    model.append(copy.deepcopy(marker_tree.getroot().find("MarkerSet")))
-    return tree
+def _merged_osim(doc: OsimDocument, records: tuple[MarkerRecord, ...], merged: bool):
+    """The model document (wrapped and upgraded as read) with `records` as its MarkerSet
+    when a marker file was merged in, in the layout of the model's version."""
+    document = parse_document(doc.path, expect=("Model",))
+    return with_markers(document.tree, document.version, records) if merged else document.tree
+
+
+@dataclass(frozen=True)
+class _Sources:
+    """The files an import reads: the model and marker file, given or named by a setup."""
+
+    model: Path
+    markers: Path | None
+    model_from: str
+    markers_from: str
+
+
+def _sources(model_path, markers, setup: ScaleSetup | None, ik: IKSetup | None) -> _Sources:
+    """The model: given, else the scale setup's generic model, else the IK setup's (scaled)
+    model. The markers: given, else the scale setup's marker set file, which belongs to the
+    generic model (OpenSim's GenericModelMaker), not to an IK setup's scaled model."""
+    scaled = False
+    if model_path is not None:
+        model, model_from = Path(model_path), "given"
+    elif setup is not None and setup.model_file is not None:
+        model, model_from = setup.model_file, f"the model_file of {setup.path.name}"
+    elif ik is not None and ik.model_file is not None:
+        model, model_from = ik.model_file, f"the model_file of {ik.path.name}"
+        scaled = True
+    else:
+        raise ModelError("import-osim: give MODEL.osim (no setup given names a model_file)")
+    if markers is not None:
+        return _Sources(model, Path(markers), model_from, "given")
+    if setup is not None and setup.marker_set_file is not None and not scaled:
+        origin = f"the marker_set_file of {setup.path.name}"
+        return _Sources(model, setup.marker_set_file, model_from, origin)
+    return _Sources(model, None, model_from, "the model's own")
 
 
 def import_osim(
-    model_path: str | Path,
+    model_path: str | Path | None,
     out_dir: str | Path,
     *,
     markers: str | Path | None = None,
@@ -141,14 +166,20 @@ def import_osim(
     ik_setup: str | Path | None = None,
     name: str | None = None,
 ) -> ImportResult:
-    """Write the model folder `out_dir` (atomically) from an .osim and its files."""
+    """Write the model folder `out_dir` (atomically) from an .osim and its files; the model
+    and the marker file may come from the setups (see `_sources`). Each file in an older
+    layout than OpenSim 4's is named once (osim.xmldoc.DocumentNote)."""
     out_dir = Path(out_dir)
-    doc = read_osim(model_path)
-    records = read_marker_file(markers, doc) if markers is not None else doc.markers
+    setup = read_scale_setup(scale_setup, note=True) if scale_setup is not None else None
+    ik = read_ik_setup(ik_setup, note=True) if ik_setup is not None else None
+    sources = _sources(model_path, markers, setup, ik)
+    doc = read_osim(sources.model, note=True)
+    records = doc.markers
+    if sources.markers is not None:
+        given = read_marker_file(sources.markers, doc, note=True)
+        records = merged_markers(doc.markers, given)
     if not records:
-        raise ModelError(f"{model_path}: the model has no markers; give --markers FILE")
-    setup = read_scale_setup(scale_setup) if scale_setup is not None else None
-    ik = read_ik_setup(ik_setup) if ik_setup is not None else None
+        raise ModelError(f"{sources.model}: the model has no markers; give --markers FILE")
     name = name or out_dir.name
     markerset, dropped = _markerset(name, records, ik, setup, doc)
     if dropped:
@@ -165,15 +196,19 @@ def import_osim(
         keypoints=keypoints,
         segments=segments,
         setup=setup,
-        sources={"model": model_path, "markers": markers, "scale": scale_setup, "ik": ik_setup},
-    )
+        ik=ik,
+        sources={
+            "model": sources.model, "markers": sources.markers, "scale": scale_setup,
+            "ik": ik_setup,
+        },
+    )  # fmt: skip
     with atomic_dir(out_dir) as tmp:
-        _merged_osim(doc, Path(markers) if markers else None).write(
+        _merged_osim(doc, records, sources.markers is not None).write(
             tmp / MODEL_OSIM, encoding="UTF-8", xml_declaration=True
         )
         (tmp / DEFINITION_FILE).write_text(text, encoding="utf-8")
         header = (
-            f"Markers of {Path(markers or model_path).name} on {Path(model_path).name}: "
+            f"Markers of {(sources.markers or sources.model).name} on {sources.model.name}: "
             "offsets in the body frames (m), weight = IK task weight, placement_weight = "
             "MarkerPlacer task weight, anatomical = OpenSim's fixed."
         )
@@ -182,8 +217,8 @@ def import_osim(
             if source is not None:
                 shutil.copyfile(source, tmp / target)
         for licence in LICENCE_NAMES:
-            if (Path(model_path).parent / licence).is_file():
-                shutil.copyfile(Path(model_path).parent / licence, tmp / licence)
+            if (sources.model.parent / licence).is_file():
+                shutil.copyfile(sources.model.parent / licence, tmp / licence)
                 break
         # The folder must load as it will be used: a model that fails here is never written.
         # The source document first, so that an error names the user's file, not the copy.
@@ -192,6 +227,10 @@ def import_osim(
         written = build_osim_model(definition, document=read_osim(tmp / MODEL_OSIM))
     return ImportResult(
         folder=out_dir,
+        model=sources.model,
+        model_from=sources.model_from,
+        markers=sources.markers,
+        markers_from=sources.markers_from,
         n_bodies=len(doc.bodies),
         n_coordinates=sum(len(j.coordinates) for j in doc.joints),
         n_free=len(written.free_coordinates),

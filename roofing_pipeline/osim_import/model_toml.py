@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from roofing_pipeline.model.definition import KeypointDef
 from roofing_pipeline.osim.document import OsimDocument
-from roofing_pipeline.osim.setups import ScaleSetup
+from roofing_pipeline.osim.setups import IKSetup, ScaleSetup, TrialWindow
 from roofing_pipeline.osim_import.keypoints import keypoints_toml
 
 VICON_R_MODEL_LAB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
@@ -54,6 +55,14 @@ def cold_start_stages(
     ]
 
 
+def _window_lines(prefix: str, window: TrialWindow) -> list[str]:
+    """`<prefix>_marker_file` and `<prefix>_time_range_s` of a setup's window, if it has both."""
+    if window.name is None or window.time_range_s is None:
+        return []
+    a, b = window.time_range_s
+    return [f"{prefix}_marker_file = {_s(window.name)}", f"{prefix}_time_range_s = [{a!r}, {b!r}]"]
+
+
 def _scale_section(setup: ScaleSetup | None) -> list[str]:
     out = ["[scale]"]
     if setup is None:
@@ -65,10 +74,14 @@ def _scale_section(setup: ScaleSetup | None) -> list[str]:
         f"preserve_mass_distribution = {'true' if setup.preserve_mass_distribution else 'false'}"
     )
     out.append(f"scaling_order = {_list(setup.scaling_order)}")
-    if setup.time_range_s is not None:
-        a, b = setup.time_range_s
-        out.append(f"# The setup's time range ({a!r}-{b!r} s) is its own trial's: `scale` finds")
-        out.append("# the stillest second of each static trial instead (--time-range A B).")
+    windows = _window_lines("scaler", setup.scaler_window)
+    windows += _window_lines("placer", setup.placer_window)
+    if windows:
+        out.append("# The ModelScaler's and the MarkerPlacer's time ranges (s, on the trial's own")
+        out.append("# time base), each the default of `scale` on its marker file, as OpenSim's")
+        out.append("# ScaleTool uses them; --time-range overrides both; a static of another")
+        out.append("# name is scaled and placed on its stillest second.")
+        out += windows
     note = "" if setup.placer_apply else " (the setup's MarkerPlacer had apply = false)"
     out.append(f"# Marker placement moves the unfixed markers onto the static pose{note}.")
     out.append("marker_placement = true")
@@ -80,6 +93,34 @@ def _scale_section(setup: ScaleSetup | None) -> list[str]:
     return [*out, ""]
 
 
+def _ik_setup_lines(ik: IKSetup | None) -> list[str]:
+    """The [ik] lines from an IK setup: its time range on its trial, its constraint weight."""
+    if ik is None:
+        return [
+            "constraint_weight = inf  # the model's coupler constraints exact (OpenSim's default)"
+        ]
+    out = [f"# From {ik.path.name} (OpenSim IK tool)."]
+    window = _window_lines("setup", ik.window)
+    if window:
+        out.append(
+            "# Its time range (s, on the trial's own time base) is the default of `ik` on its"
+        )
+        out.append(
+            "# marker file; --time-range overrides; trials of another name are solved whole."
+        )
+        out += window
+    out.append(
+        "# OpenSim's constraint_weight: inf enforces the model's coupler constraints exactly;"
+    )
+    out.append("# a finite weight c adds c * W * error^2 (W: the frame's total marker weight).")
+    out.append(f"constraint_weight = {_float(ik.constraint_weight)}")
+    return out
+
+
+def _float(value: float) -> str:
+    return "inf" if math.isinf(value) else repr(float(value))
+
+
 def definition_toml(
     *,
     name: str,
@@ -87,6 +128,7 @@ def definition_toml(
     keypoints: tuple[KeypointDef, ...],
     segments: dict[str, tuple[str, ...]],
     setup: ScaleSetup | None,
+    ik: IKSetup | None = None,
     sources: dict,
 ) -> str:
     """model.toml text of an imported model (see docs/models.md)."""
@@ -124,6 +166,7 @@ def definition_toml(
         "coupled = []",
         "# The IK and placement coordinate tasks of the setups are in the marker set (they",
         "# belong to its IK task set, and suit its markers only).",
+        *_ik_setup_lines(ik),
         "",
         *_scale_section(setup),
         "# The 14 dataset keypoints: the centre of `joint` (its child frame) and the rotation of",

@@ -56,17 +56,17 @@ def scale_factor_figure(report: dict) -> FigureImage | None:
 
 
 def static_error_figure(report: dict) -> FigureImage | None:
-    """Bars of the static-pose marker errors after placement (mm), worst first."""
+    """Bars of the static-pose marker errors before placement (mm), worst first: the
+    generic markers against the static, where a bad static or a misplaced marker shows."""
+    fit = report.get("static_fit_before_placement") or {}
     errors = {
-        name: float(v)
-        for name, v in (report.get("static_marker_errors_m") or {}).items()
-        if v is not None
+        name: float(v) for name, v in (fit.get("marker_errors_m") or {}).items() if v is not None
     }
     if not errors:
         return None
     return marker_bar_figure(
         errors,
         STATIC_GUIDES,
-        title="static pose: marker error after placement",
+        title="static pose: marker error before placement",
         xlabel="marker error (mm)",
     )

@@ -138,12 +138,17 @@ def subject_section(report: dict | None, where: Path | None, figures: dict) -> s
     if report is None:
         text = "Subject folder not found; pass --subject." if where is None else f"{where}"
         return section("Subject scaling", paragraph(text, css="note"), element_id="subject")
-    worst = f"{mm(report.get('static_marker_max_m'))} ({report.get('worst_marker')})"
+    before = report.get("static_fit_before_placement") or {}
+    after = report.get("static_fit_after_placement") or {}
     height = report.get("standing_height_m")
     rows = [
         ("subject folder", str(where)),
-        ("static marker RMS (mm)", mm(report.get("static_marker_rms_m"))),
-        ("static largest error (mm)", worst),
+        ("static marker RMS before placement (mm)", mm(before.get("rms_m"))),
+        (
+            "static largest error before placement (mm)",
+            f"{mm(before.get('max_m'))} ({before.get('worst_marker')})",
+        ),
+        ("static marker RMS after placement (mm)", mm(after.get("rms_m"))),
         ("model", f"{report.get('model', '')} ({report.get('model_kind', 'urdf')})"),
         ("standing height (m)", "n/a (no meshes)" if height is None else f"{height:.3f}"),
         ("mass (kg)", report.get("mass_kg") or "generic"),

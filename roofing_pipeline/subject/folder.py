@@ -22,6 +22,7 @@ from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.markerset_io import load_markerset, write_markerset
 from roofing_pipeline.provenance import versions
+from roofing_pipeline.subject.placement import StaticFit
 from roofing_pipeline.subject.records import MODEL_FILES, ScaledSubject
 
 MARKERSET_FILE = "markerset.toml"
@@ -52,20 +53,30 @@ def subject_definition_text(definition: ModelDefinition) -> str:
     return f"# Copied from {definition.source} by roofing-pipeline scale.\n{text}"
 
 
+def static_fit_dict(fit: StaticFit) -> dict:
+    """A static fit's figures: marker RMS and max (m), the worst marker, every marker's error
+    (m; None for markers absent from the static)."""
+    return {
+        "rms_m": fit.rms_m,
+        "max_m": fit.max_m,
+        "worst_marker": fit.worst_marker,
+        "marker_errors_m": {
+            n: _nan_to_none(float(e)) for n, e in zip(fit.marker_names, fit.errors_m, strict=True)
+        },
+    }
+
+
 def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str) -> dict:
-    """The JSON-ready scale report (distances in metres, factors dimensionless)."""
-    after, before = subject.fit_after, subject.fit_before
+    """The JSON-ready scale report (distances in metres, factors dimensionless).
+
+    The static fit is given before marker placement (the model's generic markers against the
+    static: what OpenSim's ScaleTool reports, the figure a static is judged by) and after it
+    (the placed markers, near 0 for the markers placement moved)."""
     return {
         "scale_factors": subject.factors.factors,
         "factor_sources": subject.factors.sources,
-        "static_marker_rms_m": after.rms_m,
-        "static_marker_max_m": after.max_m,
-        "worst_marker": after.worst_marker,
-        "static_marker_errors_m": {
-            n: _nan_to_none(float(e))
-            for n, e in zip(after.marker_names, after.errors_m, strict=True)
-        },
-        "before_placement": {"rms_m": before.rms_m, "max_m": before.max_m},
+        "static_fit_before_placement": static_fit_dict(subject.fit_before),
+        "static_fit_after_placement": static_fit_dict(subject.fit_after),
         "pairs": [
             {
                 "measurement": p.measurement,

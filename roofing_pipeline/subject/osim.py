@@ -14,35 +14,29 @@ import io
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
+
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_marker_offsets
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.osim_scaling import measure_body_factors, scale_osim_tree
 from roofing_pipeline.model.osim_tree import build_osim_model
-from roofing_pipeline.osim.document import document_from_tree, parse_document
+from roofing_pipeline.osim.document import MarkerRecord, document_from_tree, parse_document
+from roofing_pipeline.osim.marker_xml import with_markers
 from roofing_pipeline.subject.fit import fit_and_place, static_settings
 from roofing_pipeline.subject.records import ScaledSubject, ScaleOptions
 from roofing_pipeline.subject.static import check_still, find_static_window
 
 
 def write_markers(tree: ET.ElementTree, version: int, markerset: MarkerSet) -> ET.ElementTree:
-    """The tree with its MarkerSet replaced by `markerset` (OpenSim's layout of `version`)."""
-    model = tree.getroot().find("Model")
-    for old in model.findall("MarkerSet"):
-        model.remove(old)
-    holder = ET.SubElement(model, "MarkerSet", {"name": "markerset"})
-    objects = ET.SubElement(holder, "objects")
-    for m in markerset.markers:
-        marker = ET.SubElement(objects, "Marker", {"name": m.name})
-        if version < 40000:
-            ET.SubElement(marker, "body").text = m.body
-        else:
-            ET.SubElement(marker, "socket_parent_frame").text = f"/bodyset/{m.body}"
-        ET.SubElement(marker, "location").text = " ".join(repr(float(v)) for v in m.offset_m)
-        ET.SubElement(marker, "fixed").text = "true" if m.anatomical else "false"
-    ET.SubElement(holder, "groups")
-    return tree
+    """A copy of the tree with its MarkerSet replaced by `markerset` (OpenSim's layout of
+    `version`)."""
+    records = (
+        MarkerRecord(m.name, m.body, np.asarray(m.offset_m, float), m.anatomical)
+        for m in markerset.markers
+    )
+    return with_markers(tree, version, records)
 
 
 def _text(tree: ET.ElementTree) -> str:
@@ -63,7 +57,8 @@ def scale_osim_subject(
     """Scale a generic imported OpenSim model to the static trial and place its markers."""
     definition = generic.definition
     path = definition.osim_path()
-    tree, version = parse_document(path)
+    document = parse_document(path, expect=("Model",))
+    tree, version = document.tree, document.version
     window = find_static_window(static, time_range_s=options.time_range_s)
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)
