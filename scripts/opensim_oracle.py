@@ -12,7 +12,9 @@ REQUESTS is a list of operations; RESULTS the list of their results, in order:
   "R": (F, 3, 3)}}. Coordinates not given keep their default; the state is assembled (couplers).
   With "exact": true, the given values are restored after assembly and the constraints met
   by the dependent coordinates alone; adds "dependents" {name: (F,)} and "constraint_error"
-  (F,), OpenSim's largest position-constraint error (QErr) per frame.
+  (F,), OpenSim's largest position-constraint error (QErr) per frame. With "values": true,
+  adds "values" {name: (F,)}: every coordinate as OpenSim set it (a locked one keeps its
+  default, a clamped one is held in its range, a coupled one follows).
 - {"op": "scale", "setup": PATH}: runs ScaleTool(PATH); returns {"seconds", "ok"}.
 - {"op": "ik", "setup": PATH}: runs InverseKinematicsTool(PATH); returns {"seconds", "frames"}.
 - {"op": "mot_markers", "model": PATH, "mot": PATH, "markers": [names]}: marker positions in
@@ -158,6 +160,9 @@ def _fk(osim, request: dict) -> dict:
                 entry["p"].append(_vec(X.p()))
                 R = X.R()
                 entry["R"].append([[R.get(i, k) for k in range(3)] for i in range(3)])
+        if request.get("values", False):  # what OpenSim set: locked, clamped, coupled
+            for c in coords:
+                out.setdefault("values", {}).setdefault(c.getName(), []).append(c.getValue(state))
     if request.get("coordinates_out", False):
         out["coordinates"] = {c.getName(): c.getValue(state) for c in coords}
     return out

@@ -78,7 +78,8 @@ def scale_truth_model(
 
 
 def forward(model: Path, coordinates: dict[str, np.ndarray], *, joints: bool = True) -> dict:
-    """OpenSim's markers and joint centres (ground, m) along `coordinates` (name -> (F,))."""
+    """OpenSim's markers and joint centres (ground, m) along `coordinates` (name -> (F,)),
+    and every coordinate as OpenSim set it ("values": locked, clamped, coupled ones)."""
     result = call(
         [
             {
@@ -87,21 +88,31 @@ def forward(model: Path, coordinates: dict[str, np.ndarray], *, joints: bool = T
                 "coordinates": {k: np.asarray(v, float).tolist() for k, v in coordinates.items()},
                 "markers": True,
                 "joints": joints,
+                "values": True,
             }
         ]
     )[0]
     markers = {k: np.array(v) for k, v in result["markers"].items()}
     centres = {k: np.array(v["child"]) for k, v in result["joints"].items()}
-    return {"markers": markers, "joints": centres}
+    values = {k: np.array(v) for k, v in result["values"].items()}
+    return {"markers": markers, "joints": centres, "values": values}
 
 
 def generate(
-    model: Path, coordinates: dict[str, np.ndarray], rate_hz: float, names: tuple[str, ...]
+    model: Path,
+    coordinates: dict[str, np.ndarray],
+    rate_hz: float,
+    names: tuple[str, ...],
+    *,
+    as_set: bool = False,
 ) -> GeneratedTrial:
-    """The markers `names` of `model` moved along `coordinates` by OpenSim."""
+    """The markers `names` of `model` moved along `coordinates` by OpenSim. as_set: the
+    truth's coordinates are those OpenSim set (a locked coordinate at its default, a clamped
+    one in its range), not those asked for."""
     fk = forward(model, coordinates)
     markers = np.stack([fk["markers"][n] for n in names], axis=1)
-    return GeneratedTrial(tuple(names), markers, rate_hz, dict(coordinates), fk["joints"])
+    truth = fk["values"] if as_set else dict(coordinates)
+    return GeneratedTrial(tuple(names), markers, rate_hz, truth, fk["joints"])
 
 
 def add_noise(markers_m: np.ndarray, *, sd_m: float, seed: int) -> np.ndarray:
@@ -253,13 +264,18 @@ def _ik_tool_setup(
     trc: Path,
     time_range_s: tuple[float, float],
     accuracy: float,
+    constraint_weight: float = float("inf"),
 ) -> Path:
     """Write an InverseKinematicsTool setup with the IKTaskSet `tasks` beside `out_mot`."""
     doc = ET.Element("OpenSimDocument", Version="40000")
     tool = _sub(doc, "InverseKinematicsTool", name=name)
     _sub(tool, "results_directory", str(out_mot.parent.resolve()))
     _sub(tool, "model_file", str(model.resolve()))
-    _sub(tool, "constraint_weight", "Inf")
+    _sub(
+        tool,
+        "constraint_weight",
+        "Inf" if constraint_weight == float("inf") else repr(constraint_weight),
+    )
     _sub(tool, "accuracy", repr(accuracy))
     tool.append(tasks)
     _sub(tool, "marker_file", str(trc.resolve()))
@@ -371,6 +387,29 @@ def model_with_markers(folder: Path, markerset_toml: Path, out: Path) -> Path:
     tree = write_markers(document.tree, document.version, markerset)
     tree.write(out, encoding="UTF-8", xml_declaration=True)
     return out
+
+
+def ik_setup_with_weights(
+    weights: dict[str, float],
+    out_mot: Path,
+    *,
+    model: Path,
+    trc: Path,
+    time_range_s: tuple[float, float],
+    accuracy: float = 1e-8,
+    constraint_weight: float = float("inf"),
+) -> Path:
+    """An InverseKinematicsTool setup whose IKMarkerTasks are `weights` (marker -> weight)."""
+    tasks = ET.Element("IKTaskSet")
+    objects = _sub(tasks, "objects")
+    for name, weight in weights.items():
+        task = _sub(objects, "IKMarkerTask", name=name)
+        _sub(task, "apply", "true")
+        _sub(task, "weight", repr(float(weight)))
+    return _ik_tool_setup(
+        "ik", tasks, out_mot, model=model, trc=trc, time_range_s=time_range_s,
+        accuracy=accuracy, constraint_weight=constraint_weight,
+    )  # fmt: skip
 
 
 def ik_setup_from_markerset(

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import SHARED
 from osim_models import MODEL, V3, V4, write_model
 from osim_xml import Offset, model_xml
 
@@ -28,6 +29,7 @@ from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset_io import markerset_for
 
 SHIPPED = Path(__file__).resolve().parents[1] / "models" / "pose2sim"
+RAJAGOPAL = SHARED / "opensim" / "rajagopal2016" / "Rajagopal2016.osim"
 N_POSES = 200
 ROTATIONAL, TRANSLATIONAL = 1, 2  # OpenSim's Coordinate::MotionType (3 = Coupled)
 
@@ -75,6 +77,7 @@ def folders(tmp_path_factory, opensim_data) -> dict[str, Path]:
         "test_v4": _import(write_model(tmp / "v4", V4), tmp / "test_v4"),
         "test_v3": _import(write_model(tmp / "v3", V3), tmp / "test_v3"),
         "test_v3_full_precision": _import(_jittered_v3(tmp / "jittered"), tmp / "jittered_v3"),
+        "rajagopal2016": _import(RAJAGOPAL, tmp / "rajagopal2016"),
     }
 
 
@@ -171,7 +174,7 @@ def _max_error(ours: dict, theirs: dict, *keys: str) -> float:
     return worst
 
 
-CASES = ["pose2sim_import", "pose2sim_shipped", "test_v4", "test_v3"]
+CASES = ["pose2sim_import", "pose2sim_shipped", "test_v4", "test_v3", "rajagopal2016"]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -207,6 +210,21 @@ def test_coupled_and_locked_coordinates_follow_opensim(case, humans, reference) 
     assert human.coordinates[locked].locked and np.all(full[:, locked] == 0.2)
     # The coupler that is not enforced leaves subtalar_y_r free, as in OpenSim.
     assert "subtalar_y_r" in [c.name for c in human.free_coordinates]
+
+
+def test_rajagopal_patella_couplers_follow_opensim(humans, reference) -> None:
+    """Rajagopal 2016's two CoordinateCouplerConstraints (patella angle = knee angle): its
+    dependent coordinates where OpenSim's constraints put them, at 200 random poses."""
+    human, ref = humans["rajagopal2016"], reference["rajagopal2016"]
+    names = [c.name for c in human.coordinates]
+    free = np.array(
+        [[ref["poses"][c.name][f] for c in human.free_coordinates] for f in range(N_POSES)]
+    )
+    full = human.coordinate_map.full(free)
+    assert set(ref["fk"]["dependents"]) == {"knee_angle_r_beta", "knee_angle_l_beta"}
+    assert max(ref["fk"]["constraint_error"]) < 1e-12
+    for name, values in ref["fk"]["dependents"].items():
+        np.testing.assert_allclose(full[:, names.index(name)], values, atol=1e-12)
 
 
 @pytest.mark.parametrize("case", CASES)

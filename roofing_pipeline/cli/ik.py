@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive_int
+from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive, positive_int
 
 
 def register(subparsers) -> None:
@@ -19,6 +19,16 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=positive_int, help="processes solving chunks (default 2)")
     p.add_argument(
         "--max-gap-s", type=non_negative, help="longest spline-filled gap (s, default 0.2)"
+    )
+    p.add_argument(
+        "--lowpass-hz",
+        type=positive,
+        help="Butterworth cut-off of the markers (Hz, default 20; skipped below 80 Hz)",
+    )
+    p.add_argument(
+        "--no-lowpass",
+        action="store_true",
+        help="do not low-pass the markers (as OpenSim's IK tool, which filters nothing)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_lab_up(p)
@@ -46,6 +56,11 @@ def run(args: argparse.Namespace) -> int:
     if args.max_gap_s is not None:
         options = dataclasses.replace(
             options, clean=dataclasses.replace(options.clean, max_gap_s=args.max_gap_s)
+        )
+    if args.no_lowpass or args.lowpass_hz is not None:
+        lowpass = None if args.no_lowpass else args.lowpass_hz
+        options = dataclasses.replace(
+            options, clean=dataclasses.replace(options.clean, lowpass_hz=lowpass)
         )
     report = run_ik(
         args.trial,

@@ -17,7 +17,6 @@ _READ_ONLY = (
     "task_weights",
     "task_targets",
     "coupling_sqrt",
-    "constraint_weights",
     "root_task_weights",
     "root_task_targets",
     "lower",
@@ -46,9 +45,6 @@ class IKProblem:
         OpenSim, whose marker goal is normalised by the frame's total marker weight W, a task
         weighs task_weight * W against sum w_i ||error_i||^2 (see `pulls`).
     coupling_sqrt: (n_coupled,) square roots of the coupled pairs' weights.
-    constraint_weights: (n_soft,) OpenSim's constraint_weight of each soft coupling (a model
-        imported with a finite IK constraint_weight): as OpenSim's assembler, whose marker
-        goal is normalised by W, a coupling error e weighs constraint_weight * W * e^2.
     root_task_weights, root_task_targets: (6,) coordinate tasks on the six root coordinates.
     lower, upper: (n,) bounds of the free coordinates (rad or m; infinite when unclamped).
     sample_lower, sample_upper: (n,) their ranges, for random restarts.
@@ -56,7 +52,7 @@ class IKProblem:
     stages: cold-start stage masks over the markers (M,) each.
     euler_triples: free-coordinate indices of three-rotation joints (see ik.branches).
     residual: compiled (p, R0, x, targets (3, M), sqrt_w (M), offsets, translations,
-        drive_scales, sqrt_reg (n + n_coupled + n_soft), reg_target (n), root_sqrt_w (6),
+        drive_scales, sqrt_reg (n + n_coupled), reg_target (n), root_sqrt_w (6),
         root_target (6)) -> [r (3M + n_reg + 6, 1), J (3M + n_reg + 6, 6 + n), model points
         (3, M)] (the pull inputs come from `pulls`); the first 3M rows of r are
         sqrt(w) * (model - measured).
@@ -74,7 +70,6 @@ class IKProblem:
     task_weights: np.ndarray
     task_targets: np.ndarray
     coupling_sqrt: np.ndarray
-    constraint_weights: np.ndarray
     root_task_weights: np.ndarray
     root_task_targets: np.ndarray
     lower: np.ndarray
@@ -100,8 +95,7 @@ class IKProblem:
         weight = self.regularization + task
         moment = self.regularization * self.start + task * self.task_targets
         target = np.divide(moment, weight, out=self.start.copy(), where=weight > 0)
-        constraints = np.sqrt(self.constraint_weights * total_marker_weight)
-        sqrt_reg = np.concatenate([np.sqrt(weight), self.coupling_sqrt, constraints])
+        sqrt_reg = np.concatenate([np.sqrt(weight), self.coupling_sqrt])
         root = np.sqrt(self.root_task_weights * total_marker_weight)
         return sqrt_reg, target, root, self.root_task_targets
 

@@ -60,21 +60,11 @@ def _coupled_pairs(human: HumanModel) -> list[tuple[int, int, float]]:
 
 
 def _regularization_rows(human: HumanModel, x: ca.SX, sqrt_reg: ca.SX, target: ca.SX) -> ca.SX:
-    """sqrt_reg[:n] * (x - target) (pulls), then sqrt_reg[n + k] * (coupled differences),
-    then one row per soft coupling: its weight times (dependent - function(independent)),
-    the error OpenSim's CoordinateCouplerConstraint has (rad or m)."""
+    """sqrt_reg[:n] * (x - target) (pulls), then sqrt_reg[n + k] * (coupled differences)."""
     n = x.shape[0]
     rows = [sqrt_reg[:n] * (x - target)]
-    pairs = _coupled_pairs(human)
-    for k, (a, b, sign) in enumerate(pairs):
+    for k, (a, b, sign) in enumerate(_coupled_pairs(human)):
         rows.append(sqrt_reg[n + k] * (x[a] - sign * x[b]))
-    cmap = human.coordinate_map
-    soft = cmap.soft_couplings()
-    if soft:
-        values = cmap.full_sx(x)
-        for k, (dependent, independent, function) in enumerate(soft):
-            error = values[dependent] - function.sx(values[independent])
-            rows.append(sqrt_reg[n + len(pairs) + k] * error)
     return ca.vertcat(*rows)
 
 
@@ -120,7 +110,7 @@ def build_residual_function(human: HumanModel, joint_ids: list[int]) -> ca.Funct
     """Weighted residual and its analytic Jacobian at omega = 0; depends on structure only.
 
     Inputs (p, R0, x, targets (3, M), sqrt_w (M), offsets (3, M), translations (3, nj),
-    drive_scales (n_drives), sqrt_reg (n + n_coupled + n_soft), reg_target (n), root_sqrt_w (6),
+    drive_scales (n_drives), sqrt_reg (n + n_coupled), reg_target (n), root_sqrt_w (6),
     root_target (6)); outputs r (3M + n_reg + 6), J (3M + n_reg + 6, 6 + n), model
     points (3, M).
     """
@@ -130,8 +120,7 @@ def build_residual_function(human: HumanModel, joint_ids: list[int]) -> ca.Funct
     targets, sqrt_w = ca.SX.sym("targets", 3, m), ca.SX.sym("sqrt_w", m)
     offsets, translations = ca.SX.sym("offsets", 3, m), ca.SX.sym("T", 3, model.njoints)
     scales = ca.SX.sym("scales", n_drives)
-    n_soft = len(cmap.soft_couplings())
-    sqrt_reg = ca.SX.sym("sqrt_reg", n + len(_coupled_pairs(human)) + n_soft)
+    sqrt_reg = ca.SX.sym("sqrt_reg", n + len(_coupled_pairs(human)))
     reg_target = ca.SX.sym("reg_target", n)
     root_w, root_target = ca.SX.sym("root_sqrt_w", 6), ca.SX.sym("root_target", 6)
     values = cmap.joint_values_sx(x, scales)
@@ -268,9 +257,6 @@ def build_ik_problem(
         task_weights=task_w,
         task_targets=task_t,
         coupling_sqrt=np.full(n_coupled, np.sqrt(settings.coupling_m2_per_rad2)),
-        constraint_weights=np.full(
-            len(human.coordinate_map.soft_couplings()), human.definition.constraint_weight
-        ),
         root_task_weights=root_w,
         root_task_targets=root_t,
         lower=lower,

@@ -22,15 +22,10 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Coupling:
-    """A dependent coordinate's value: `function` of the coordinate named `independent`.
-
-    soft: the coupling is a penalty, not a rule (OpenSim's IK with a finite constraint_weight):
-    the dependent coordinate is then an IK unknown and the IK pulls it towards the function.
-    """
+    """A dependent coordinate's value: `function` of the coordinate named `independent`."""
 
     independent: str
     function: Function1D
-    soft: bool = False
 
 
 @dataclass(frozen=True)
@@ -52,13 +47,8 @@ class Coordinate:
 
     @property
     def free(self) -> bool:
-        """True when the coordinate is an IK unknown (softly coupled ones included)."""
-        return not self.locked and (self.coupling is None or self.coupling.soft)
-
-    @property
-    def hard_coupling(self) -> Coupling | None:
-        """The coupling that sets this coordinate's value, None when none or soft."""
-        return None if self.coupling is None or self.coupling.soft else self.coupling
+        """True when the coordinate is an IK unknown."""
+        return not self.locked and self.coupling is None
 
     @property
     def unit(self) -> str:
@@ -115,18 +105,9 @@ class CoordinateMap:
             c = self.coordinates[i]
             if c.locked:
                 out[..., i] = c.default
-            elif c.hard_coupling is not None:
+            elif c.coupling is not None:
                 out[..., i] = c.coupling.function.value(out[..., index[c.coupling.independent]])
         return out
-
-    def soft_couplings(self) -> tuple[tuple[int, int, Function1D], ...]:
-        """(dependent, independent, function) coordinate indices of the soft couplings."""
-        index = {c.name: i for i, c in enumerate(self.coordinates)}
-        return tuple(
-            (i, index[c.coupling.independent], c.coupling.function)
-            for i, c in enumerate(self.coordinates)
-            if c.coupling is not None and c.coupling.soft and not c.locked
-        )
 
     def joint_values(self, coordinate_values: np.ndarray) -> np.ndarray:
         """(..., n_drives) Pinocchio joint values (rad or m) from (..., n_coordinates) values."""
@@ -149,7 +130,7 @@ class CoordinateMap:
             c = self.coordinates[i]
             if c.locked:
                 exprs[i] = ca.SX(c.default)
-            elif c.hard_coupling is not None:
+            elif c.coupling is not None:
                 exprs[i] = c.coupling.function.sx(exprs[index[c.coupling.independent]])
         return exprs
 
@@ -169,9 +150,7 @@ class CoordinateMap:
                 c.name,
                 c.locked,
                 c.default if c.locked else None,
-                None
-                if c.coupling is None
-                else (c.coupling.independent, c.coupling.function.key(), c.coupling.soft),
+                None if c.coupling is None else (c.coupling.independent, c.coupling.function.key()),
             )
             for c in self.coordinates
         )
@@ -191,7 +170,7 @@ def _dependency_order(coordinates: tuple[Coordinate, ...]) -> list[int]:
         if i in chain:
             names = " -> ".join(coordinates[j].name for j in (*chain, i))
             raise ModelError(f"coupled coordinates form a loop: {names}")
-        if c.hard_coupling is not None and not c.locked:
+        if c.coupling is not None and not c.locked:
             visit(index[c.coupling.independent], (*chain, i))
         done.add(i)
         order.append(i)

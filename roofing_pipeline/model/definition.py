@@ -81,7 +81,9 @@ class ModelDefinition:
         preserve_mass_distribution, manual factors).
     scaler_window, placer_window, ik_window: the time ranges of the ModelScaler, the
         MarkerPlacer and the IK tool setups, for their marker files (None: none given).
-    constraint_weight: OpenSim's IK constraint_weight (math.inf: coupler constraints exact).
+    constraint_weight: the IK setup's constraint_weight, for the record: OpenSim 4.6's IK
+        holds coupler constraints exactly whatever its value (tests/test_osim_rajagopal.py),
+        as the IK here does.
     """
 
     name: str

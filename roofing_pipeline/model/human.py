@@ -51,8 +51,7 @@ class HumanModel:
 
     @property
     def free_coordinates(self) -> tuple[Coordinate, ...]:
-        """The IK unknowns after the root: coordinates neither locked nor coupled (softly coupled
-        ones, of a finite constraint weight, are unknowns)."""
+        """The IK unknowns after the root: coordinates neither locked nor coupled."""
         return tuple(self.coordinates[i] for i in self.coordinate_map.free_indices)
 
     @property

@@ -12,7 +12,6 @@ Frames added: one BODY frame per body, one OP_FRAME per OpenSim joint at its chi
 
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
@@ -109,10 +108,9 @@ def _root_joint(joint: JointRecord, *, where: str) -> RootJoint:
     )
 
 
-def _coordinates(doc: OsimDocument, root: JointRecord, *, soft: bool) -> tuple[Coordinate, ...]:
-    """Every coordinate but the root's, in the file's order (OpenSim's CoordinateSet order);
-    `soft`: the couplers are penalties (a finite IK constraint weight), not rules."""
-    couplings = {c.dependent: Coupling(c.independent, c.function, soft) for c in doc.couplers}
+def _coordinates(doc: OsimDocument, root: JointRecord) -> tuple[Coordinate, ...]:
+    """Every coordinate but the root's, in the file's order (OpenSim's CoordinateSet order)."""
+    couplings = {c.dependent: Coupling(c.independent, c.function) for c in doc.couplers}
     out = []
     for joint in [j for j in doc.joints if j is not root]:
         for c in joint.coordinates:
@@ -232,8 +230,7 @@ def build_osim_model(
     doc = document if document is not None else read_osim(definition.osim_path())
     root_joint, joints = _tree(doc)
     root = _root_joint(root_joint, where=f"{doc.path}: joint {root_joint.name}")
-    soft = math.isfinite(definition.constraint_weight)
-    coordinates = _coordinates(doc, root_joint, soft=soft)
+    coordinates = _coordinates(doc, root_joint)
     builder = _TreeBuilder(doc, coordinates)
     builder.root(root_joint)
     for joint in joints:
