@@ -142,9 +142,16 @@ def add_gaps(
 
 
 def write_trcs(
-    names: tuple[str, ...], markers_ground_m: np.ndarray, rate_hz: float, lab: Path, ground: Path
+    names: tuple[str, ...],
+    markers_ground_m: np.ndarray,
+    rate_hz: float,
+    lab: Path,
+    ground: Path,
+    *,
+    start_time_s: float = 0.0,
 ) -> None:
-    """The markers as TRC files (mm): `lab` in the VICON frame, `ground` in OpenSim's."""
+    """The markers as TRC files (mm): `lab` in the VICON frame, `ground` in OpenSim's; the
+    first row at start_time_s (s, the Time column)."""
     lab_m = markers_ground_m @ R_MODEL_LAB  # rows: v_lab = R^T v_ground
     for path, values in ((lab, lab_m), (ground, markers_ground_m)):
         trajectories = MarkerTrajectories(
@@ -152,6 +159,7 @@ def write_trcs(
             positions_m=values,
             rate_hz=rate_hz,
             metadata=TrajectoryMetadata(source_file=str(path)),
+            start_time_s=start_time_s,
         )
         write_trc(trajectories, path, units="mm")
 
@@ -201,11 +209,20 @@ def scale_setup(
 
 
 def ik_setup(
-    template: Path, out_mot: Path, *, model: Path, trc: Path, time_range_s: tuple[float, float]
+    template: Path,
+    out_mot: Path,
+    *,
+    model: Path,
+    trc: Path,
+    time_range_s: tuple[float, float],
+    accuracy: float | None = None,
 ) -> Path:
-    """`template` (an InverseKinematicsTool setup) on these files; writes `out_mot`."""
+    """`template` (an InverseKinematicsTool setup) on these files; writes `out_mot`.
+    accuracy: the solver's, instead of the template's."""
     tree = ET.parse(template)
     tool = tree.getroot().find("InverseKinematicsTool")
+    if accuracy is not None:
+        _set_text(tool, "accuracy", repr(float(accuracy)))
     _set_text(tool, "model_file", str(model.resolve()))
     _set_text(tool, "marker_file", str(trc.resolve()))
     _set_text(tool, "time_range", f"{time_range_s[0]!r} {time_range_s[1]!r}")

@@ -75,7 +75,8 @@ def solved(tmp_path_factory, opensim, opensim_data, real_data):
     rotational = {c["name"]: c["motion_type"] != 2 for c in info["coordinates"]}
     trial = ot.generate(truth, motion, rate, names)
     window = (0.0, (len(trial.markers_m) - 1) / rate)
-    out = {"tmp": tmp, "motion": motion, "trial": trial, "rotational": rotational}
+    out = {"tmp": tmp, "motion": motion, "trial": trial, "rotational": rotational,
+           "truth": truth, "subject": subject, "ik_template": ik_template}  # fmt: skip
     for label, noise_m, tissue_m in (("noise1", 0.001, 0.0), ("tissue", 0.002, 0.008)):
         markers = ot.add_noise(trial.markers_m, sd_m=noise_m, seed=2)
         if tissue_m:
@@ -167,3 +168,67 @@ def test_opensim_reads_our_mot_and_scaled_model(solved, opensim):
             ours = R @ data.oMf[human.body_frame_id(marker.body)].act(np.array(marker.offset_m))
             worst = max(worst, float(np.linalg.norm(ours - theirs[name][f])))
     assert worst < 0.0005, worst  # measured 6e-8 m (the .mot's 8 significant digits)
+
+
+LATE_FRAMES, LATE_START_S = 60, 2.0
+
+
+def _late_trial_by_both(solved: dict, opensim) -> tuple[dict, Path, Path]:
+    """Half a second of the motion (noise-free, clipped to the coordinates' ranges, which
+    OpenSim clamps) as TRCs whose Time column starts at 2.0 s, solved by OpenSim's IK tool
+    (accuracy 1e-8) and by our `ik`: (the motion, OpenSim's .mot, our trial folder)."""
+    ot, tmp, truth = _trials(), solved["tmp"], solved["truth"]
+    rate = solved["trial"].rate_hz
+    info = opensim([{"op": "info", "model": str(truth)}])[0]
+    ranges = {c["name"]: c["range"] for c in info["coordinates"]}
+    motion = {n: np.clip(v[:LATE_FRAMES], *ranges[n]) for n, v in solved["motion"].items()}
+    trial = ot.generate(truth, motion, rate, solved["trial"].names)
+    lab, ground = tmp / "late_lab.trc", tmp / "late_ground.trc"
+    ot.write_trcs(trial.names, trial.markers_m, rate, lab, ground, start_time_s=LATE_START_S)
+    # OpenSim assembles its first frame from the model's default pose, where the forearms'
+    # flat directions leave it up to 16 deg off: started from the first frame's pose.
+    first = ot.with_defaults(truth, {n: float(v[0]) for n, v in motion.items()},
+                             tmp / "truth_late_start.osim")  # fmt: skip
+    window = (LATE_START_S, LATE_START_S + (LATE_FRAMES - 1) / rate)
+    mot = tmp / "opensim_late.mot"
+    setup = ot.ik_setup(solved["ik_template"], mot, model=first, trc=ground,
+                        time_range_s=window, accuracy=1e-8)  # fmt: skip
+    opensim([{"op": "ik", "setup": str(setup)}])
+    ours = tmp / "ours_late"
+    run = [CLI, "ik", str(lab), "--subject", str(solved["subject"]), "-o", str(ours),
+           "--no-progress"]  # fmt: skip
+    subprocess.run(run, check=True, capture_output=True)
+    return motion, mot, ours
+
+
+def test_a_trial_starting_at_two_seconds_keeps_its_clock_as_opensim_s_ik_tool(solved, opensim):
+    """Our ik.mot, marker_errors.sto and ik.h5 times are OpenSim's IK tool's on a TRC whose
+    Time column starts at 2.0 s, and so are the angles, row by row."""
+    motion, mot, ours = _late_trial_by_both(solved, opensim)
+    ot, rotational = _trials(), solved["rotational"]
+    their_t, theirs = ot.read_mot(mot, rotational)
+    our_t, mine = ot.read_mot(ours / "ik.mot", rotational)
+    expected = LATE_START_S + np.arange(LATE_FRAMES) / solved["trial"].rate_hz
+    # OpenSim prints 8 decimals, we 8 significant digits (5e-8 s at 2 s).
+    np.testing.assert_allclose(their_t, expected, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(our_t, their_t, rtol=0, atol=1e-7)
+    errors = (ours / "marker_errors.sto").read_text().split("endheader\n")[1].splitlines()
+    np.testing.assert_allclose(np.loadtxt(errors[1:], ndmin=2)[:, 0], expected, atol=1e-7)
+    with h5py.File(ours / "ik.h5") as h5:
+        np.testing.assert_allclose(h5["time_s"][()], expected, rtol=0, atol=1e-12)
+    angles = [n for n in mine if rotational[n] and not n.startswith(UNDETERMINED)]
+    ours_to_truth = max(float(np.abs(_wrap(mine[n] - motion[n])).max()) for n in angles)
+    assert np.rad2deg(ours_to_truth) < 0.1, np.rad2deg(ours_to_truth)  # measured 0.065 deg
+
+    def apart_deg(shift: int) -> float:  # our row k + shift against OpenSim's row k
+        a = slice(max(shift, 0), LATE_FRAMES + min(shift, 0))
+        b = slice(max(-shift, 0), LATE_FRAMES - max(shift, 0))
+        return float(np.rad2deg(np.mean([np.abs(_wrap(mine[n][a] - theirs[n][b])).mean()
+                                          for n in angles])))  # fmt: skip
+
+    # OpenSim's tracking lags the noise-free optimum (up to 1.1 deg on the legs, 5.6 on the
+    # forearms' flat directions): row for row it is nearest ours, not a frame either side
+    # (measured 0.53 deg mean, 0.80 and 0.71 a frame apart).
+    assert apart_deg(0) < 0.6 and apart_deg(0) < min(apart_deg(1), apart_deg(-1)), apart_deg(0)
+    for name in ("pelvis_tx", "pelvis_ty", "pelvis_tz"):
+        assert np.abs(mine[name] - theirs[name]).max() < 0.0005, name

@@ -68,7 +68,7 @@ LAYOUT: tuple[DatasetSpec, ...] = (
     _s("recordings/sample_count", "R", "i8", "1", "samples [start, start + count)"),
     _s("recordings/n_video_frames", "R", "i4", "1", "frames of the shortest video"),
     _s("recordings/mocap_rate_hz", "R", "f8", "Hz", "rate of ik.h5 (rate_hz)"),
-    _s("recordings/sync_offset_s", "R", "f8", "s", "time of video frame 0 on the mocap clock"),
+    _s("recordings/sync_offset_s", "R", "f8", "s", "video frame 0 after mocap sample 0"),
     _s("recordings/rate_ratio", "R", "f8", "1", "mocap samples per video frame"),
     _s("recordings/provenance_json", "R", "str", "1", "JSON: inputs, sha256, counts, versions"),
     _s("recordings/cameras/image_size_px", ("R", "C", 2), "i4", "px", "(width, height)"),
@@ -93,7 +93,7 @@ LAYOUT: tuple[DatasetSpec, ...] = (
     _s("samples/trial_idx", "N", "i4", "index", "into trial_names"),
     _s("samples/frame_idx", "N", "i4", "index", "video frame (0-based, same in every camera)"),
     _s("samples/mocap_idx", "N", "i4", "index", "ik.h5 row: nearest mocap sample"),
-    _s("samples/time_s", "N", "f8", "s", "ik.h5 time_s of that row"),
+    _s("samples/time_s", "N", "f8", "s", "ik.h5 time_s of that row (trial clock: TRC Time)"),
     _s("samples/keypoints_lab_m", ("N", "K", 3), "f4", "m", "joint centres, lab frame"),
     _s(
         "samples/pelvis_translation_lab_m",

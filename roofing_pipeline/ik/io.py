@@ -43,7 +43,7 @@ class IKH5Writer:
         self.h5 = h5
         K, M, C = len(keypoint_names), len(marker_names), len(coordinate_names)
         shapes = {
-            "time_s": ((), "f8", "s", "time from the first sample of the trial"),
+            "time_s": ((), "f8", "s", "trial's clock: TRC Time (C3D: 0) + k / rate"),
             "q": ((nq,), "f8", "m|rad", "Pinocchio q: root position (lab), quat xyzw, joints"),
             "coordinates": ((C,), "f8", "m|rad", "see attributes names, units, root"),
             "keypoints_lab_m": ((K, 3), "f4", "m", "joint centres in the lab frame"),

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import struct
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -278,12 +279,15 @@ def read_c3d(
         dropped_reasons=selection.dropped_reasons,
         declared_up=_declared_up(opened),
     )
+    # Its first frame at 0 s whatever POINT first_frame says, as OpenSim 4.6 reads a C3D
+    # (C3DFileAdapter: marker_times[f] = 0 + f * time_step, "TODO: 0 should be start_time").
     return MarkerTrajectories(
         labels=selection.labels,
         positions_m=positions,
         rate_hz=opened.rate_hz(),
         first_frame=opened.header.first_frame,
         metadata=metadata,
+        start_time_s=0.0,
     )
 
 
@@ -299,12 +303,19 @@ def write_c3d(
     """Write `markers` as a C3D in millimetres (float storage), atomically.
 
     Missing samples are written with residual -1 and coordinates (0, 0, 0); present samples
-    with residual 0. Rate and first frame are kept.
+    with residual 0. Rate and first frame are kept; a start time other than 0 cannot be (a C3D
+    reads back from 0 s, here and in OpenSim), which warns.
     subject_prefix: write labels as `subject:label` (needs metadata.subject).
     """
     import ezc3d
 
     path = Path(path)
+    if markers.start_time_s != 0.0:
+        warnings.warn(
+            f"{path}: a C3D keeps no start time (its first frame reads as 0 s); the trial's "
+            f"clock started at {markers.start_time_s:g} s (write a .trc to keep it)",
+            stacklevel=3,
+        )
     subject = markers.metadata.subject
     if subject_prefix and not subject:
         raise MarkerError("cannot write a subject prefix: the trajectories have no subject name")

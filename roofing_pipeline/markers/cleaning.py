@@ -165,6 +165,7 @@ def report_dict(
         "rate_hz": markers.rate_hz,
         "n_frames": markers.n_frames,
         "first_frame": markers.first_frame,
+        "start_time_s": markers.start_time_s,
         "markers": list(markers.labels),
         "dropped_points": [
             {"label": label, "reason": reason}

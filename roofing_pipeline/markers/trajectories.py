@@ -55,6 +55,8 @@ class MarkerTrajectories:
     first_frame: frame number of the first sample as stored (C3D first_frame, TRC Frame#).
     filled: (frames, markers) bool, True where a sample was produced by gap filling.
     metadata: provenance, see TrajectoryMetadata.
+    start_time_s: time of the first sample (s) on the trial's own clock: a TRC's first Time,
+        0 for a C3D (as OpenSim 4.6 reads both); sample k is at start_time_s + k / rate_hz.
     The validity mask is derived from positions (`valid`), so it can never disagree with them.
     """
 
@@ -64,6 +66,7 @@ class MarkerTrajectories:
     first_frame: int = 1
     filled: np.ndarray | None = None
     metadata: TrajectoryMetadata = field(default_factory=TrajectoryMetadata)
+    start_time_s: float = 0.0
 
     def __post_init__(self) -> None:
         positions = np.array(self.positions_m, dtype=np.float64)
@@ -76,6 +79,8 @@ class MarkerTrajectories:
             raise MarkerError(f"duplicate marker labels: {', '.join(dupes)}")
         if not self.rate_hz > 0:
             raise MarkerError(f"rate must be positive, got {self.rate_hz} Hz")
+        if not np.isfinite(self.start_time_s):
+            raise MarkerError(f"start time must be finite, got {self.start_time_s} s")
         filled = (
             np.zeros(positions.shape[:2], dtype=bool)
             if self.filled is None
@@ -89,6 +94,7 @@ class MarkerTrajectories:
         object.__setattr__(self, "positions_m", positions)
         object.__setattr__(self, "filled", filled)
         object.__setattr__(self, "rate_hz", float(self.rate_hz))
+        object.__setattr__(self, "start_time_s", float(self.start_time_s))
 
     @property
     def n_frames(self) -> int:
@@ -100,8 +106,8 @@ class MarkerTrajectories:
 
     @property
     def time_s(self) -> np.ndarray:
-        """Time of each sample in seconds, 0 at the first sample of the record."""
-        return np.arange(self.n_frames) / self.rate_hz
+        """Time of each sample (s) on the trial's own clock: start_time_s + k / rate_hz."""
+        return self.start_time_s + np.arange(self.n_frames) / self.rate_hz
 
     @property
     def valid(self) -> np.ndarray:
@@ -133,9 +139,11 @@ class MarkerTrajectories:
         )
 
     def slice_frames(self, start: int, stop: int) -> MarkerTrajectories:
-        """Frames [start, stop) as a new record; first_frame follows."""
+        """Frames [start, stop) as a new record; first_frame and start_time_s follow."""
+        first = range(self.n_frames)[start:stop].start  # a negative or past-the-end start
         return self.replace(
             positions_m=self.positions_m[start:stop],
             filled=self.filled[start:stop],
-            first_frame=self.first_frame + start,
+            first_frame=self.first_frame + first,
+            start_time_s=self.start_time_s + first / self.rate_hz,
         )

@@ -8,6 +8,9 @@ Layout (tab-separated):
     <tab> <tab>  X1  Y1  Z1  X2  Y2  Z2 ...
     <blank line>
     1  0  x  y  z ... <tab>        (missing samples as empty fields, a tab at the end)
+
+The Time column is the trial's clock (OpenSim's tools take their frames' times from it): the
+first row's time is kept as the record's start_time_s.
 """
 
 from __future__ import annotations
@@ -40,6 +43,10 @@ _HEADER_KEYS = (
 )
 # Decimals written per unit: both give 1e-9 m resolution.
 _DECIMALS = {"mm": 6, "m": 9}
+# How far (in sample periods) a Time value may stray from first + k / DataRate: times printed
+# to the millisecond (OpenSim's example files: 0.017 for 1/60 s) are off by up to 0.03 periods
+# at 60 Hz, 0.25 at 500 Hz; a dropped row or a wrong DataRate is a period or more.
+_TIME_SLACK_PERIODS = 0.25
 
 
 def _fields(line: str) -> list[str]:
@@ -179,6 +186,7 @@ def read_trc(
         raise InputFileError(path, f"TRC DataRate must be positive, got {header['DataRate']}")
     table, first_frame = _data(path, lines, len(raw_labels))
     _check_counts(path, header, len(table), len(raw_labels))
+    start_time = _start_time(path, table[:, 1], rate)
     selection = select_markers(path, raw_labels, subject=subject, duplicates=duplicates)
     xyz = table[:, 2:].reshape(len(table), len(raw_labels), 3)[:, list(selection.columns)]
     xyz = xyz * scale
@@ -197,7 +205,30 @@ def read_trc(
         rate_hz=rate,
         first_frame=first_frame,
         metadata=metadata,
+        start_time_s=start_time,
     )
+
+
+def _start_time(path: Path, times: np.ndarray, rate: float) -> float:
+    """The trial's start (s): the first row's Time. The record's clock is start + k / rate,
+    so a Time column that strays from it warns once (the rows stay samples k / rate apart)."""
+    rows = np.flatnonzero(np.isfinite(times))
+    if not len(rows):
+        warnings.warn(f"{path}: the TRC Time column is empty; times taken from 0 s", stacklevel=3)
+        return 0.0
+    start = float(times[rows[0]] - rows[0] / rate)
+    off = np.abs(times[rows] - (start + rows / rate)) * rate
+    worst = int(np.argmax(off))
+    if off[worst] > _TIME_SLACK_PERIODS or len(rows) < len(times):
+        row = int(rows[worst])
+        warnings.warn(
+            f"{path}: the TRC Time column does not step by 1/DataRate ({rate:g} Hz): row "
+            f"{row + 1} is at {times[row]:g} s, not {start + row / rate:g} s"
+            + (f", {len(times) - len(rows)} rows have no time" if len(rows) < len(times) else "")
+            + f"; times taken as {start:g} s + k / {rate:g} Hz",
+            stacklevel=3,
+        )
+    return start
 
 
 def _format_rows(markers: MarkerTrajectories, units: str) -> list[str]:
@@ -207,7 +238,7 @@ def _format_rows(markers: MarkerTrajectories, units: str) -> list[str]:
     rows = []
     for i, row in enumerate(values):
         cells = ["" if math.isnan(v) else fmt.format(v) for v in row]
-        time = f"{i / markers.rate_hz:.10g}"
+        time = f"{markers.start_time_s + i / markers.rate_hz:.10g}"
         # The trailing tab keeps a missing last marker's empty fields for OpenSim, whose
         # tokenizer drops only an empty field at the very end of the line.
         rows.append("\t".join([str(markers.first_frame + i), time, *cells]) + "\t")

@@ -82,6 +82,8 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
         "static_window": {
             "start_frame": subject.window.start,
             "stop_frame": subject.window.stop,
+            "start_time_s": subject.window.start_time_s,
+            "end_time_s": subject.window.end_time_s,
             "mean_speed_m_s": subject.window.mean_speed_m_s,
             "max_std_m": subject.window.max_std_m,
         },
@@ -104,7 +106,9 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
 
 
 def static_pose_mot(subject: ScaledSubject) -> str:
-    """The static pose after marker placement as a one-row OpenSim .mot (degrees, metres)."""
+    """The static pose after marker placement as a one-row OpenSim .mot (degrees, metres), at
+    the time of the static window's first frame (the trial's clock; OpenSim's MarkerPlacer
+    writes its pose at the start of its time range)."""
     from roofing_pipeline.ik import text as ik_text
     from roofing_pipeline.ik.pose import coordinate_names, coordinate_rotational
 
@@ -113,7 +117,8 @@ def static_pose_mot(subject: ScaledSubject) -> str:
     root = human.root.coordinates(pose.p_lab_root_m, pose.R_lab_root, R_model_lab)
     values = np.concatenate([root, human.coordinate_map.full(pose.coordinates)])[None]
     names = coordinate_names(human)
-    rows = ik_text.mot_rows(np.zeros(1), coordinate_rotational(human), values)
+    time_s = np.array([subject.window.start_time_s])
+    rows = ik_text.mot_rows(time_s, coordinate_rotational(human), values)
     body = "\n".join("\t".join(f"{v:.10g}" for v in row) for row in rows)
     return ik_text.mot_header("static pose", 1, names) + body + "\n"
 

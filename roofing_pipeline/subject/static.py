@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roofing_pipeline.errors import MarkerError
+from roofing_pipeline.markers.time_range import FrameRule, enclosing_rows, frames_in_range
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 
 
@@ -18,6 +18,7 @@ class StaticWindow:
     mean_speed_m_s: marker speed averaged over markers and frames of the window.
     max_std_m: the largest per-marker positional standard deviation in the window.
     worst_marker: the marker with that deviation.
+    start_time_s, end_time_s: times of its first and last frames (s, the trial's clock).
     """
 
     start: int
@@ -25,6 +26,8 @@ class StaticWindow:
     mean_speed_m_s: float
     max_std_m: float
     worst_marker: str
+    start_time_s: float = 0.0
+    end_time_s: float = 0.0
 
 
 # Speed given to a frame pair without any marker in both: no window prefers it, and unlike
@@ -46,17 +49,16 @@ def find_static_window(
     *,
     window_s: float = 1.0,
     time_range_s: tuple[float, float] | None = None,
+    rule: FrameRule = enclosing_rows,
 ) -> StaticWindow:
-    """The `window_s` with the least marker motion, or the frames of `time_range_s` (s)."""
+    """The `window_s` with the least marker motion, or the frames `rule` picks for
+    `time_range_s` (s, on the trial's clock: a TRC starting at 2 s and (2.5, 3.5) give the
+    frames at 2.5-3.5 s); the default rule is OpenSim's ScaleTool's (markers.time_range)."""
     F = markers.n_frames
     if time_range_s is not None:
-        a, b = time_range_s
-        start, stop = round(a * markers.rate_hz), round(b * markers.rate_hz) + 1
-        if not 0 <= start < stop <= F:
-            raise MarkerError(
-                f"{markers.metadata.source_file}: time range {a}-{b} s is outside the trial "
-                f"(0-{(F - 1) / markers.rate_hz:.2f} s)"
-            )
+        start, stop = frames_in_range(
+            markers.time_s, time_range_s, rule=rule, source=markers.metadata.source_file
+        )
     else:
         n = min(F, max(2, round(window_s * markers.rate_hz)))
         speed = np.nan_to_num(_speeds(markers), nan=_NO_SPEED_M_S) if F > 1 else np.zeros(1)
@@ -77,12 +79,15 @@ def describe_window(markers: MarkerTrajectories, start: int, stop: int) -> Stati
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN markers are reported elsewhere
         std = np.linalg.norm(np.nanstd(part, axis=0), axis=1)
     worst = int(np.nanargmax(np.nan_to_num(std, nan=-1.0)))
+    first_s = markers.start_time_s
     return StaticWindow(
         start=start,
         stop=stop,
         mean_speed_m_s=float(np.nanmean(speeds)) if np.isfinite(speeds).any() else 0.0,
         max_std_m=float(np.nan_to_num(std[worst])),
         worst_marker=markers.labels[worst],
+        start_time_s=first_s + start / markers.rate_hz,
+        end_time_s=first_s + (stop - 1) / markers.rate_hz,
     )
 
 

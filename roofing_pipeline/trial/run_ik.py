@@ -163,6 +163,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         "root_coordinates": ROOT_CONVENTIONS[subject.human.root.kind],
         "rate_hz": markers.rate_hz,
         "first_frame": markers.first_frame,
+        "start_time_s": markers.start_time_s,
         "input_file": str(trial_path),
         "input_sha256": input_sha256,
         "subject_dir": str(subject_dir),
