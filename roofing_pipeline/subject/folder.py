@@ -66,6 +66,20 @@ def static_fit_dict(fit: StaticFit) -> dict:
     }
 
 
+def _window_dict(window) -> dict:
+    """A static window: its frames [start, stop), times (s, the trial's clock), motion, and
+    where it came from."""
+    return {
+        "start_frame": window.start,
+        "stop_frame": window.stop,
+        "start_time_s": window.start_time_s,
+        "end_time_s": window.end_time_s,
+        "mean_speed_m_s": window.mean_speed_m_s,
+        "max_std_m": window.max_std_m,
+        "source": window.source,
+    }
+
+
 def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str) -> dict:
     """The JSON-ready scale report (distances in metres, factors dimensionless).
 
@@ -90,14 +104,8 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
             for p in subject.factors.pairs
         ],
         "missing_pairs": [list(p) for p in subject.factors.missing_pairs],
-        "static_window": {
-            "start_frame": subject.window.start,
-            "stop_frame": subject.window.stop,
-            "start_time_s": subject.window.start_time_s,
-            "end_time_s": subject.window.end_time_s,
-            "mean_speed_m_s": subject.window.mean_speed_m_s,
-            "max_std_m": subject.window.max_std_m,
-        },
+        "static_window": _window_dict(subject.window),
+        "placement_window": _window_dict(subject.placement_frames),
         "standing_height_m": subject.standing_height_m,
         "mass_kg": subject.options.mass_kg,
         "pooled_left_right": subject.options.pooled,
@@ -128,7 +136,7 @@ def static_pose_mot(subject: ScaledSubject) -> str:
     root = human.root.coordinates(pose.p_lab_root_m, pose.R_lab_root, R_model_lab)
     values = np.concatenate([root, human.coordinate_map.full(pose.coordinates)])[None]
     names = coordinate_names(human)
-    time_s = np.array([subject.window.start_time_s])
+    time_s = np.array([subject.placement_frames.start_time_s])
     rows = ik_text.mot_rows(time_s, coordinate_rotational(human), values)
     body = "\n".join("\t".join(f"{v:.10g}" for v in row) for row in rows)
     return ik_text.mot_header("static pose", 1, names) + body + "\n"

@@ -1,6 +1,8 @@
 """Scale an imported OpenSim model to a subject: ScaleTool factors, then MarkerPlacer.
 
-The static window's frames give per-body, per-axis factors (model.osim_scaling); the model
+The ModelScaler's frames give per-body, per-axis factors (model.osim_scaling), the
+MarkerPlacer's frames the static pose, each from its own window (subject.static.choose_window:
+--time-range, else the setup's time range on its own static, else the stillest second); the model
 document is scaled and read back, so the written .osim and the model the IK uses are the same;
 the static pose is solved with the marker set's placement weights and the definition's placement
 coordinate tasks, unfixed markers are moved onto it, and the placed markers are written into
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roofing_pipeline.markers.time_range import enclosing_rows, within_rows
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_marker_offsets
 from roofing_pipeline.model.human import HumanModel
@@ -26,7 +29,7 @@ from roofing_pipeline.osim.document import MarkerRecord, document_from_tree, par
 from roofing_pipeline.osim.marker_xml import with_markers
 from roofing_pipeline.subject.fit import fit_and_place, static_settings
 from roofing_pipeline.subject.records import ScaledSubject, ScaleOptions
-from roofing_pipeline.subject.static import check_still, find_static_window
+from roofing_pipeline.subject.static import check_still, choose_window
 
 
 def write_markers(tree: ET.ElementTree, version: int, markerset: MarkerSet) -> ET.ElementTree:
@@ -59,7 +62,20 @@ def scale_osim_subject(
     path = definition.osim_path()
     document = parse_document(path, expect=("Model",))
     tree, version = document.tree, document.version
-    window = find_static_window(static, time_range_s=options.time_range_s)
+    window = choose_window(
+        static,
+        time_range_s=options.time_range_s,
+        setup=definition.scaler_window,
+        rule=enclosing_rows,
+        tool="ModelScaler",
+    )
+    placement = choose_window(
+        static,
+        time_range_s=options.time_range_s,
+        setup=definition.placer_window,
+        rule=within_rows,
+        tool="MarkerPlacer",
+    )
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)
     scale = definition.scale
@@ -86,12 +102,13 @@ def scale_osim_subject(
         human,
         scale_marker_offsets(markerset, lambda body: factors.factors.get(body, 1.0)),
         static,
-        window,
+        placement,
         settings,
         cache_dir=cache_dir,
         place=bool(scale.get("marker_placement", True)),
     )
     text = _text(write_markers(scaled_tree, version, fit.markerset))
     return ScaledSubject(
-        human, text, fit.markerset, factors, window, fit.before, fit.after, None, options
-    )
+        human, text, fit.markerset, factors, window, fit.before, fit.after, None, options,
+        placement,
+    )  # fmt: skip

@@ -41,6 +41,8 @@ class ScaledSubject:
     model_text: the scaled model file (URDF, or .osim with the placed markers), to be
         written as MODEL_FILES[kind] in the subject folder.
     factors: per segment (URDF models) or per body and axis (OpenSim models, BodyFactors).
+    window: the frames the factors were measured on; placement_window: those of the static
+        pose markers were placed on (None: `window`'s).
     fit_before / fit_after: static fit errors before and after marker placement.
     standing_height_m: top of the head to the soles in the standing pose, from the meshes
         (None for models without meshes).
@@ -55,3 +57,8 @@ class ScaledSubject:
     fit_after: StaticFit
     standing_height_m: float | None
     options: ScaleOptions
+    placement_window: StaticWindow | None = None
+
+    @property
+    def placement_frames(self) -> StaticWindow:
+        return self.window if self.placement_window is None else self.placement_window

@@ -12,6 +12,7 @@ import pinocchio as pin
 
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.lab_frame import check_static_up
+from roofing_pipeline.markers.time_range import enclosing_rows
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
 from roofing_pipeline.model.build import build_human_model
@@ -23,7 +24,7 @@ from roofing_pipeline.model.scaling import measure_scale_factors
 from roofing_pipeline.subject.fit import fit_and_place, static_settings
 from roofing_pipeline.subject.osim import scale_osim_subject
 from roofing_pipeline.subject.records import MODEL_FILES, ScaledSubject, ScaleOptions
-from roofing_pipeline.subject.static import check_still, find_static_window
+from roofing_pipeline.subject.static import check_still, choose_window
 
 
 def standing_height_m(human: HumanModel, *, urdf_xml: str | None = None) -> float:
@@ -66,7 +67,9 @@ def scale_subject(
     )
     if definition.kind == "osim":
         return scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
-    window = find_static_window(static, time_range_s=options.time_range_s)
+    window = choose_window(
+        static, time_range_s=options.time_range_s, setup=None, rule=enclosing_rows, tool=""
+    )
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)
     factors = measure_scale_factors(

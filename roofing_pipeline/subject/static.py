@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 
@@ -9,6 +10,9 @@ import numpy as np
 
 from roofing_pipeline.markers.time_range import FrameRule, enclosing_rows, frames_in_range
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.model.definition import SetupWindow
+
+STILLEST = "the stillest second"
 
 
 @dataclass(frozen=True)
@@ -19,6 +23,8 @@ class StaticWindow:
     max_std_m: the largest per-marker positional standard deviation in the window.
     worst_marker: the marker with that deviation.
     start_time_s, end_time_s: times of its first and last frames (s, the trial's clock).
+    source: where the window came from (--time-range, a setup's time range, the stillest
+        second), as the report says it.
     """
 
     start: int
@@ -28,6 +34,7 @@ class StaticWindow:
     worst_marker: str
     start_time_s: float = 0.0
     end_time_s: float = 0.0
+    source: str = STILLEST
 
 
 # Speed given to a frame pair without any marker in both: no window prefers it, and unlike
@@ -50,6 +57,7 @@ def find_static_window(
     window_s: float = 1.0,
     time_range_s: tuple[float, float] | None = None,
     rule: FrameRule = enclosing_rows,
+    clip: bool = False,
 ) -> StaticWindow:
     """The `window_s` with the least marker motion, or the frames `rule` picks for
     `time_range_s` (s, on the trial's clock: a TRC starting at 2 s and (2.5, 3.5) give the
@@ -57,7 +65,11 @@ def find_static_window(
     F = markers.n_frames
     if time_range_s is not None:
         start, stop = frames_in_range(
-            markers.time_s, time_range_s, rule=rule, source=markers.metadata.source_file
+            markers.time_s,
+            time_range_s,
+            rule=rule,
+            clip=clip,
+            source=markers.metadata.source_file,
         )
     else:
         n = min(F, max(2, round(window_s * markers.rate_hz)))
@@ -69,6 +81,28 @@ def find_static_window(
             start = int(np.argmin(csum[n - 1 :] - csum[: len(csum) - n + 1]))
         stop = start + n
     return describe_window(markers, start, stop)
+
+
+def choose_window(
+    markers: MarkerTrajectories,
+    *,
+    time_range_s: tuple[float, float] | None,
+    setup: SetupWindow | None,
+    rule: FrameRule,
+    tool: str,
+) -> StaticWindow:
+    """The static frames of one step of scaling: those of `time_range_s` (--time-range,
+    s on the trial's clock), else those of the setup's time range when the static is the
+    setup's own marker file (as OpenSim's ScaleTool uses it, clipped to the trial), else the
+    stillest second. rule: OpenSim's frame rule of that step; tool: its name, for `source`."""
+    if time_range_s is not None:
+        window = find_static_window(markers, time_range_s=time_range_s, rule=rule)
+        return dataclasses.replace(window, source="--time-range")
+    if setup is not None and setup.applies_to(markers.metadata.source_file):
+        window = find_static_window(markers, time_range_s=setup.time_range_s, rule=rule, clip=True)
+        a, b = setup.time_range_s
+        return dataclasses.replace(window, source=f"the {tool}'s time range {a:g}-{b:g} s")
+    return find_static_window(markers)
 
 
 def describe_window(markers: MarkerTrajectories, start: int, stop: int) -> StaticWindow:
