@@ -1,9 +1,9 @@
 """The model definition (models/NAME.toml or a model folder's model.toml).
 
 It names the model file (a URDF, or an OpenSim .osim for a folder written by `import-osim`),
-the lab-to-model rotation, the segments one scale factor covers, the 14 dataset keypoints, and
-what the IK needs to know of the model (cold-start stages, coupled coordinates). The format is
-described in docs/models.md.
+the lab-to-model rotation, the segments one scale factor covers, the dataset keypoints the model
+has (any of the 14, in their order), and what the IK needs to know of the model (cold-start
+stages, coupled coordinates). The format is described in docs/models.md.
 """
 
 from __future__ import annotations
@@ -31,6 +31,28 @@ KEYPOINT_ORDER = (
     "pelvis", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle",
     "back", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist",
 )  # fmt: skip
+
+
+def keypoint_order_problem(names: tuple[str, ...]) -> str | None:
+    """Why `names` is not a subset of KEYPOINT_ORDER in that order, or None if it is.
+
+    A model may lack keypoints (an arm-less model has no shoulders): each one it has keeps
+    its place in the training repository's order, so consumers can map it to its slot.
+    """
+    unknown = [n for n in names if n not in KEYPOINT_ORDER]
+    if unknown:
+        return f"unknown keypoint {unknown[0]!r} (known: {', '.join(KEYPOINT_ORDER)})"
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        return f"keypoint {twice[0]!r} is listed twice"
+    if list(names) != sorted(names, key=KEYPOINT_ORDER.index):
+        return f"keypoints must follow the order {', '.join(KEYPOINT_ORDER)}"
+    return None
+
+
+def missing_keypoints(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The keypoints of KEYPOINT_ORDER that `names` lacks, in that order."""
+    return tuple(n for n in KEYPOINT_ORDER if n not in names)
 
 
 @dataclass(frozen=True)
@@ -107,6 +129,20 @@ class ModelDefinition:
         path = self.folder / "markersets" / f"{name}.toml"
         return path if self.kind == "osim" and path.is_file() else None
 
+    @property
+    def keypoint_names(self) -> tuple[str, ...]:
+        """The model's keypoints, in KEYPOINT_ORDER (a subset of it)."""
+        return tuple(k.name for k in self.keypoints)
+
+    @property
+    def missing_keypoints(self) -> tuple[str, ...]:
+        """The keypoints of KEYPOINT_ORDER the model lacks (no joint of it is one)."""
+        return missing_keypoints(self.keypoint_names)
+
+    def has_keypoint(self, name: str) -> bool:
+        """Whether the model has the keypoint `name` (one of KEYPOINT_ORDER)."""
+        return name in self.keypoint_names
+
 
 def resolve_model(name_or_path: str | Path) -> Path:
     """The definition file of `--model`: a model folder, a .toml file, or a shipped name."""
@@ -179,7 +215,9 @@ def load_model_definition(name_or_path: str | Path = GENERATOR_MODEL) -> ModelDe
         raise ConfigError(f"{path}: missing field {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: malformed field ({exc})") from None
-    names = tuple(k.name for k in keypoints)
-    if names != KEYPOINT_ORDER:
-        raise ConfigError(f"{path}: keypoints must be {', '.join(KEYPOINT_ORDER)} in that order")
+    problem = keypoint_order_problem(definition.keypoint_names)
+    if not keypoints:  # the IK outputs need one frame; import-osim always maps the root
+        problem = "none given: a model needs one keypoint at least (the pelvis: its root joint)"
+    if problem:
+        raise ConfigError(f"{path}: [[keypoints]]: {problem}")
     return definition
