@@ -105,11 +105,6 @@ def _case(name: str, inputs: Path, data: Path) -> tuple[list[str], list[str]]:
     if name == "root_with_three_coordinates":  # the keypoint mapping asks for the root first
         path = _test_model(inputs, "pinned.osim", V4, ground_pelvis=_pinned_root)
         return [str(path)], [str(path), "one joint to ground with six coordinates", "ground_pelvis"]
-    if name == "no_knee":
-        path = _test_model(
-            inputs, "no_knee.osim", V4, knee_r=lambda j: dataclasses.replace(j, name="joint_7")
-        )
-        return [str(path)], [str(path), "no joint looks like the r_knee", "knee.*_r$"]
     raise KeyError(name)
 
 
@@ -138,7 +133,6 @@ CASES = [
     "measurement_with_missing_marker",
     "root_not_free",
     "root_with_three_coordinates",
-    "no_knee",
 ]
 
 

@@ -40,5 +40,10 @@ def run(args: argparse.Namespace) -> int:
         f"after the root's six), {result.n_markers} markers, {result.n_measurements} scale "
         "measurements"
     )
+    if result.missing_keypoints:
+        print(
+            f"note: no joint matched {len(result.missing_keypoints)} of the 14 keypoints, "
+            f"left out of model.toml: {', '.join(result.missing_keypoints)} (docs/models.md)"
+        )
     print(f"wrote {result.folder}/ (model.osim, model.toml, markerset.toml)")
     return 0

@@ -49,6 +49,7 @@ class ImportResult:
     n_free: int
     n_markers: int
     n_measurements: int
+    missing_keypoints: tuple[str, ...] = ()  # of the 14, those no joint of the model is
 
 
 def _measurements(
@@ -197,4 +198,5 @@ def import_osim(
         n_free=len(written.free_coordinates),
         n_markers=len(records),
         n_measurements=len(markerset.measurements),
+        missing_keypoints=definition.missing_keypoints,
     )

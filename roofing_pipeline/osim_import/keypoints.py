@@ -4,14 +4,16 @@ Each keypoint is a joint centre (the joint's child frame) and the rotation of a 
 relative to a parent body. The joints are found by name, as full-body OpenSim models name
 them (Rajagopal, Hamner/gait2392, Pose2Sim: hip_r, walker_knee_r or knee_r, ankle_r, back,
 acromial_r or shoulder_r, elbow_r, radius_hand_r or wrist_r); the user can edit the result.
+A keypoint no joint matches is absent from the model (an arm-less model such as gait2354 has
+no shoulders, elbows or wrists): model.toml names it in a comment, and the dataset writes it
+as NaN (docs/models.md).
 """
 
 from __future__ import annotations
 
 import re
 
-from roofing_pipeline.errors import ModelError
-from roofing_pipeline.model.definition import KEYPOINT_ORDER, KeypointDef
+from roofing_pipeline.model.definition import KEYPOINT_ORDER, KeypointDef, missing_keypoints
 from roofing_pipeline.osim.document import JointRecord, OsimDocument
 
 # (keypoint, joint name patterns, hinge); "{s}" is r or l. First match wins.
@@ -46,11 +48,6 @@ def _find(doc: OsimDocument, patterns: list[str], side: str | None) -> JointReco
     return None
 
 
-def _tried(patterns: list[str], side: str | None) -> str:
-    """The joint-name patterns searched, for an error message (rename a joint to match)."""
-    return "joint names searched: " + ", ".join(_filled(patterns, side))
-
-
 def _foot(doc: OsimDocument, ankle: JointRecord, side: str) -> str:
     regex = re.compile(_FOOT_BODY.format(s=side), re.IGNORECASE)
     for body in doc.bodies:
@@ -60,26 +57,36 @@ def _foot(doc: OsimDocument, ankle: JointRecord, side: str) -> str:
 
 
 def map_keypoints(doc: OsimDocument) -> tuple[KeypointDef, ...]:
-    """The 14 keypoints on `doc`'s joints; ModelError naming a keypoint no joint matches."""
+    """The keypoints `doc`'s joints match, in KEYPOINT_ORDER; the others are left out (the
+    pelvis, the root joint, is always there)."""
     root = doc.root_joint()
     found: dict[str, KeypointDef] = {
         "pelvis": KeypointDef("pelvis", root.name, "world", root.child.body)
     }
     back = _find(doc, _BACK, None)
-    if back is None:
-        raise ModelError(f"{doc.path}: no joint looks like the back ({_tried(_BACK, None)})")
-    found["back"] = KeypointDef("back", back.name, back.parent.body, back.child.body)
+    if back is not None:
+        found["back"] = KeypointDef("back", back.name, back.parent.body, back.child.body)
     for side in ("r", "l"):
         for part, (patterns, hinge) in _PATTERNS.items():
             name = f"{side}_{part}"
             joint = _find(doc, patterns, side)
-            if joint is None:
-                raise ModelError(
-                    f"{doc.path}: no joint looks like the {name} ({_tried(patterns, side)})"
-                )
-            child = _foot(doc, joint, side) if part == "ankle" else joint.child.body
-            found[name] = KeypointDef(name, joint.name, joint.parent.body, child, hinge)
-    return tuple(found[name] for name in KEYPOINT_ORDER)
+            if joint is not None:
+                child = _foot(doc, joint, side) if part == "ankle" else joint.child.body
+                found[name] = KeypointDef(name, joint.name, joint.parent.body, child, hinge)
+    return tuple(found[name] for name in KEYPOINT_ORDER if name in found)
+
+
+def missing_keypoints_comment(keypoints: tuple[KeypointDef, ...]) -> list[str]:
+    """model.toml comment lines naming the keypoints no joint matched (none: one line)."""
+    missing = missing_keypoints(tuple(k.name for k in keypoints))
+    if not missing:
+        return ["# Every one of the 14 keypoints matched a joint."]
+    return [
+        f"# Missing keypoints (no joint matched): {', '.join(missing)}.",
+        "# export-h5 writes them as NaN (keypoints_present false); to-kinematicnet, which needs",
+        "# all 14, refuses such a dataset. To add one, write its [[keypoints]] table in its",
+        "# place in the order above (docs/models.md).",
+    ]
 
 
 def keypoints_toml(keypoints: tuple[KeypointDef, ...]) -> str:

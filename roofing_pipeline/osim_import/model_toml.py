@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from roofing_pipeline.model.definition import KeypointDef
+from roofing_pipeline.model.definition import KEYPOINT_ORDER, KeypointDef
 from roofing_pipeline.osim.document import OsimDocument
 from roofing_pipeline.osim.setups import ScaleSetup
-from roofing_pipeline.osim_import.keypoints import keypoints_toml
+from roofing_pipeline.osim_import.keypoints import keypoints_toml, missing_keypoints_comment
 
 VICON_R_MODEL_LAB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))
 
@@ -25,28 +25,28 @@ def cold_start_stages(
     doc: OsimDocument, keypoints: tuple[KeypointDef, ...], segments: dict[str, tuple[str, ...]]
 ) -> list[list[str]]:
     """Proximal segments first (pelvis, trunk and what hangs on it, thighs, upper arms), then
-    shanks and forearms; the rest comes last."""
+    shanks and forearms; the rest comes last. Keypoints the model lacks add nothing (an
+    arm-less model: pelvis, trunk and thighs, then shanks)."""
     seg = {body: name for name, bodies in segments.items() for body in bodies}
-    kp = {k.name: k for k in keypoints}
     joints = {j.name: j for j in doc.joints}
-    trunk = seg[joints[kp["back"].joint].child.body]
-    shoulders = {kp["r_shoulder"].joint, kp["l_shoulder"].joint}
-    first = {seg[joints[kp["pelvis"].joint].child.body], trunk}
-    for name in ("r_hip", "l_hip", "r_shoulder", "l_shoulder"):
-        first.add(seg[joints[kp[name].joint].child.body])
-    for j in doc.joints:
-        if seg.get(j.parent.body) == trunk and j.name not in shoulders:
-            first.add(seg[j.child.body])
-    second = set()
-    for name in ("r_knee", "l_knee", "r_elbow", "l_elbow"):
-        second.add(seg[joints[kp[name].joint].child.body])
-    forearms = {seg[joints[kp[n].joint].child.body] for n in ("r_elbow", "l_elbow")}
-    for j in doc.joints:
-        if seg.get(j.parent.body) in forearms and j.name not in (
-            kp["r_wrist"].joint,
-            kp["l_wrist"].joint,
-        ):
-            second.add(seg[j.child.body])
+    kp = {k.name: joints[k.joint] for k in keypoints if k.joint in joints}
+
+    def children(names) -> set[str]:
+        return {seg[kp[n].child.body] for n in names if n in kp}
+
+    def hanging(parents: set[str], but: set[str]) -> set[str]:
+        """Segments moved by a joint whose parent is in `parents`, other than the joints of
+        the keypoints `but`."""
+        skip = {kp[n].name for n in but if n in kp}
+        return {seg[j.child.body] for j in doc.joints
+                if seg.get(j.parent.body) in parents and j.name not in skip}  # fmt: skip
+
+    trunk = children(["back"])
+    first = {seg[doc.root_joint().child.body], *trunk}
+    first |= children(["r_hip", "l_hip", "r_shoulder", "l_shoulder"])
+    first |= hanging(trunk, {"r_shoulder", "l_shoulder"})  # the head, a shoulder girdle
+    second = children(["r_knee", "l_knee", "r_elbow", "l_elbow"])
+    second |= hanging(children(["r_elbow", "l_elbow"]), {"r_wrist", "l_wrist"})
     order = list(segments)
     return [
         [s for s in order if s in first],
@@ -126,8 +126,12 @@ def definition_toml(
         "# belong to its IK task set, and suit its markers only).",
         "",
         *_scale_section(setup),
-        "# The 14 dataset keypoints: the centre of `joint` (its child frame) and the rotation of",
-        "# child_body relative to parent_body, stored as intrinsic ZXY degrees (z, x, y).",
+        "# The dataset keypoints: the centre of `joint` (its child frame) and the rotation of",
+        "# child_body relative to parent_body, stored as intrinsic ZXY degrees (z, x, y). Any of",
+        "# the 14, in this order:",
+        f"# {', '.join(KEYPOINT_ORDER[:7])},",
+        f"# {', '.join(KEYPOINT_ORDER[7:])}.",
+        *missing_keypoints_comment(keypoints),
         keypoints_toml(keypoints),
     ]
     return "\n".join(lines)
