@@ -9,6 +9,7 @@ import numpy as np
 
 from roofing_pipeline.ik.pose_maker import DerivedRotations, PoseOutputs, derived_rotations
 from roofing_pipeline.ik.track import ChunkResult
+from roofing_pipeline.model.definition import missing_keypoints
 from roofing_pipeline.rotations import matrix_to_6d
 
 COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
@@ -76,7 +77,10 @@ class IKH5Writer:
             "rad" if r else "m" for r in np.asarray(coordinate_rotational, bool)
         ]
         h5["marker_errors_m"].attrs["names"] = list(marker_names)
+        # The model's keypoints only (any of the 14, in their order); the others are named
+        # so that a reader need not know the 14 (docs/dataset_h5.md, ik.h5 keypoints).
         h5.create_dataset("keypoint_names", data=np.array(keypoint_names, dtype="S"))
+        h5.attrs["missing_keypoints"] = json.dumps(list(missing_keypoints(keypoint_names)))
         h5.create_dataset("marker_names", data=np.array(marker_names, dtype="S"))
         self.hinge = hinge.astype(bool)
         self._rows = 0  # frames written, the length of every per-frame dataset
