@@ -15,8 +15,9 @@ class ExportSettings:
     black_threshold: mean intensity (0-255) below which a frame counts as black and is skipped.
     frame_step: keep every n-th video frame (1 = all).
     min_keypoints_in_image: a view counts as visible when at least this many of the 14
-        keypoints project in front of the camera and inside the image (14: all of them, so
-        that every stored box contains every keypoint); other views get an all-zero box.
+        keypoints (of those the model has, if fewer) project in front of the camera and
+        inside the image (14: all of them, so that every stored box contains every
+        keypoint); other views get an all-zero box.
     """
 
     bbox_margin_px: float = 100.0

@@ -103,7 +103,12 @@ def _existing(out_path: Path, jobs, settings: ExportSettings):
         present = tuple(
             (j.subject, j.trial.name) for j in jobs if writer.has_recording(j.subject, j.trial.name)
         )
-        common = DatasetCommon(writer.camera_names, tuple(writer.hinge.tolist()), flag_bits)
+        common = DatasetCommon(
+            writer.camera_names,
+            tuple(writer.hinge.tolist()),
+            flag_bits,
+            tuple(writer.keypoints_present.tolist()),
+        )
     return common, present
 
 
@@ -134,7 +139,12 @@ def plan_export(
         common, present = _existing(out_path, jobs, settings)
     else:
         ik = read_ik_h5(jobs[0].ik_h5)
-        common = DatasetCommon(tuple(jobs[0].trial.videos), tuple(ik.hinge.tolist()), ik.flag_bits)
+        common = DatasetCommon(
+            tuple(jobs[0].trial.videos),
+            tuple(ik.hinge.tolist()),
+            ik.flag_bits,
+            tuple(ik.keypoints_present.tolist()),
+        )
         present = ()
     todo = [j for j in jobs if (j.subject, j.trial.name) not in present]
     path = session.path

@@ -86,6 +86,13 @@ def _names(ds: h5py.Dataset) -> list[str]:
     return list(ds.asstr()[()])
 
 
+def keypoints_present(h5: h5py.File) -> np.ndarray:
+    """(K,) bool: the root attribute keypoints_present; a file written before it had every
+    keypoint."""
+    stored = h5.attrs.get(layout.PRESENT_ATTR)
+    return np.ones(len(h5["keypoint_names"]), bool) if stored is None else np.asarray(stored, bool)
+
+
 class DatasetWriter:
     """Appends recordings and their samples to an open dataset file."""
 
@@ -94,6 +101,7 @@ class DatasetWriter:
         self.crops = str(h5.attrs["crops"])
         self.camera_names = tuple(_names(h5["camera_names"]))
         self.hinge = h5["hinge"][()]
+        self.keypoints_present = keypoints_present(h5)
         self._sample_keys = {
             s.name for s in layout.LAYOUT if s.shape[0] == "N" and layout.present(s, self.crops)
         }
@@ -109,8 +117,13 @@ class DatasetWriter:
         settings: ExportSettings,
         flag_bits: Mapping[str, int],
         versions: Mapping[str, str],
+        present: np.ndarray | None = None,
     ) -> DatasetWriter:
-        """Write the root attributes and empty datasets of a new file."""
+        """Write the root attributes and empty datasets of a new file.
+
+        present: (K,) the keypoints_present mask (default: every keypoint present).
+        """
+        present = np.ones(len(keypoint_names), bool) if present is None else present
         mode = crop_mode(settings)
         h5.attrs.update(
             {
@@ -122,6 +135,7 @@ class DatasetWriter:
                 "versions": json.dumps(dict(versions)),
                 "flag_bits": json.dumps(dict(flag_bits)),
                 "units": UNITS,
+                layout.PRESENT_ATTR: np.asarray(present, bool),
             }
         )
         dims = {"C": len(camera_names), "K": len(keypoint_names), "P": settings.crop_size_px}
@@ -131,9 +145,9 @@ class DatasetWriter:
         h5["camera_names"][:] = list(camera_names)
         h5["keypoint_names"][:] = list(keypoint_names)
         h5["hinge"][:] = np.asarray(hinge, bool)
-        # Every one of the 14 keypoints has a DoF in our model; the flag is kept for readers
-        # that also take models whose joints may store zeros.
-        h5["rotation_has_dof"][:] = np.ones(len(keypoint_names), bool)
+        # Every keypoint a model has has a DoF in it; the flag is kept for readers that also
+        # take models whose joints may store zeros. A keypoint it lacks has none (NaN).
+        h5["rotation_has_dof"][:] = np.asarray(present, bool)
         h5.create_group(layout.SPLIT_GROUP)
         return cls(h5)
 

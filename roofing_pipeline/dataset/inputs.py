@@ -22,7 +22,7 @@ from roofing_pipeline.config.session import TrialConfig
 from roofing_pipeline.errors import CalibrationError, ConfigError, InputFileError, VideoError
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.ik.text import marker_error_rows
-from roofing_pipeline.model.definition import KEYPOINT_ORDER
+from roofing_pipeline.model.definition import KEYPOINT_ORDER, keypoint_order_problem
 
 IK_H5 = "ik.h5"  # name of the ik step's output in a trial folder (trial.run_ik.IK_H5)
 _IK_DATASETS = (
@@ -38,14 +38,19 @@ _IK_DATASETS = (
     "hinge",
 )
 
+_PER_KEYPOINT = _IK_DATASETS[1:6]  # (F, K, ...): keypoints and their rotations
+
 
 @dataclass(frozen=True)
 class IKTrial:
-    """What the dataset takes from a trial's ik.h5 (F mocap samples, K = 14 keypoints).
+    """What the dataset takes from a trial's ik.h5 (F mocap samples, K = 14 keypoint slots,
+    in KEYPOINT_ORDER whatever keypoints the model has).
 
     keypoints_lab_m: (F, K, 3) m, lab frame; rotation_*: (F, K, ...) local rotations as in
     ik.h5 (matrix, ZXY degrees (z, x, y), quaternion wxyz, 6D); flags: (F,) FrameFlag bits;
     marker_rms_m, marker_max_m: (F,) over the markers present; NaN rows where not solved.
+    keypoints_present: (K,) False for a keypoint the model lacks (its slots are NaN in
+        every frame); hinge is False there.
     R_lab_file: (3, 3) rotation the trial's marker file was read with (v_lab = R_lab_file
         v_file; identity for a Z-up lab): the calibration of a Y-up lab needs it too.
     """
@@ -65,6 +70,7 @@ class IKTrial:
     flag_bits: dict
     input_sha256: str
     R_lab_file: np.ndarray = field(default_factory=lambda: np.eye(3))
+    keypoints_present: np.ndarray = field(default_factory=lambda: np.ones(14, bool))
 
     @property
     def n_samples(self) -> int:
@@ -72,9 +78,31 @@ class IKTrial:
 
     @property
     def solved(self) -> np.ndarray:
-        """(F,) True where the frame was solved (no NOT_SOLVED flag, finite keypoints)."""
-        finite = np.isfinite(self.keypoints_lab_m).all(axis=(1, 2))
+        """(F,) True where the frame was solved (no NOT_SOLVED flag, finite keypoints of
+        those the model has)."""
+        present = self.keypoints_lab_m[:, self.keypoints_present]
+        finite = np.isfinite(present).all(axis=(1, 2))
         return finite & ((self.flags & FrameFlag.NOT_SOLVED) == 0)
+
+
+def _in_slots(values: np.ndarray, slots: np.ndarray, *, fill) -> np.ndarray:
+    """(F, 14, ...) from (F, K, ...) values of the keypoints at `slots` (K,) of KEYPOINT_ORDER:
+    `fill` in the other slots (NaN: a keypoint the model lacks)."""
+    if len(slots) == len(KEYPOINT_ORDER):  # every keypoint: as read, no copy
+        return values
+    out = np.full((values.shape[0], len(KEYPOINT_ORDER), *values.shape[2:]), fill, values.dtype)
+    out[:, slots] = values
+    return out
+
+
+def _keypoint_slots(path: Path, h5: h5py.File) -> np.ndarray:
+    """Slots in KEYPOINT_ORDER of the ik.h5's keypoints; InputFileError if they are not a
+    subset of the 14 in that order."""
+    names = tuple(n.decode() if isinstance(n, bytes) else n for n in h5["keypoint_names"])
+    problem = keypoint_order_problem(names) if names else "no keypoint"
+    if problem:
+        raise InputFileError(path, f"keypoint_names: {problem}")
+    return np.array([KEYPOINT_ORDER.index(n) for n in names], np.int64)
 
 
 def read_ik_h5(path: str | Path) -> IKTrial:
@@ -89,24 +117,27 @@ def read_ik_h5(path: str | Path) -> IKTrial:
         missing += [a for a in ("rate_hz", "flag_bits") if a not in h5.attrs]
         if missing:
             raise InputFileError(path, f"not an ik.h5: {missing[0]!r} is missing")
-        names = tuple(n.decode() if isinstance(n, bytes) else n for n in h5["keypoint_names"])
-        if names != KEYPOINT_ORDER:
-            raise InputFileError(path, f"keypoint_names {names} are not {KEYPOINT_ORDER}")
+        slots = _keypoint_slots(path, h5)
         errors = h5["marker_errors_m"][()]
         rows = marker_error_rows(np.zeros(len(errors)), errors)
+        # Missing keypoints take NaN in every frame (positions and rotations alike).
+        kp = {k: _in_slots(h5[k][()], slots, fill=np.nan) for k in _PER_KEYPOINT}
+        present = np.zeros(len(KEYPOINT_ORDER), bool)
+        present[slots] = True
         return IKTrial(
             path=path,
             rate_hz=float(h5.attrs["rate_hz"]),
             time_s=h5["time_s"][()],
-            keypoints_lab_m=h5["keypoints_lab_m"][()],
-            rotation_matrix=h5["rotations/matrix"][()],
-            rotation_zxy_deg=h5["rotations/zxy_deg"][()],
-            rotation_quat_wxyz=h5["rotations/quat_wxyz"][()],
-            rotation_6d=h5["rotations/6d"][()],
+            keypoints_lab_m=kp["keypoints_lab_m"],
+            rotation_matrix=kp["rotations/matrix"],
+            rotation_zxy_deg=kp["rotations/zxy_deg"],
+            rotation_quat_wxyz=kp["rotations/quat_wxyz"],
+            rotation_6d=kp["rotations/6d"],
             flags=h5["flags"][()].astype(np.uint16),
             marker_rms_m=rows[:, 2],
             marker_max_m=rows[:, 3],
-            hinge=h5["hinge"][()].astype(bool),
+            hinge=_in_slots(h5["hinge"][()].astype(bool)[None], slots, fill=False)[0],
+            keypoints_present=present,
             flag_bits=json.loads(h5.attrs["flag_bits"]),
             input_sha256=str(h5.attrs.get("input_sha256", "")),
             R_lab_file=np.array(

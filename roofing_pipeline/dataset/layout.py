@@ -3,7 +3,8 @@
 Shapes use named dimensions: N samples, R recordings (one per (subject, trial) pair),
 S subjects, A trial names, C cameras, K keypoints (14), P crop side (root attribute
 crop_size_px). N, R, S and A grow when trials are appended. Every dataset carries the
-attributes `units` and `convention` of its spec.
+attributes `units` and `convention` of its spec. A model without some keypoints (no arms)
+still fills the 14 slots: NaN in those, marked by the root attribute keypoints_present.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ ROOT_ATTRS = {
     "flag_bits": "JSON {flag name: bit} of samples/flags (from ik.h5)",
     "units": "summary of the unit conventions",
 }
+# (K,) bool, False for a keypoint the model lacks (NaN in every sample); files written
+# before it had every keypoint, and may lack it.
+PRESENT_ATTR = "keypoints_present"
 # Subject names of each split part live in split/<part> (S_part,) str datasets.
 SPLIT_GROUP = "split"
 
@@ -195,7 +199,20 @@ def _check_attrs(h5: h5py.File) -> list[str]:
         problems.append(f"format_version {h5.attrs.get('format_version')!r} is not 1")
     if h5.attrs.get("crops") not in CROP_MODES:
         problems.append(f"attribute crops is {h5.attrs.get('crops')!r}, not one of {CROP_MODES}")
-    return problems
+    return problems + _check_present(h5)
+
+
+def _check_present(h5: h5py.File) -> list[str]:
+    """The keypoints_present attribute, when there: one bool per keypoint, one True at least."""
+    if PRESENT_ATTR not in h5.attrs:
+        return []
+    mask = np.asarray(h5.attrs[PRESENT_ATTR])
+    n = len(h5["keypoint_names"]) if "keypoint_names" in h5 else -1
+    if mask.dtype != bool or mask.shape != (n,):
+        return [f"attribute {PRESENT_ATTR} is not {n} booleans ({mask.dtype}, {mask.shape})"]
+    if not mask.any():
+        return [f"attribute {PRESENT_ATTR} marks no keypoint present"]
+    return []
 
 
 def _check_dataset(h5: h5py.File, spec: DatasetSpec, dims: dict[str, int]) -> list[str]:

@@ -25,10 +25,12 @@ from roofing_pipeline.errors import VideoError
 class ViewBoxes:
     """Boxes of F frames in C cameras.
 
-    keypoints_px: (F, C, K, 2) distorted pixels of the keypoints; NaN where not in front.
+    keypoints_px: (F, C, K, 2) distorted pixels of the keypoints; NaN where not in front and
+        for keypoints the model lacks.
     bbox_tlbr_px: (F, C, 4) int32 (top, left, bottom, right); all zero where not visible.
-    visible: (F, C) True where at least `min_keypoints_in_image` keypoints are in front of
-        the camera and inside the image (and the frame's keypoints are finite).
+    visible: (F, C) True where at least `min_keypoints_in_image` keypoints (or every one the
+        model has, if fewer) are in front of the camera and inside the image (and the
+        frame's keypoints are finite).
     """
 
     keypoints_px: np.ndarray
@@ -63,11 +65,20 @@ def view_boxes(
     *,
     margin_px: float,
     min_keypoints_in_image: int,
+    keypoints_present: np.ndarray | None = None,
 ) -> ViewBoxes:
-    """Project (F, K, 3) keypoints (lab, m) into every camera and box them (see ViewBoxes)."""
+    """Project (F, K, 3) keypoints (lab, m) into every camera and box them (see ViewBoxes).
+
+    keypoints_present: (K,) False for keypoints the model lacks (NaN in every frame): they
+    are left out of the boxes, and a view needs min(min_keypoints_in_image, keypoints
+    present) of them in the image (default: every keypoint present).
+    """
     F, K = keypoints_lab_m.shape[:2]
-    finite = np.isfinite(keypoints_lab_m).all(axis=(1, 2))
-    points = np.where(finite[:, None, None], keypoints_lab_m, 0.0).reshape(-1, 3)
+    present = np.ones(K, bool) if keypoints_present is None else np.asarray(keypoints_present)
+    needed = min(min_keypoints_in_image, int(present.sum()))
+    finite = np.isfinite(keypoints_lab_m[:, present]).all(axis=(1, 2))
+    points = np.where(finite[:, None, None] & present[:, None], keypoints_lab_m, 0.0)
+    points = points.reshape(-1, 3)
     pixels = np.empty((F, len(cameras), K, 2))
     boxes = np.zeros((F, len(cameras), 4), np.int32)
     visible = np.zeros((F, len(cameras)), bool)
@@ -75,7 +86,8 @@ def view_boxes(
         projection = project_points(camera, points)
         inside = (in_image(camera, projection.points_px) & projection.in_front).reshape(F, K)
         pixels[:, c] = projection.points_px.reshape(F, K, 2)
-        visible[:, c] = finite & (inside.sum(axis=1) >= min_keypoints_in_image)
+        pixels[:, c, ~present] = np.nan  # the box ignores NaN pixels
+        visible[:, c] = finite & (inside[:, present].sum(axis=1) >= needed)
         box = box_tlbr(pixels[:, c], image_size_px=camera.image_size_px, margin_px=margin_px)
         # A box of zero area cannot be cropped: the view counts as not visible.
         visible[:, c] &= (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])

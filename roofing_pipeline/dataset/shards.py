@@ -29,11 +29,13 @@ from roofing_pipeline.provenance import versions
 
 @dataclass(frozen=True)
 class DatasetCommon:
-    """What every recording of one dataset shares: camera order, hinge flags, flag bits."""
+    """What every recording of one dataset shares: camera order, hinge flags, flag bits, the
+    keypoints the model has (keypoints_present, in KEYPOINT_ORDER)."""
 
     camera_names: tuple[str, ...]
     hinge: tuple[bool, ...]
     flag_bits: Mapping[str, int] = field(hash=False)
+    keypoints_present: tuple[bool, ...] = (True,) * len(KEYPOINT_ORDER)
 
     def new_writer(self, h5: h5py.File, settings: ExportSettings) -> DatasetWriter:
         """A DatasetWriter over a new, empty file of this dataset (a shard or the merge)."""
@@ -45,6 +47,7 @@ class DatasetCommon:
             settings=settings,
             flag_bits=self.flag_bits,
             versions=versions(),
+            present=np.asarray(self.keypoints_present, bool),
         )
 
 

@@ -84,10 +84,23 @@ def rotations_at(time_s: np.ndarray, *, seed: int) -> np.ndarray:
 
 
 def write_ik_h5(
-    path: Path, *, time_s, keypoints_lab_m, rotations, not_solved: Sequence[int], seed: int
+    path: Path,
+    *,
+    time_s,
+    keypoints_lab_m,
+    rotations,
+    not_solved: Sequence[int],
+    seed: int,
+    keypoint_names: tuple[str, ...] = KEYPOINT_ORDER,
 ):
-    """An ik.h5 through IKH5Writer; frames in `not_solved` are NaN and flagged NOT_SOLVED."""
+    """An ik.h5 through IKH5Writer; frames in `not_solved` are NaN and flagged NOT_SOLVED.
+
+    keypoint_names: the model's keypoints (a subset of KEYPOINT_ORDER, in order): the ik.h5
+    holds those columns of the (F, 14, ...) keypoints and rotations only.
+    """
     F = len(time_s)
+    slots = [KEYPOINT_ORDER.index(n) for n in keypoint_names]
+    keypoints_lab_m, rotations = keypoints_lab_m[:, slots], rotations[:, slots]
     bad = np.zeros(F, bool)
     bad[list(not_solved)] = True
     q = np.zeros((F, 7))
@@ -123,8 +136,8 @@ def write_ik_h5(
             coordinate_names=tuple(f"c{i}" for i in range(7)),
             coordinate_rotational=np.array([False] * 3 + [True] * 4),
             marker_names=MARKERS,
-            keypoint_names=KEYPOINT_ORDER,
-            hinge=HINGE,
+            keypoint_names=tuple(keypoint_names),
+            hinge=HINGE[slots],
             nq=7,
             attrs=attrs,
         )
@@ -146,20 +159,28 @@ def background(camera, *, texture_grey: float, seed: int) -> np.ndarray:
 
 
 def draw_frame(camera, keypoints_lab_m, *, radius_px: int, base: np.ndarray | None = None):
-    """A frame of the camera: the background, one coloured disc per keypoint in front."""
+    """A frame of the camera: the background, one coloured disc per keypoint in front.
+
+    keypoints_lab_m: (14, 3) in KEYPOINT_ORDER (colour k for keypoint k), NaN rows for
+    keypoints a model lacks (not drawn); None or any other NaN: the background only.
+    """
     frame = base.copy() if base is not None else background(camera, texture_grey=0.0, seed=0)
-    if keypoints_lab_m is None or not np.isfinite(keypoints_lab_m).all():
+    if keypoints_lab_m is None:
         return frame
-    projection = project_points(camera, keypoints_lab_m)
+    drawn = ~np.isnan(keypoints_lab_m).all(axis=1)
+    if not drawn.any() or not np.isfinite(keypoints_lab_m[drawn]).all():
+        return frame
+    projection = project_points(camera, np.where(drawn[:, None], keypoints_lab_m, 0.0))
     for k, (u, v) in enumerate(projection.points_px):
-        if projection.in_front[k]:
+        if drawn[k] and projection.in_front[k]:
             cv2.circle(frame, (round(u), round(v)), radius_px, COLOURS_BGR[k], -1)
     return frame
 
 
 @dataclass(frozen=True)
 class SyntheticTrial:
-    """Paths of a synthetic trial and the truth drawn into its videos."""
+    """Paths of a synthetic trial and the truth drawn into its videos (keypoints_lab_m:
+    (F, 14, 3) lab m, NaN for the keypoints its model lacks)."""
 
     folder: Path
     calibration: Path
@@ -198,6 +219,8 @@ class TrialSpec:
     radius_px: int = 5
     texture_grey: float = 0.0  # SD of the background noise (grey levels), see background()
     video_size_px: dict[str, tuple[int, int]] = field(default_factory=dict)  # override per camera
+    # the model's keypoints (KEYPOINT_ORDER or a subset in its order): ik.h5 holds these
+    keypoints: tuple[str, ...] = KEYPOINT_ORDER
 
 
 def write_synthetic_trial(folder: Path, rig: CameraRig, spec: TrialSpec, *, seed: int):
@@ -213,7 +236,10 @@ def write_synthetic_trial(folder: Path, rig: CameraRig, spec: TrialSpec, *, seed
         rotations=rotations,
         not_solved=spec.not_solved,
         seed=seed,
+        keypoint_names=spec.keypoints,
     )
+    # the truth as the dataset lays it out: NaN for the keypoints the model lacks
+    keypoints[:, [n not in spec.keypoints for n in KEYPOINT_ORDER]] = np.nan
     calibration = write_rig(folder / "calibration.toml", rig)
     sync = VideoSync.from_rates(
         offset_s=spec.sync_offset_s, video_fps=spec.video_fps, mocap_rate_hz=spec.mocap_rate_hz

@@ -28,6 +28,7 @@ from roofing_pipeline.dataset.inputs import (
 from roofing_pipeline.dataset.samples import ViewBoxes, view_boxes
 from roofing_pipeline.dataset.summary import TrialExport
 from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.model.definition import KEYPOINT_ORDER
 from roofing_pipeline.provenance import sha256_file, versions
 
 BATCH_SAMPLES = 128  # samples buffered before an HDF5 write
@@ -93,9 +94,14 @@ class TrialInputs:
 
 
 def prepare_trial(job: TrialJob, camera_names: tuple[str, ...], settings: ExportSettings, *,
-                  hinge: np.ndarray, where: str) -> TrialInputs:  # fmt: skip
-    """Read and check the inputs (errors name the file), box every mocap sample, plan."""
+                  hinge: np.ndarray, keypoints_present: np.ndarray,
+                  where: str) -> TrialInputs:  # fmt: skip
+    """Read and check the inputs (errors name the file), box every mocap sample, plan.
+
+    hinge, keypoints_present: (14,) the dataset's; the trial's ik.h5 must agree.
+    """
     ik = read_ik_h5(job.ik_h5)
+    check_keypoints(ik, keypoints_present)
     if not np.array_equal(hinge, ik.hinge):
         raise InputFileError(ik.path, "hinge differs from the dataset's (another model?)")
     videos = trial_videos(job.trial, camera_names, where=where, R_lab_file=ik.R_lab_file)
@@ -107,6 +113,7 @@ def prepare_trial(job: TrialJob, camera_names: tuple[str, ...], settings: Export
         ik.keypoints_lab_m,
         margin_px=settings.bbox_margin_px,
         min_keypoints_in_image=settings.min_keypoints_in_image,
+        keypoints_present=ik.keypoints_present,
     )
     plan = plan_frames(
         sync,
@@ -116,6 +123,20 @@ def prepare_trial(job: TrialJob, camera_names: tuple[str, ...], settings: Export
         frame_step=settings.frame_step,
     )
     return TrialInputs(job, ik, videos, boxes, plan)
+
+
+def check_keypoints(ik: IKTrial, keypoints_present: np.ndarray) -> None:
+    """InputFileError unless the trial has the dataset's keypoints: one mask per file, so
+    every recording of a dataset comes from models with the same keypoints."""
+    ours = np.asarray(keypoints_present, bool)
+    if np.array_equal(ours, ik.keypoints_present):
+        return
+    lacks = [n for n, a, b in zip(KEYPOINT_ORDER, ours, ik.keypoints_present, strict=True) if a > b]
+    extra = [n for n, a, b in zip(KEYPOINT_ORDER, ours, ik.keypoints_present, strict=True) if b > a]
+    said = [f"lacks {', '.join(lacks)}"] * bool(lacks) + [f"has {', '.join(extra)}"] * bool(extra)
+    raise InputFileError(
+        ik.path, f"keypoints differ from the dataset's: it {' and '.join(said)} (another model?)"
+    )
 
 
 def provenance(inputs: TrialInputs, session_path: Path) -> dict:
@@ -235,7 +256,8 @@ def export_trial(
     """Append one trial to the writer's file as a new recording; returns its accounting."""
     t0 = time.perf_counter()
     where = f"{session_path}: subject {job.subject} trial {job.trial.name}"
-    inputs = prepare_trial(job, writer.camera_names, settings, hinge=writer.hinge, where=where)
+    inputs = prepare_trial(job, writer.camera_names, settings, hinge=writer.hinge,
+                           keypoints_present=writer.keypoints_present, where=where)  # fmt: skip
     record = provenance(inputs, session_path)
     ik, videos, plan = inputs.ik, inputs.videos, inputs.plan
     ids = writer.begin_recording(
