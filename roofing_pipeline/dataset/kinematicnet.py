@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.dataset.frames import frames_at
+from roofing_pipeline.dataset.h5_writer import keypoints_present
 from roofing_pipeline.dataset.kinematicnet_labels import label_rotations, mapped_subjects
 from roofing_pipeline.dataset.kinematicnet_views import (
     image_distortion_px,
@@ -292,6 +293,20 @@ def _write_full(
     return written
 
 
+def _check_every_keypoint(dataset_path: Path) -> None:
+    """InputFileError naming the keypoints the dataset's model lacks: the reader's table,
+    loss and cuboid take all 14 in every sample."""
+    with h5py.File(dataset_path, "r") as h5:
+        names = _names(h5, "keypoint_names")
+        missing = [n for n, ok in zip(names, keypoints_present(h5), strict=True) if not ok]
+    if missing:
+        raise InputFileError(
+            dataset_path,
+            f"KinematicNet needs all 14 keypoints; the dataset's model lacks {len(missing)}: "
+            f"{', '.join(missing)} (keypoints_present)",
+        )
+
+
 def _check_out_dir(out_dir: Path) -> None:
     if out_dir.exists() and not out_dir.is_dir():
         raise InputFileError(out_dir, "exists and is not a folder")
@@ -337,6 +352,7 @@ def to_kinematicnet(
     problems = validate_h5(dataset_path)
     if problems:
         raise InputFileError(dataset_path, f"does not follow the dataset layout ({problems[0]})")
+    _check_every_keypoint(dataset_path)
     _check_out_dir(out_dir)
     undistort = undistort and frames == "full"
     with h5py.File(dataset_path, "r") as h5:

@@ -156,11 +156,31 @@ def _judge_views(figures, settings: KinematicNetCheckSettings, errors, warnings)
     return lines
 
 
+def _keypoint_names(labels: dict) -> list[str]:
+    keypoints = labels["table"]["keypoints"]
+    return labels.get("keypoint_names") or [str(k) for k in range(keypoints.shape[1])]
+
+
+def _missing_keypoints(labels: dict, errors) -> None:
+    """An error naming the keypoints that are not finite in some sample (a model without
+    them; to-kinematicnet refuses such a dataset, a table made otherwise may hold them)."""
+    keypoints = labels["table"]["keypoints"]
+    bad = ~np.isfinite(keypoints).all(axis=2)  # (N, K)
+    if bad.any():
+        names = [n for n, b in zip(_keypoint_names(labels), bad.any(axis=0), strict=True) if b]
+        errors.append(
+            f"keypoints {', '.join(names)} are not finite in {int(bad.any(axis=1).sum())} of "
+            f"{len(keypoints)} samples: the reader needs all {keypoints.shape[1]} in every one"
+        )
+
+
 def _cuboid(labels: dict, half_side_mm: float, warnings) -> tuple[float, float, str]:
     keypoints = labels["table"]["keypoints"].astype(float)
-    names = labels.get("keypoint_names") or [str(k) for k in range(keypoints.shape[1])]
+    names = _keypoint_names(labels)
     offsets = np.abs(keypoints - keypoints[:, CUBOID_CENTRE_KEYPOINT : CUBOID_CENTRE_KEYPOINT + 1])
-    per_joint = offsets.max(axis=2)  # (N, K): the cuboid is axis-aligned in the lab
+    # (N, K): the cuboid is axis-aligned in the lab; a keypoint that is not finite is an
+    # error of its own (_missing_keypoints), not an offset
+    per_joint = np.where(np.isfinite(offsets).all(axis=2), offsets.max(axis=2), 0.0)
     outside = (per_joint > half_side_mm).any(axis=1)
     fraction = float(outside.mean()) if len(outside) else 0.0
     n, k = np.unravel_index(np.argmax(per_joint), per_joint.shape) if per_joint.size else (0, 0)
@@ -234,6 +254,7 @@ def check_kinematicnet(
         f"{'undistorted' if conversion.get('undistorted') else 'as recorded'}, rotations "
         f"{conversion.get('rotations', 'unknown')}"
     ]
+    _missing_keypoints(labels, errors)
     figures = view_figures(labels)
     view_lines = _judge_views(figures, settings, errors, warnings)
     fraction, largest, cuboid_line = _cuboid(labels, settings.cuboid_half_side_mm, warnings)
