@@ -2,7 +2,8 @@
 
 MPJAE follows the training repository: the difference of the ZXY Euler angles (degrees),
 wrapped to +-180, absolute, averaged over the three angles; hinge joints (knees, elbows) on
-their flexion angle only. MPJPE: mean Euclidean keypoint error (mm).
+their flexion angle only. MPJPE: mean Euclidean keypoint error (mm). A model without some
+keypoints (no arms) is scored on those it has; the table shows "-" for the others.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ TABLE_JOINTS = (
 
 @dataclass(frozen=True)
 class TrialAccuracy:
-    """Errors of one trial: per keypoint MPJAE (deg), MPJPE (mm) over the `frames` solved
-    frames; frames_not_solved were left out (NaN in ik.h5)."""
+    """Errors of one trial: per keypoint MPJAE (deg; the keypoints the model has), MPJPE
+    (mm) over the `frames` solved frames; frames_not_solved were left out (NaN in ik.h5)."""
 
     subject: str
     trial: str
@@ -42,7 +43,9 @@ class TrialAccuracy:
 
     @property
     def table_mean_deg(self) -> float:
-        return float(np.mean([self.mpjae_deg[j] for j in TABLE_JOINTS]))
+        """Mean MPJAE over the TABLE_JOINTS the model has (NaN if none)."""
+        values = [self.mpjae_deg[j] for j in TABLE_JOINTS if j in self.mpjae_deg]
+        return float(np.mean(values)) if values else float("nan")
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
@@ -57,11 +60,20 @@ def _read(path: Path) -> dict[str, np.ndarray]:
         }
 
 
+def _truth_columns(est: dict, true: dict, ik_h5: Path, truth_h5: Path) -> dict:
+    """The truth's keypoints that the estimate has, in its order (a model without arms is
+    scored on the others); InputFileError for a keypoint the truth lacks."""
+    unknown = [n for n in est["names"] if n not in true["names"]]
+    if unknown:
+        raise InputFileError(ik_h5, f"keypoints {unknown} are not in {truth_h5}")
+    k = [true["names"].index(n) for n in est["names"]]
+    return {**true, "names": est["names"], "zxy": true["zxy"][:, k],
+            "keypoints": true["keypoints"][:, k], "hinge": true["hinge"][k]}  # fmt: skip
+
+
 def _check_same_frames(est: dict, true: dict, ik_h5: Path, truth_h5: Path) -> None:
-    """InputFileError unless both files hold the same keypoints at the same instants: a
-    truncated or shifted file must not pass for a shorter comparison."""
-    if est["names"] != true["names"]:
-        raise InputFileError(ik_h5, f"keypoints {est['names']} differ from {truth_h5}'s")
+    """InputFileError unless both files hold the same instants: a truncated or shifted file
+    must not pass for a shorter comparison."""
     n_est, n_true = len(est["time_s"]), len(true["time_s"])
     if n_est != n_true:
         raise InputFileError(ik_h5, f"{n_est} frames, but the truth {truth_h5} has {n_true}")
@@ -97,6 +109,7 @@ def trial_accuracy(
         each keypoint's constant frame offset (see _without_offsets); positions as they are.
     """
     est, true = _read(ik_h5), _read(truth_h5)
+    true = _truth_columns(est, true, Path(ik_h5), Path(truth_h5))
     _check_same_frames(est, true, Path(ik_h5), Path(truth_h5))
     solved = np.isfinite(est["zxy"]).all(axis=(1, 2))
     solved &= np.isfinite(est["keypoints"]).all(axis=(1, 2))
@@ -130,13 +143,17 @@ def accuracy_table(
     lines += [head, "-" * len(head)]
     for t in trials:
         row = f"{t.subject + '/' + t.trial:<22}" + "".join(
-            f"{t.mpjae_deg[j]:>11.2f}" for j in TABLE_JOINTS
+            _cell(t.mpjae_deg.get(j)) for j in TABLE_JOINTS
         )
         lines.append(row + f"{t.table_mean_deg:>8.2f}{t.mpjpe_mm:>10.1f}{t.frames_not_solved:>10}")
     if trials:
-        mean = {j: np.mean([t.mpjae_deg[j] for t in trials]) for j in TABLE_JOINTS}
-        row = f"{'all':<22}" + "".join(f"{mean[j]:>11.2f}" for j in TABLE_JOINTS)
-        total = float(np.mean(list(mean.values())))
+        mean = {
+            j: float(np.mean([t.mpjae_deg[j] for t in trials if j in t.mpjae_deg]))
+            for j in TABLE_JOINTS
+            if any(j in t.mpjae_deg for t in trials)
+        }
+        row = f"{'all':<22}" + "".join(_cell(mean.get(j)) for j in TABLE_JOINTS)
+        total = float(np.mean(list(mean.values()))) if mean else float("nan")
         mpjpe = float(np.mean([t.mpjpe_mm for t in trials]))
         unsolved = sum(t.frames_not_solved for t in trials)
         lines.append(row + f"{total:>8.2f}{mpjpe:>10.1f}{unsolved:>10}")
@@ -151,6 +168,11 @@ def accuracy_table(
             f"  {subject}: mean |error| {mean_abs:.2f}%, worst {worst} {errors[worst]:+.2f}%"
         )
     return "\n".join(lines)
+
+
+def _cell(value: float | None) -> str:
+    """A table cell: degrees, or "-" for a joint the model lacks."""
+    return f"{'-':>11}" if value is None else f"{value:>11.2f}"
 
 
 def factor_errors_pct(estimated: dict[str, float], true: dict[str, float]) -> dict[str, float]:
