@@ -26,6 +26,7 @@ REQUESTS is a list of operations; RESULTS the list of their results, in order:
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -176,6 +177,9 @@ def _scale(osim, request: dict) -> dict:
 
 
 def _ik(osim, request: dict) -> dict:
+    # The IK tool opens its model_file before it moves to the setup's folder (its marker file
+    # after): run it from that folder, as a user in a shell there does.
+    os.chdir(Path(request["setup"]).resolve().parent)
     tool = osim.InverseKinematicsTool(request["setup"])
     t0 = time.perf_counter()
     ok = tool.run()

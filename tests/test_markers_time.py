@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import SHARED
 
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.io import read_markers, write_markers
@@ -114,3 +115,19 @@ def test_scale_s_time_range_is_on_the_static_s_clock():
     assert (find_static_window(static, time_range_s=(2.51, 3.49)).start) == 30
     with pytest.raises(MarkerError, match="outside the trial"):
         find_static_window(static, time_range_s=(0.5, 1.5))  # would be right on a 0-s clock
+
+
+def test_a_time_column_printed_to_the_millisecond_is_kept_as_written(tmp_path):
+    """Gait2354's walking trial: 60 Hz with times printed to 1 ms (0.417, 0.433, ...), which
+    OpenSim's tools keep as they are: so does the record, through slicing and writing."""
+    trial = read_markers(SHARED / "opensim" / "gait2354" / "subject01_walk1.trc", lab_up="Y")
+    column = np.loadtxt(
+        (SHARED / "opensim" / "gait2354" / "subject01_walk1.trc").read_text().splitlines()[6:],
+        usecols=1,
+    )
+    np.testing.assert_array_equal(trial.time_s, column)
+    assert trial.time_s[25] == 0.417 and trial.start_time_s == 0.0
+    part = trial.slice_frames(24, 97)
+    assert part.start_time_s == 0.4 and part.time_s[-1] == 1.6
+    out = write_markers(part, tmp_path / "part.trc")
+    np.testing.assert_array_equal(read_markers(out).time_s, part.time_s)

@@ -11,10 +11,25 @@ from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive, p
 def register(subparsers) -> None:
     p = subparsers.add_parser("ik", help="inverse kinematics of a trial on a scaled subject")
     p.add_argument("trial", type=Path, help="trial (.c3d or .trc)")
-    p.add_argument("--subject", required=True, type=Path, help="subject folder from `scale`")
+    p.add_argument(
+        "--subject",
+        required=True,
+        type=Path,
+        help="subject folder from `scale`, or a model folder from `import-osim` of a model "
+        "already scaled (in the OpenSim GUI, say), imported with its IK setup",
+    )
     p.add_argument("-o", "--output", type=Path, required=True, help="trial folder to write")
     p.add_argument(
         "--config", type=Path, help="settings TOML ([settings.clean], [settings.ik] tables)"
+    )
+    p.add_argument(
+        "--time-range",
+        type=float,
+        nargs=2,
+        metavar=("A", "B"),
+        help="solve the frames nearest A to B (s, on the trial's own clock: a TRC's Time "
+        "column, 0 at a C3D's first frame; default: the IK setup's time range when the trial "
+        "is its marker file, else the whole trial)",
     )
     p.add_argument("--workers", type=positive_int, help="processes solving chunks (default 2)")
     p.add_argument(
@@ -49,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
         settings = load_settings(args.config)
         options = IKOptions(clean=settings.clean, ik=settings.ik)
+    if args.time_range is not None:
+        options = dataclasses.replace(options, time_range_s=tuple(args.time_range))
     if args.workers is not None:
         options = dataclasses.replace(
             options, ik=dataclasses.replace(options.ik, workers=args.workers)

@@ -56,7 +56,10 @@ class MarkerTrajectories:
     filled: (frames, markers) bool, True where a sample was produced by gap filling.
     metadata: provenance, see TrajectoryMetadata.
     start_time_s: time of the first sample (s) on the trial's own clock: a TRC's first Time,
-        0 for a C3D (as OpenSim 4.6 reads both); sample k is at start_time_s + k / rate_hz.
+        0 for a C3D (as OpenSim 4.6 reads both); sample k is at start_time_s + k / rate_hz,
+        unless the file keeps each sample's time:
+    sample_times_s: (frames,) the file's own time of each sample (s, increasing; a TRC's Time
+        column, as OpenSim reads it), None when it keeps none; its first is start_time_s.
     The validity mask is derived from positions (`valid`), so it can never disagree with them.
     """
 
@@ -67,6 +70,7 @@ class MarkerTrajectories:
     filled: np.ndarray | None = None
     metadata: TrajectoryMetadata = field(default_factory=TrajectoryMetadata)
     start_time_s: float = 0.0
+    sample_times_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         positions = np.array(self.positions_m, dtype=np.float64)
@@ -95,6 +99,16 @@ class MarkerTrajectories:
         object.__setattr__(self, "filled", filled)
         object.__setattr__(self, "rate_hz", float(self.rate_hz))
         object.__setattr__(self, "start_time_s", float(self.start_time_s))
+        if self.sample_times_s is not None:
+            times = np.array(self.sample_times_s, dtype=np.float64)
+            if times.shape != (positions.shape[0],) or not np.all(np.isfinite(times)):
+                raise MarkerError(f"sample times must be ({positions.shape[0]},) finite values")
+            if len(times) > 1 and not np.all(np.diff(times) > 0):
+                raise MarkerError("sample times must increase")
+            if len(times):
+                object.__setattr__(self, "start_time_s", float(times[0]))
+            times.setflags(write=False)
+            object.__setattr__(self, "sample_times_s", times)
 
     @property
     def n_frames(self) -> int:
@@ -106,7 +120,10 @@ class MarkerTrajectories:
 
     @property
     def time_s(self) -> np.ndarray:
-        """Time of each sample (s) on the trial's own clock: start_time_s + k / rate_hz."""
+        """Time of each sample (s) on the trial's own clock: the file's own times when it keeps
+        them (sample_times_s), else start_time_s + k / rate_hz."""
+        if self.sample_times_s is not None:
+            return self.sample_times_s.copy()
         return self.start_time_s + np.arange(self.n_frames) / self.rate_hz
 
     @property
@@ -141,9 +158,11 @@ class MarkerTrajectories:
     def slice_frames(self, start: int, stop: int) -> MarkerTrajectories:
         """Frames [start, stop) as a new record; first_frame and start_time_s follow."""
         first = range(self.n_frames)[start:stop].start  # a negative or past-the-end start
+        times = None if self.sample_times_s is None else self.sample_times_s[start:stop]
         return self.replace(
             positions_m=self.positions_m[start:stop],
             filled=self.filled[start:stop],
             first_frame=self.first_frame + first,
             start_time_s=self.start_time_s + first / self.rate_hz,
+            sample_times_s=times,
         )

@@ -9,8 +9,8 @@ Layout (tab-separated):
     <blank line>
     1  0  x  y  z ... <tab>        (missing samples as empty fields, a tab at the end)
 
-The Time column is the trial's clock (OpenSim's tools take their frames' times from it): the
-first row's time is kept as the record's start_time_s.
+The Time column is the trial's clock (OpenSim's tools take their frames' times from it): its
+times are kept (sample_times_s), the first as the record's start_time_s.
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ def read_trc(
         raise InputFileError(path, f"TRC DataRate must be positive, got {header['DataRate']}")
     table, first_frame = _data(path, lines, len(raw_labels))
     _check_counts(path, header, len(table), len(raw_labels))
-    start_time = _start_time(path, table[:, 1], rate)
+    start_time, sample_times = _times(path, table[:, 1], rate)
     selection = select_markers(path, raw_labels, subject=subject, duplicates=duplicates)
     xyz = table[:, 2:].reshape(len(table), len(raw_labels), 3)[:, list(selection.columns)]
     xyz = xyz * scale
@@ -206,16 +206,19 @@ def read_trc(
         first_frame=first_frame,
         metadata=metadata,
         start_time_s=start_time,
+        sample_times_s=sample_times,
     )
 
 
-def _start_time(path: Path, times: np.ndarray, rate: float) -> float:
-    """The trial's start (s): the first row's Time. The record's clock is start + k / rate,
-    so a Time column that strays from it warns once (the rows stay samples k / rate apart)."""
+def _times(path: Path, times: np.ndarray, rate: float) -> tuple[float, np.ndarray | None]:
+    """(start time (s), the sample times to keep or None) of a TRC's Time column. The times
+    are the column's own, as OpenSim's tools take them (a column printed to the millisecond,
+    as Gait2354's, keeps its 0.417 s); a column that strays from start + k / rate by more than
+    a quarter period, or has rows without a time, warns once and gives start + k / rate."""
     rows = np.flatnonzero(np.isfinite(times))
     if not len(rows):
         warnings.warn(f"{path}: the TRC Time column is empty; times taken from 0 s", stacklevel=3)
-        return 0.0
+        return 0.0, None
     start = float(times[rows[0]] - rows[0] / rate)
     off = np.abs(times[rows] - (start + rows / rate)) * rate
     worst = int(np.argmax(off))
@@ -228,17 +231,19 @@ def _start_time(path: Path, times: np.ndarray, rate: float) -> float:
             + f"; times taken as {start:g} s + k / {rate:g} Hz",
             stacklevel=3,
         )
-    return start
+        return start, None
+    return float(times[0]), times.copy()
 
 
 def _format_rows(markers: MarkerTrajectories, units: str) -> list[str]:
     scale = 1000.0 if units == "mm" else 1.0
     fmt = f"{{:.{_DECIMALS[units]}f}}"
     values = markers.positions_m.reshape(markers.n_frames, -1) * scale
+    time_s = markers.time_s
     rows = []
     for i, row in enumerate(values):
         cells = ["" if math.isnan(v) else fmt.format(v) for v in row]
-        time = f"{markers.start_time_s + i / markers.rate_hz:.10g}"
+        time = f"{time_s[i]:.10g}"
         # The trailing tab keeps a missing last marker's empty fields for OpenSim, whose
         # tokenizer drops only an empty field at the very end of the line.
         rows.append("\t".join([str(markers.first_frame + i), time, *cells]) + "\t")

@@ -113,15 +113,15 @@ def describe_window(markers: MarkerTrajectories, start: int, stop: int) -> Stati
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN markers are reported elsewhere
         std = np.linalg.norm(np.nanstd(part, axis=0), axis=1)
     worst = int(np.nanargmax(np.nan_to_num(std, nan=-1.0)))
-    first_s = markers.start_time_s
+    time_s = markers.time_s
     return StaticWindow(
         start=start,
         stop=stop,
         mean_speed_m_s=float(np.nanmean(speeds)) if np.isfinite(speeds).any() else 0.0,
         max_std_m=float(np.nan_to_num(std[worst])),
         worst_marker=markers.labels[worst],
-        start_time_s=first_s + start / markers.rate_hz,
-        end_time_s=first_s + (stop - 1) / markers.rate_hz,
+        start_time_s=float(time_s[start]),
+        end_time_s=float(time_s[stop - 1]),
     )
 
 

@@ -49,6 +49,7 @@ from roofing_pipeline.provenance import sha256_file, versions
 from roofing_pipeline.subject.folder import SubjectFolder, load_subject
 from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
 from roofing_pipeline.trial.stats import ErrorStats
+from roofing_pipeline.trial.window import choose_solve_window, cut_to_window
 
 OUTPUT_BATCH_FRAMES = 1000
 IK_H5, MOT, STO, REPORT, CLEAN_REPORT = (
@@ -70,10 +71,15 @@ ROOT_CONVENTIONS = {
 
 @dataclass(frozen=True)
 class IKOptions:
-    """Settings of the `ik` step: marker cleaning, the IK engine, and the subject to use."""
+    """Settings of the `ik` step: marker cleaning, the IK engine, and the frames to solve.
+
+    time_range_s: (start, end) in s on the trial's clock (None: the IK setup's range on its
+        own trial, else the whole trial; trial.window).
+    """
 
     clean: CleanSettings = dataclasses.field(default_factory=CleanSettings)
     ik: IKSettings = dataclasses.field(default_factory=IKSettings)
+    time_range_s: tuple[float, float] | None = None
 
 
 def _h5_writer(h5, subject: SubjectFolder, problem, hinge, attrs: dict) -> ik_io.IKH5Writer:
@@ -133,6 +139,14 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     cleaned = clean_markers(
         raw, settings=options.clean, clusters=ms.clusters, clusters_source=f"marker set {ms.name}"
     )
+    window = choose_solve_window(
+        raw,
+        trial_path,
+        time_range_s=options.time_range_s,
+        setup=subject.human.definition.ik_window,
+    )
+    window_info = window.as_dict(raw) | {"trial_frames": raw.n_frames}
+    raw, cleaned = cut_to_window(raw, cleaned, window)
     markers = cleaned.markers
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
     maker = pose_maker(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
@@ -164,6 +178,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         "rate_hz": markers.rate_hz,
         "first_frame": markers.first_frame,
         "start_time_s": markers.start_time_s,
+        "solve_window": window_info,
         "input_file": str(trial_path),
         "input_sha256": input_sha256,
         "subject_dir": str(subject_dir),
@@ -303,6 +318,7 @@ def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) ->
     summary["solve_seconds"] = seconds
     summary["flag_counts"] = {FrameFlag(k).name: v for k, v in sorted(stats.flag_counts.items())}
     summary["undetermined_coordinates"] = attrs["undetermined_coordinates"]
+    summary["solve_window"] = attrs["solve_window"]
     summary["input_file"] = str(trial_path)
     summary["input_sha256"] = attrs["input_sha256"]
     summary["versions"] = attrs["versions"]
