@@ -114,8 +114,10 @@ def test_ik_equals_opensims_published_ik(walk):
     with h5py.File(walk / "ik.h5", "r") as h5:
         time_s, ours = h5["time_s"][()], h5["coordinates"][()]
         names = list(h5["coordinates"].attrs["names"])
-    frames = np.searchsorted(time_s, rows[:, 0] - 1e-6)
-    np.testing.assert_allclose(time_s[frames], rows[:, 0], atol=1e-6)
+    # The published times are k / 60 s, ours the TRC's own (0.417 s): the nearest row pairs them.
+    frames = np.abs(time_s[None, :] - rows[:, :1]).argmin(axis=1)
+    np.testing.assert_allclose(time_s[frames], rows[:, 0], atol=1e-3)
+    assert len(set(frames)) == len(rows) == len(time_s) == 73  # the IK setup's 0.4-1.6 s
     moved = [n for n in columns[1:] if n in names]
     assert len(moved) == len(columns) - 1 == 23
     metres = [n for n in moved if n.endswith(("_tx", "_ty", "_tz"))]

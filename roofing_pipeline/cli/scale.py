@@ -20,7 +20,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--mass", type=float, metavar="KG", help="subject mass (kg)")
     p.add_argument(
-        "--time-range", type=float, nargs=2, metavar=("A", "B"), help="static window (s)"
+        "--time-range",
+        type=float,
+        nargs=2,
+        metavar=("A", "B"),
+        help="static frames A to B (s, on the static's own clock: a TRC's Time column, 0 at "
+        "a C3D's first frame) for both the factors and the placement; default: the scale "
+        "setup's ModelScaler and MarkerPlacer ranges when the static is their marker file, "
+        "else the stillest second",
     )
     p.add_argument("--separate-sides", action="store_true", help="left/right factors apart")
     p.add_argument(
