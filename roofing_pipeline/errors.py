@@ -54,3 +54,8 @@ class OutputError(RoofingError):
         self.path = Path(path)
         self.problem = problem
         super().__init__(f"{self.path}: {problem}")
+
+
+class LabUpError(InputFileError):
+    """A marker file whose up axis its markers contradict, or cannot tell when nothing else
+    does: the message names the file and the --lab-up / lab_up that fixes it."""

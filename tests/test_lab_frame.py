@@ -1,10 +1,9 @@
 """The lab's up axis: Y-up marker files (OpenSim TRC) read into the Z-up lab frame, from the
-setting or from the file's POINT:Y_SCREEN, and a warning when a static trial lies down."""
+setting, the file's POINT:Y_SCREEN or the markers (tests/test_up_axis.py for the last)."""
 
 from __future__ import annotations
 
 import json
-import warnings
 
 import ezc3d
 import h5py
@@ -18,8 +17,9 @@ from roofing_pipeline.config.session import load_session
 from roofing_pipeline.dataset.inputs import cameras_in_lab
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.markers.io import in_file_axes, read_markers, write_markers
-from roofing_pipeline.markers.lab_frame import R_LAB_FILE, body_axis_tilt_deg
+from roofing_pipeline.markers.lab_frame import R_LAB_FILE
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.up_axis import up_evidence
 
 Y_UP = R_LAB_FILE["Y"]
 
@@ -45,10 +45,10 @@ def test_a_y_up_trc_read_with_lab_up_y_equals_the_z_up_original(static_trials):
     assert read.metadata.lab_up == "Y" and read.metadata.lab_up_source == "setting"
     assert np.nanmax(np.abs(read.positions_m - original.positions_m)) < 1e-8
     # The subject stands along the lab's Z once read, along the file's Y before.
-    assert body_axis_tilt_deg(read.positions_m) < 10
+    assert up_evidence(read.positions_m, read_up="Y").tilt_y_deg < 10
     as_z = read_markers(y_file)
     assert as_z.metadata.lab_up_source == "default"
-    assert body_axis_tilt_deg(as_z.positions_m) > 80
+    assert up_evidence(as_z.positions_m, read_up="Z").tilt_z_deg > 80
     back = in_file_axes(read)
     assert np.nanmax(np.abs(back.positions_m - as_z.positions_m)) < 1e-12
 
@@ -107,16 +107,16 @@ def test_a_y_up_trc_of_a_standing_subject_gives_a_pelvis_near_zero(static_trials
     _, y_file = static_trials
     subject, trial = tmp_path / "subject", tmp_path / "trial"
     common = ["--markerset", "hamner2010", "--model", "human36"]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        assert main(["scale", str(y_file), *common, "-o", str(tmp_path / "lying")]) == 0
-    lying = [w for w in caught if "body axis" in str(w.message)]
-    assert len(lying) == 1 and "set --lab-up Y" in str(lying[0].message)
-    assert main(["scale", str(y_file), *common, "--lab-up", "Y", "-o", str(subject)]) == 0
-    assert main(["ik", str(y_file), "--subject", str(subject), "--lab-up", "Y",
-                 "-o", str(trial), "--no-progress"]) == 0  # fmt: skip
+    # Read as Z up it would be a subject lying on the floor: refused, nothing written.
+    wrong = ["scale", str(y_file), *common, "--lab-up", "Z", "-o", str(tmp_path / "lying")]
+    assert main(wrong) == 2 and not (tmp_path / "lying").exists()
+    assert main(["scale", str(y_file), *common, "-o", str(subject)]) == 0  # Y from the data
+    up = json.loads((subject / "scale_report.json").read_text())["lab_up"]
+    assert (up["axis"], up["source"], up["near_y"]) == ("Y", "data", up["frames"])
+    assert main(["ik", str(y_file), "--subject", str(subject), "-o", str(trial),
+                 "--no-progress"]) == 0  # fmt: skip
     pelvis, (R_lab_file, lab_up) = _pelvis_rotation_deg(trial)
-    assert lab_up == "Y (setting)"
+    assert lab_up == "Y (data)"
     np.testing.assert_allclose(R_lab_file, Y_UP)
     # The generator sways the root by 0.3 deg about upright, facing lab X: measured 1.3 deg
     # at most (the same as the Z-up C3D it was made from); read as Z up, -177, -89, -177 deg.

@@ -21,7 +21,8 @@ KTK_NAN = Path("ktk") / "kinematics_tennis_serve_nan.c3d"
 def test_inspect_prints_rate_frames_units_markers_gaps_and_dropped(real_data, capsys):
     assert main(["markers", "inspect", str(real_data / "pycgm" / "Static_trial.c3d")]) == 0
     out = capsys.readouterr().out
-    for line in ("rate: 120 Hz", "frames: 498 (first frame 1, 4.150 s)", "units as stored: mm"):
+    frames = "frames: 498 (first frame 1, 4.150 s from 0 s)"
+    for line in ("rate: 120 Hz", frames, "units as stored: mm"):
         assert line in out
     assert "markers (39):" in out
     assert "dropped points (140):" in out

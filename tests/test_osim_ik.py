@@ -17,6 +17,7 @@ markers determine (neck and toes have no weighted marker), and over the 14 keypo
 from __future__ import annotations
 
 import importlib
+import json
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -232,3 +233,24 @@ def test_a_trial_starting_at_two_seconds_keeps_its_clock_as_opensim_s_ik_tool(so
     assert apart_deg(0) < 0.6 and apart_deg(0) < min(apart_deg(1), apart_deg(-1)), apart_deg(0)
     for name in ("pelvis_tx", "pelvis_ty", "pelvis_tz"):
         assert np.abs(mine[name] - theirs[name]).max() < 0.0005, name
+
+
+def test_a_y_up_trial_is_solved_as_with_lab_up_y_and_a_contradicting_setting_is_refused(solved):
+    """OpenSim's ground-frame TRC of the 1 mm trial (Y up, declaring nothing) on an imported
+    subject (no static to compare with): the trial's own markers tell Y, and the solution is
+    the lab-frame TRC's."""
+    tmp, ground = solved["tmp"], solved["tmp"] / "noise1_ground.trc"
+    found = tmp / "ours_noise1_ground"
+    run = [CLI, "ik", str(ground), "--subject", str(solved["subject"]), "--no-progress"]
+    subprocess.run([*run, "-o", str(found)], check=True, capture_output=True)
+    with h5py.File(found / "ik.h5") as h5, h5py.File(solved["noise1"]["ours"] / "ik.h5") as lab:
+        assert h5.attrs["lab_up"] == "Y (data)" and lab.attrs["lab_up"] == "Z (data)"
+        np.testing.assert_allclose(h5["coordinates"][()], lab["coordinates"][()], atol=1e-6)
+    report = json.loads((found / "ik_report.json").read_text())["lab_up"]
+    assert report["near_y"] == report["frames"] == len(solved["trial"].markers_m)
+    wrong = tmp / "ours_noise1_ground_as_z"
+    refused = subprocess.run([*run, "--lab-up", "Z", "-o", str(wrong)], capture_output=True,
+                             text=True, check=False)  # fmt: skip
+    assert refused.returncode == 2 and not wrong.exists()
+    line = refused.stderr.strip()
+    assert "\n" not in line and str(ground) in line and "set --lab-up Y" in line, line

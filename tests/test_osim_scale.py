@@ -213,3 +213,31 @@ def test_placed_markers_within_a_millimetre_of_opensim(scaled, opensim):
     # markers (7.0 mm), median 0.22 mm.
     assert max(rest) < 0.001 and np.median(rest) < 0.0005, (max(rest), np.median(rest))
     assert max(hands.values()) < 0.008, hands
+
+
+def test_a_y_up_static_scales_as_with_lab_up_y_and_a_contradicting_setting_is_refused(scaled):
+    """OpenSim's ground-frame TRC of the static (Y up, declaring nothing): its up axis found
+    from the standing window, the subject equal to the one scaled from the lab-frame TRC."""
+    tmp, window = scaled["tmp"], str((FRAMES - 1) / RATE_HZ)
+    ground = tmp / "static_ground.trc"
+    common = ["--model", str(MODEL), "--mass", str(MASS_KG), "--time-range", "0", window]
+    found = tmp / "ours_from_ground"
+    done = subprocess.run([CLI, "scale", str(ground), *common, "-o", str(found)],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    report = json.loads((found / "scale_report.json").read_text())
+    lab = json.loads((scaled["subject"] / "scale_report.json").read_text())
+    assert (report["lab_up"]["axis"], report["lab_up"]["source"]) == ("Y", "data")
+    assert (lab["lab_up"]["axis"], lab["lab_up"]["source"]) == ("Z", "data")
+    for body, factors in lab["scale_factors"].items():
+        np.testing.assert_allclose(report["scale_factors"][body], factors, rtol=1e-9)
+    ours, theirs = _our_markers(found), _our_markers(scaled["subject"])
+    worst = max(np.abs(np.subtract(ours[n]["offset_m"], theirs[n]["offset_m"])).max()
+                for n in ours)  # fmt: skip
+    assert worst < 1e-6, worst  # the two TRCs differ by their 1e-9 m rounding
+    wrong = tmp / "ours_from_ground_as_z"
+    refused = subprocess.run([CLI, "scale", str(ground), *common, "--lab-up", "Z", "-o",
+                              str(wrong)], capture_output=True, text=True, check=False)  # fmt: skip
+    assert refused.returncode == 2 and not wrong.exists()
+    line = refused.stderr.strip()
+    assert "\n" not in line and str(ground) in line and "set --lab-up Y" in line, line

@@ -76,9 +76,10 @@ def inspect_lines(markers) -> list[str]:
         f"subject: {meta.subject or 'unknown'}",
         f"rate: {rate:g} Hz",
         f"frames: {markers.n_frames} (first frame {markers.first_frame}, "
-        f"{markers.n_frames / rate:.3f} s)",
+        f"{markers.n_frames / rate:.3f} s from {markers.start_time_s:g} s)",
         f"units as stored: {meta.original_units}",
         f"lab up axis: {meta.lab_up} ({meta.lab_up_source}; read into the Z-up lab frame)",
+        f"up axis the markers tell: {_markers_up(markers)}",
         f"markers ({markers.n_markers}):",
         *_wrapped(markers.labels),
         f"{'marker':<12}{'missing':>8}{'gaps':>6}  longest gap",
@@ -95,6 +96,13 @@ def inspect_lines(markers) -> list[str]:
         lines.append(f"  {reason} ({len(labels)}):")
         lines.extend(_wrapped(labels, indent="    "))
     return lines
+
+
+def _markers_up(markers) -> str:
+    from roofing_pipeline.markers.up_axis import up_evidence
+
+    evidence = up_evidence(markers.positions_m, read_up=markers.metadata.lab_up)
+    return f"{evidence.says() or 'cannot tell'} ({evidence.describe()})"
 
 
 def run_inspect(args: argparse.Namespace) -> int:

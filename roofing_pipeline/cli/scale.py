@@ -129,6 +129,9 @@ def format_scale_summary(report: dict) -> str:
             lines.append(f"{seg:<14} {values}  {kinds}")
         else:
             lines.append(f"{seg:<14} {factor:6.3f}  {source}")
+    up = report.get("lab_up") or {}
+    if up:
+        lines.append(f"static's up axis: {up['axis']} ({up['source']})")
     for meas, a, b in report["missing_pairs"]:
         lines.append(f"missing pair ({meas}): {a} - {b} seen in no static frame")
     lines.append(

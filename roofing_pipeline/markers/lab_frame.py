@@ -8,7 +8,8 @@ makes the file's Y the lab's Z; the rotation is recorded (metadata, ik.h5 attrib
 
 The up axis comes from, in order: the setting (`--lab-up`, `lab_up` in a session file), the
 file's declaration (C3D POINT:Y_SCREEN, the axis shown bottom-to-top on screen: "+Z" or "+Y";
-TRC declares none), else Z.
+TRC declares none), else Z here; `scale` and `ik` then check it against the markers and find
+it from them when nothing else gives it (markers.up_axis).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ import warnings
 import numpy as np
 
 from roofing_pipeline.errors import ConfigError
-from roofing_pipeline.markers.trajectories import finite_points
 
 LAB_UP_AXES = ("Z", "Y")
 DEFAULT_LAB_UP = "Z"
@@ -27,9 +27,6 @@ R_LAB_FILE = {
     "Z": np.eye(3),
     "Y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
 }
-# Angle between a standing subject's long axis and the lab's up axis beyond which the up
-# axis is probably wrong (a subject leaning 45 degrees is not standing still).
-_MAX_TILT_DEG = 45.0
 
 
 def lab_up_setting(value, *, where: str) -> str | None:
@@ -89,34 +86,3 @@ def to_file(positions_m: np.ndarray, up: str) -> np.ndarray:
     if up == DEFAULT_LAB_UP:
         return positions_m
     return positions_m @ R_LAB_FILE[up]
-
-
-def body_axis_tilt_deg(positions_m: np.ndarray) -> float | None:
-    """Angle (deg) between the long axis of a standing subject's markers and the lab's Z.
-
-    positions_m: (frames, markers, 3) in the pipeline's lab frame; the long axis is the first
-    principal direction of the markers' mean positions. None with fewer than 4 markers.
-    """
-    valid = finite_points(positions_m)
-    counts = valid.sum(axis=0)
-    sums = np.where(valid[..., None], positions_m, 0.0).sum(axis=0)
-    points = sums[counts > 0] / counts[counts > 0, None]
-    if len(points) < 4:
-        return None
-    _, _, vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    return float(np.degrees(np.arccos(min(abs(vt[0, 2]), 1.0))))
-
-
-def check_static_up(positions_m: np.ndarray, *, up: str, up_source: str, source: str) -> None:
-    """Warn when a static trial's body axis is far from the lab's up axis: the lab's up axis
-    is probably not the one declared (a Y-up TRC read as Z up shows a subject lying down)."""
-    tilt = body_axis_tilt_deg(positions_m)
-    if tilt is None or tilt <= _MAX_TILT_DEG:
-        return
-    other = "Y" if up == "Z" else "Z"
-    warnings.warn(
-        f"{source}: the static subject's body axis is {tilt:.0f} deg from the lab's up axis "
-        f"({up} up, {up_source}); if the lab is {other} up, set --lab-up {other} "
-        f"(lab_up in the session file)",
-        stacklevel=3,
-    )

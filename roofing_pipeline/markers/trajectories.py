@@ -31,7 +31,8 @@ class TrajectoryMetadata:
         "Plug-in Gait virtual point", "other subject", "duplicate"); empty when not recorded.
     declared_up: the up axis the file declares ("Z", "Y"; C3D POINT:Y_SCREEN), "" if none.
     lab_up: the file's up axis the positions were rotated from into the lab frame (Z up;
-        markers.lab_frame); lab_up_source: "setting", "file" or "default".
+        markers.lab_frame); lab_up_source: "setting", "file" or "default" as read; "data" or
+        "subject" once `scale` / `ik` settled it from the markers (markers.up_axis).
     """
 
     subject: str = ""

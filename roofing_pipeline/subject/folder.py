@@ -12,6 +12,8 @@ import numpy as np
 
 from roofing_pipeline.atomic import atomic_dir
 from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.markers.lab_frame import LAB_UP_AXES
+from roofing_pipeline.markers.up_axis import PriorUp
 from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import (
     DEFINITION_FILE,
@@ -37,6 +39,15 @@ class SubjectFolder:
     human: HumanModel
     markerset: MarkerSet
     report: dict
+
+    def static_up(self) -> PriorUp | None:
+        """The up axis of the static the subject was scaled from (scale_report.json
+        `lab_up`), None for folders without one (imported models, older folders)."""
+        record = self.report.get("lab_up") or {}
+        if record.get("axis") not in LAB_UP_AXES:
+            return None
+        where = f"the subject's static ({record.get('source')}; {self.path / REPORT_FILE})"
+        return PriorUp(record["axis"], where)
 
 
 def _nan_to_none(value):
@@ -101,6 +112,8 @@ def scale_report(subject: ScaledSubject, *, static_file: str, static_sha256: str
         ),
         "static_file": static_file,
         "static_sha256": static_sha256,
+        # the static file's up axis: what `ik` expects of a trial that declares none
+        "lab_up": subject.lab_up,
         "versions": versions(),
     }
 

@@ -44,6 +44,7 @@ class ScaledSubject:
     fit_before / fit_after: static fit errors before and after marker placement.
     standing_height_m: top of the head to the soles in the standing pose, from the meshes
         (None for models without meshes).
+    lab_up: the static file's up axis and where it came from (subject.scale.settled_static).
     """
 
     human: HumanModel
@@ -55,3 +56,4 @@ class ScaledSubject:
     fit_after: StaticFit
     standing_height_m: float | None
     options: ScaleOptions
+    lab_up: dict = dataclasses.field(default_factory=dict)

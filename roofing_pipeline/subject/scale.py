@@ -5,14 +5,15 @@ URDF models here; imported OpenSim models in subject/osim.py (OpenSim's ScaleToo
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from roofing_pipeline.errors import MarkerError
-from roofing_pipeline.markers.lab_frame import check_static_up
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.markers.up_axis import settle_up, up_evidence
 from roofing_pipeline.model.apply_scale import scale_markerset, scale_urdf
 from roofing_pipeline.model.build import build_human_model
 from roofing_pipeline.model.definition import load_model_definition
@@ -56,16 +57,31 @@ def scale_subject(
     if not static.valid.any():
         raise MarkerError(f"{static.metadata.source_file}: every marker is missing in every frame")
     generic = generic or build_human_model(load_model_definition())
-    definition = generic.definition
+    static, lab_up = settled_static(static, options)
+    if generic.definition.kind == "osim":
+        subject = scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
+    else:
+        subject = _scale_urdf_subject(static, markerset, options, generic, subject_dir, cache_dir)
+    return dataclasses.replace(subject, lab_up=lab_up)
+
+
+def settled_static(
+    static: MarkerTrajectories, options: ScaleOptions
+) -> tuple[MarkerTrajectories, dict]:
+    """The static on the up axis its standing window tells (markers.up_axis), and the record
+    of it for scale_report.json: axis, source (setting, file or data) and the evidence.
+    LabUpError when the window contradicts the setting or declaration or cannot tell."""
+    window = find_static_window(static, time_range_s=options.time_range_s)
+    part = static.positions_m[window.start : window.stop]
+    evidence = up_evidence(part, read_up=static.metadata.lab_up)
+    static = settle_up(static, evidence, what="static window")
     meta = static.metadata
-    check_static_up(
-        static.positions_m,
-        up=meta.lab_up,
-        up_source=meta.lab_up_source,
-        source=meta.source_file or "static trial",
-    )
-    if definition.kind == "osim":
-        return scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
+    return static, {"axis": meta.lab_up, "source": meta.lab_up_source, **evidence.to_dict()}
+
+
+def _scale_urdf_subject(static, markerset, options, generic, subject_dir, cache_dir):
+    """scale_subject for a URDF model: uniform factors per segment."""
+    definition = generic.definition
     window = find_static_window(static, time_range_s=options.time_range_s)
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)

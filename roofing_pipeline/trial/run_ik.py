@@ -45,6 +45,7 @@ from roofing_pipeline.markers.cleaning import (
 from roofing_pipeline.markers.io import read_markers
 from roofing_pipeline.markers.lab_frame import R_LAB_FILE
 from roofing_pipeline.markers.peek import frame_count_hint
+from roofing_pipeline.markers.up_axis import settle_up, up_evidence
 from roofing_pipeline.provenance import sha256_file, versions
 from roofing_pipeline.subject.folder import SubjectFolder, load_subject
 from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
@@ -103,7 +104,8 @@ def run_ik(
 ) -> dict:
     """Solve a trial and write ik.h5, ik.mot, marker_errors.sto and ik_report.json to out_dir.
 
-    lab_up: the trial file's up axis ("Z", "Y"; None: the file's declaration, else Z).
+    lab_up: the trial file's up axis ("Z", "Y"; None: the file's declaration, else what its
+        markers tell, else the subject's static's; markers.up_axis, checked in every case).
 
     Returns the report (also written as ik_report.json). The folder appears only when all
     outputs are complete.
@@ -129,6 +131,10 @@ def _early_pool(trial_path: Path, settings: IKSettings):
 def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, pool, lab_up):
     subject = load_subject(subject_dir)
     raw = read_markers(trial_path, lab_up=lab_up)
+    # the trial's own up axis, checked by its markers against the setting, the file's
+    # declaration or else the subject's static (markers.up_axis)
+    evidence = up_evidence(raw.positions_m, read_up=raw.metadata.lab_up)
+    raw = settle_up(raw, evidence, prior=subject.static_up(), what="trial")
     ms = subject.markerset
     cleaned = clean_markers(
         raw, settings=options.clean, clusters=ms.clusters, clusters_source=f"marker set {ms.name}"
@@ -156,6 +162,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         "lab_frame": "lab frame, Z up: the file's axes rotated by R_lab_file (v_lab = "
         "R_lab_file @ v_file; identity for a Z-up file); model world = R_model_lab @ lab",
         "lab_up": f"{file_up} ({file_up_source})",
+        "lab_up_evidence": {"axis": file_up, "source": file_up_source, **evidence.to_dict()},
         "R_lab_file": R_LAB_FILE[file_up].tolist(),
         "R_model_lab": subject.human.definition.R_model_lab.tolist(),
         "model": subject.human.definition.name,
@@ -303,6 +310,7 @@ def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) ->
     summary["solve_seconds"] = seconds
     summary["flag_counts"] = {FrameFlag(k).name: v for k, v in sorted(stats.flag_counts.items())}
     summary["undetermined_coordinates"] = attrs["undetermined_coordinates"]
+    summary["lab_up"] = attrs["lab_up_evidence"]
     summary["input_file"] = str(trial_path)
     summary["input_sha256"] = attrs["input_sha256"]
     summary["versions"] = attrs["versions"]
