@@ -78,6 +78,9 @@ def test_runs_and_merging():
         150,
     )
     assert r["start_s"] == 0.5 and r["frames"] == 100
+    # seconds on the trial's clock: a TRC whose Time column starts at 2 s
+    late = FrameRange(50, 150).to_dict(rate_hz=100.0, first_frame=1, start_time_s=2.0)
+    assert (late["start_s"], late["end_s"]) == (2.5, 3.49)
 
 
 def test_clean_trial_passes():

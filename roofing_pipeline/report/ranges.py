@@ -25,16 +25,17 @@ class FrameRange:
     def frames(self) -> int:
         return self.stop - self.start
 
-    def to_dict(self, *, rate_hz: float, first_frame: int) -> dict:
-        """JSON-ready: sample indices, frame numbers as stored (first_frame + index), seconds."""
+    def to_dict(self, *, rate_hz: float, first_frame: int, start_time_s: float = 0.0) -> dict:
+        """JSON-ready: sample indices, frame numbers as stored (first_frame + index), seconds
+        on the trial's clock (start_time_s: the first sample's time, ik.h5 time_s[0])."""
         return {
             "marker": self.marker,
             "first_index": self.start,
             "last_index": self.stop - 1,
             "first_frame": first_frame + self.start,
             "last_frame": first_frame + self.stop - 1,
-            "start_s": self.start / rate_hz,
-            "end_s": (self.stop - 1) / rate_hz,
+            "start_s": start_time_s + self.start / rate_hz,
+            "end_s": start_time_s + (self.stop - 1) / rate_hz,
             "frames": self.frames,
             "peak_m": None if not np.isfinite(self.peak_m) else float(self.peak_m),
             "note": self.note,

@@ -138,8 +138,8 @@ def _camera_views(
             if truth_px is not None and i < len(truth_px):
                 draw_crosses(image, truth_px[i])
             png = _encode(image, width_px)
-            views.append(ReprojectionView(camera.name, int(i), sample, sample / trial.rate_hz,
-                                          png, drawn))  # fmt: skip
+            views.append(ReprojectionView(camera.name, int(i), sample,
+                                          float(trial.time_s[sample]), png, drawn))  # fmt: skip
     return views
 
 

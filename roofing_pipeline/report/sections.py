@@ -84,7 +84,8 @@ def _frames(verdict: Verdict, start: int, stop: int) -> str:
 
 
 def _seconds(verdict: Verdict, start: int, stop: int) -> str:
-    return f"{start / verdict.rate_hz:.2f}-{(stop - 1) / verdict.rate_hz:.2f}"
+    first_s, rate = verdict.start_time_s, verdict.rate_hz  # the trial's clock
+    return f"{first_s + start / rate:.2f}-{first_s + (stop - 1) / rate:.2f}"
 
 
 def verdict_section(verdict: Verdict, verdict_file: str) -> str:

@@ -73,6 +73,7 @@ class Verdict:
     rate_hz: float
     first_frame: int
     model_filled_samples: int = 0
+    start_time_s: float = 0.0  # the first sample's time on the trial's clock (s)
 
     @property
     def passed(self) -> bool:
@@ -205,11 +206,17 @@ def evaluate(trial: TrialData, thresholds: Thresholds | None = None) -> Verdict:
     t = thresholds or Thresholds()
     checks = tuple(f(trial, t) for f in (rms_check, max_check, unfilled_gap_check, flagged_check))
     model = int(trial.clean.get("gap_summary", {}).get("model_filled_samples", 0))
-    return Verdict(trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model)
+    start = float(trial.time_s[0]) if len(trial.time_s) else 0.0
+    return Verdict(
+        trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model, start
+    )
 
 
-def check_dict(check: Check, *, rate_hz: float, first_frame: int) -> dict:
-    """One check as JSON-ready data (ranges with indices, stored frame numbers and seconds)."""
+def check_dict(
+    check: Check, *, rate_hz: float, first_frame: int, start_time_s: float = 0.0
+) -> dict:
+    """One check as JSON-ready data (ranges with indices, stored frame numbers and seconds on
+    the trial's clock)."""
     return {
         "name": check.name,
         "passed": check.passed,
@@ -218,14 +225,21 @@ def check_dict(check: Check, *, rate_hz: float, first_frame: int) -> dict:
         "unit": check.unit,
         "summary": check.summary,
         "markers": list(check.markers),
-        "ranges": [r.to_dict(rate_hz=rate_hz, first_frame=first_frame) for r in check.ranges],
+        "ranges": [
+            r.to_dict(rate_hz=rate_hz, first_frame=first_frame, start_time_s=start_time_s)
+            for r in check.ranges
+        ],
         "also_above_limit": list(check.also),
     }
 
 
 def verdict_dict(verdict: Verdict) -> dict:
     """The verdict as JSON-ready data: verdict.json."""
-    kw = {"rate_hz": verdict.rate_hz, "first_frame": verdict.first_frame}
+    kw = {
+        "rate_hz": verdict.rate_hz,
+        "first_frame": verdict.first_frame,
+        "start_time_s": verdict.start_time_s,
+    }
     return {
         "format": VERDICT_FORMAT,
         "version": VERDICT_VERSION,
