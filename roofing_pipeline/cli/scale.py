@@ -20,7 +20,11 @@ def register(subparsers) -> None:
     )
     p.add_argument("--mass", type=float, metavar="KG", help="subject mass (kg)")
     p.add_argument(
-        "--time-range", type=float, nargs=2, metavar=("A", "B"), help="static window (s)"
+        "--time-range",
+        type=float,
+        nargs=2,
+        metavar=("A", "B"),
+        help="static window (s, on the static's clock: a TRC's Time column, 0 at a C3D's start)",
     )
     p.add_argument("--separate-sides", action="store_true", help="left/right factors apart")
     p.add_argument(

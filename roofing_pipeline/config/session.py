@@ -61,8 +61,10 @@ class TrialConfig:
 
 @dataclass(frozen=True)
 class SubjectConfig:
-    """A subject: static trial, mass, task trials; lab_up: the static file's up axis (the
-    subject's `lab_up`, else [session]'s; None: the file's declaration, else Z)."""
+    """A subject: static trial, mass, task trials; time_range_s: the static window (s, on the
+    static's own clock: a TRC's Time column); lab_up: the static file's up axis (the
+    subject's `lab_up`, else [session]'s; None: the file's declaration, else what its
+    markers tell, markers.up_axis)."""
 
     name: str
     static: Path

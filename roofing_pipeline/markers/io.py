@@ -27,7 +27,8 @@ def read_markers(
 
     subject: keep the markers prefixed `subject:`; None accepts a file with a single subject.
     duplicates: "error" (default) raises on a repeated label; "first" keeps the first and warns.
-    lab_up: the file's up axis, "Z" or "Y"; None takes the file's declaration, else Z.
+    lab_up: the file's up axis, "Z" or "Y"; None takes the file's declaration, else Z
+        (`scale` and `ik` then check it against the markers: markers.up_axis).
     """
     path = Path(path)
     suffix = path.suffix.lower()
