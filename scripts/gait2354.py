@@ -16,7 +16,8 @@ OpenSim's pipeline run to convergence throughout.
 
 Ours: `import-osim --scale-setup ... --ik-setup ...` (the model and marker set named by the
 scale setup), `scale subject01_static.trc`, `ik subject01_walk1.trc` (the setups' time ranges
-apply: the trials are their marker files). The TRC files are Y up (--lab-up Y).
+apply: the trials are their marker files). The TRC files are Y up and declare nothing: no
+--lab-up is given, the markers tell.
 The shared folder is read-only: OpenSim runs on a copy, since its tools write beside their
 setups.
 """
@@ -148,10 +149,9 @@ def run_ours(folder: Path, *, cli: str = "roofing-pipeline") -> dict:
                          "--ik-setup", str(SHARED / "subject01_Setup_IK.xml"),
                          "-o", str(folder / "ours_model")]),
         ("ours_scale", ["scale", str(SHARED / "subject01_static.trc"), "--model",
-                        str(folder / "ours_model"), "--lab-up", "Y",
-                        "-o", str(folder / "ours_subject")]),
+                        str(folder / "ours_model"), "-o", str(folder / "ours_subject")]),
         ("ours_ik", ["ik", str(SHARED / "subject01_walk1.trc"), "--subject",
-                     str(folder / "ours_subject"), "--lab-up", "Y", "--no-progress",
+                     str(folder / "ours_subject"), "--no-progress",
                      "-o", str(folder / "ours_trial")]),
     )  # fmt: skip
     for name, args in steps:

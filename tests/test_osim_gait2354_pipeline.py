@@ -53,6 +53,8 @@ def test_scale_factors_equal_opensims_scaletool(runs):
         121,
     )
     assert report["placement_window"]["stop_frame"] - report["placement_window"]["start_frame"] == 1
+    # The TRC declares no up axis and none was given: the static's markers told (Y up).
+    assert (report["lab_up"]["axis"], report["lab_up"]["source"]) == ("Y", "data")
 
 
 def test_placed_markers_within_two_millimetres_of_opensims_converged_placement(runs):

@@ -110,5 +110,5 @@ def scale_osim_subject(
     text = _text(write_markers(scaled_tree, version, fit.markerset))
     return ScaledSubject(
         human, text, fit.markerset, factors, window, fit.before, fit.after, None, options,
-        placement,
+        placement_window=placement,
     )  # fmt: skip
