@@ -48,3 +48,18 @@ def add_lab_up(p: argparse.ArgumentParser) -> None:
         help="up axis of the marker file's lab (default: the file's POINT:Y_SCREEN, else Z; "
         "OpenSim TRC files are usually Y up)",
     )
+
+
+CLOCK = "s, on the file's own clock: a TRC's Time column, 0 at a C3D's first frame"
+
+
+def add_time_range(p: argparse.ArgumentParser, *, what: str, default: str) -> None:
+    """--time-range A B (s, on the trial's own clock); `what` the frames it picks, `default`
+    what is taken without it."""
+    p.add_argument(
+        "--time-range",
+        type=float,
+        nargs=2,
+        metavar=("A", "B"),
+        help=f"{what} ({CLOCK}); default: {default}",
+    )

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive, positive_int
+from roofing_pipeline.cli.arguments import (
+    add_lab_up,
+    add_time_range,
+    non_negative,
+    positive,
+    positive_int,
+)
 
 
 def register(subparsers) -> None:
@@ -22,14 +28,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--config", type=Path, help="settings TOML ([settings.clean], [settings.ik] tables)"
     )
-    p.add_argument(
-        "--time-range",
-        type=float,
-        nargs=2,
-        metavar=("A", "B"),
-        help="solve the frames nearest A to B (s, on the trial's own clock: a TRC's Time "
-        "column, 0 at a C3D's first frame; default: the IK setup's time range when the trial "
-        "is its marker file, else the whole trial)",
+    add_time_range(
+        p,
+        what="solve the frames nearest A to B",
+        default="the IK setup's time range when the trial is its marker file, else the whole trial",
     )
     p.add_argument("--workers", type=positive_int, help="processes solving chunks (default 2)")
     p.add_argument(

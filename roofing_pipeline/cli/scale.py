@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up
+from roofing_pipeline.cli.arguments import add_lab_up, add_time_range
 
 
 def register(subparsers) -> None:
@@ -19,15 +19,11 @@ def register(subparsers) -> None:
         help="e.g. hamner2010 (default: the model's own marker set, for imported models)",
     )
     p.add_argument("--mass", type=float, metavar="KG", help="subject mass (kg)")
-    p.add_argument(
-        "--time-range",
-        type=float,
-        nargs=2,
-        metavar=("A", "B"),
-        help="static frames A to B (s, on the static's own clock: a TRC's Time column, 0 at "
-        "a C3D's first frame) for both the factors and the placement; default: the scale "
-        "setup's ModelScaler and MarkerPlacer ranges when the static is their marker file, "
-        "else the stillest second",
+    add_time_range(
+        p,
+        what="static frames A to B, for both the factors and the placement",
+        default="the scale setup's ModelScaler and MarkerPlacer ranges when the static is "
+        "their marker file, else the stillest second",
     )
     p.add_argument("--separate-sides", action="store_true", help="left/right factors apart")
     p.add_argument(

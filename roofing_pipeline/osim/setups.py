@@ -109,14 +109,6 @@ class ScaleSetup:
     placer: TaskSet
     placer_window: TrialWindow
 
-    @property
-    def time_range_s(self) -> tuple[float, float] | None:
-        return self.scaler_window.time_range_s
-
-    @property
-    def placer_time_range_s(self) -> tuple[float, float] | None:
-        return self.placer_window.time_range_s
-
 
 def _text(element: ET.Element | None) -> str:
     return "" if element is None or element.text is None else element.text.strip()

@@ -62,19 +62,12 @@ def scale_osim_subject(
     path = definition.osim_path()
     document = parse_document(path, expect=("Model",))
     tree, version = document.tree, document.version
-    window = choose_window(
-        static,
-        time_range_s=options.time_range_s,
-        setup=definition.scaler_window,
-        rule=enclosing_rows,
-        tool="ModelScaler",
-    )
-    placement = choose_window(
-        static,
-        time_range_s=options.time_range_s,
-        setup=definition.placer_window,
-        rule=within_rows,
-        tool="MarkerPlacer",
+    window, placement = (
+        choose_window(static, time_range_s=options.time_range_s, setup=s, rule=r, tool=t)
+        for s, r, t in (
+            (definition.scaler_window, enclosing_rows, "ModelScaler"),
+            (definition.placer_window, within_rows, "MarkerPlacer"),
+        )
     )
     check_still(static, window)
     in_window = static.slice_frames(window.start, window.stop)
