@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import SHARED
-from osim_models import MODEL, V3, V4, write_model
+from osim_models import MODEL, V3, V4, osim_text, write_model
 from osim_xml import Offset, model_xml
 
 from roofing_pipeline.cli import main
@@ -69,13 +69,21 @@ def folders(tmp_path_factory, opensim_data) -> dict[str, Path]:
     tmp = tmp_path_factory.mktemp("osim_fk")
     shared = opensim_data / "Model_Pose2Sim_simple.osim"
     markers = opensim_data / "Markers_LSTM.xml"
-    for sub in ("v4", "v3", "jittered"):
+    for sub in ("v4", "v3", "v2", "jittered"):
         (tmp / sub).mkdir()
     return {
         "pose2sim_import": _import(shared, tmp / "pose2sim", "--markers", str(markers)),
         "pose2sim_shipped": SHIPPED,
         "test_v4": _import(write_model(tmp / "v4", V4), tmp / "test_v4"),
         "test_v3": _import(write_model(tmp / "v3", V3), tmp / "test_v3"),
+        # An OpenSim 2.x document: the version-3 layout under Version 20302 (as Gait2354's
+        # marker set and scale setup are), which OpenSim 4.6 upgrades as it reads it.
+        "test_v2": _import(
+            write_model(
+                tmp / "v2", V3, text=osim_text(V3).replace('Version="30000"', 'Version="20302"')
+            ),
+            tmp / "test_v2",
+        ),
         "test_v3_full_precision": _import(_jittered_v3(tmp / "jittered"), tmp / "jittered_v3"),
         "rajagopal2016": _import(RAJAGOPAL, tmp / "rajagopal2016"),
     }
@@ -174,7 +182,7 @@ def _max_error(ours: dict, theirs: dict, *keys: str) -> float:
     return worst
 
 
-CASES = ["pose2sim_import", "pose2sim_shipped", "test_v4", "test_v3", "rajagopal2016"]
+CASES = ["pose2sim_import", "pose2sim_shipped", "test_v4", "test_v3", "test_v2", "rajagopal2016"]
 
 
 @pytest.mark.parametrize("case", CASES)
