@@ -15,6 +15,7 @@ import numpy as np
 
 from roofing_pipeline.cameras.caliscope import rig_from_caliscope_data
 from roofing_pipeline.cameras.pose2sim import pose2sim_tables, rig_from_pose2sim_data
+from roofing_pipeline.cameras.qca import is_qca, read_qca
 from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.cameras.toml_io import (
     is_rig_toml,
@@ -47,8 +48,12 @@ def read_rig(path: str | Path, **xcp_options) -> CameraRig:
     path = Path(path)
     if path.suffix.lower() == ".xcp":
         return read_xcp(path, **xcp_options)
+    if is_qca(path):
+        return read_qca(path)
     if path.suffix.lower() != ".toml":
-        raise InputFileError(path, "unknown calibration format (expected .xcp or .toml)")
+        raise InputFileError(
+            path, "unknown calibration format (expected .xcp, .toml, .qca or .qca.txt)"
+        )
     data = load_toml(path)
     try:
         flavour = toml_flavour(data)
