@@ -1,7 +1,8 @@
-"""Size and load time of trial report pages (the 3D viewer's budget: < 15 MB for 4000 frames).
+"""Size and load time of trial report pages (budget: a page under 2 MB for 4000 frames).
 
-For each page: its size and what takes the room (plotly.js, viewer data, of which video
-thumbnails, PNG figures, interactive figure specs), then headless Chromium (offline, software
+For each page: its size and what takes the room (viewer data, images, interactive figure
+specs; plotly.js, once per report folder, and the page's video thumbnails, files beside it,
+are counted apart), the report folder's size, then headless Chromium (offline, software
 WebGL) loading it: wall time of the whole browser run, the same for an empty page (browser
 start-up, to subtract), and the page's own times to DOMContentLoaded and to the load event
 (performance.now(), which includes drawing the viewer's first frame: plotly.js draws in
@@ -26,6 +27,7 @@ from pathlib import Path
 
 from roofing_pipeline.report.plotly_js import plotly_js
 from roofing_pipeline.report.session import write_run_report
+from roofing_pipeline.report.viewer_video import MEDIA_DIR
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
@@ -44,20 +46,26 @@ window.addEventListener("load", function () {
 MB = 1e6
 
 
-def composition(text: str) -> dict[str, float]:
-    """MB of the page's parts (UTF-8 bytes; base64 and JSON are ASCII)."""
+def _folder_mb(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / MB
+
+
+def composition(text: str, page: Path | None = None) -> dict[str, float]:
+    """MB of the page's parts (UTF-8 bytes; base64 and JSON are ASCII), and with `page`, of
+    the files beside it: its thumbnails (MEDIA_DIR) and plotly.js (once per folder)."""
     viewer = re.search(r'id="viewer-data">(.*?)</script>', text, re.S)
-    video = re.findall(r"data:image/jpeg;base64,[A-Za-z0-9+/=]*", text)
-    pngs = re.findall(r'<img src="data:image/png;base64,[A-Za-z0-9+/=]*', text)
+    images = re.findall(r'<img src="data:image/(?:png|jpeg);base64,[A-Za-z0-9+/=]*', text)
     specs = re.findall(r'id="plot-[^"]*-spec">(.*?)</script>', text, re.S)
-    return {
+    out = {
         "page": len(text.encode()) / MB,
-        "plotly.js": len(plotly_js()) / MB if plotly_js()[:2000] in text else 0.0,
+        "plotly.js inlined": len(plotly_js()) / MB if plotly_js()[:2000] in text else 0.0,
         "viewer data": len(viewer.group(1)) / MB if viewer else 0.0,
-        "of which video": sum(map(len, video)) / MB,
-        "PNG figures": sum(map(len, pngs)) / MB,
+        "images": sum(map(len, images)) / MB,
         "plot specs": sum(map(len, specs)) / MB,
     }
+    if page is not None and (page.parent / MEDIA_DIR).is_dir():
+        out["thumbnail files"] = _folder_mb(page.parent / MEDIA_DIR)
+    return out
 
 
 def frames_shown(text: str) -> str:
@@ -70,6 +78,12 @@ def frames_shown(text: str) -> str:
     return f"{len(data['samples'])} of {data['n_samples']} samples (step {data['step']}); " + (
         f"thumbnails {thumbs}"
     )
+
+
+def report_folder(page: Path) -> Path:
+    """The report folder of a page: a run's (three levels up, with index.html) or its own."""
+    run = page.parents[3] if len(page.parents) > 3 else page.parent
+    return run if (run / "index.html").is_file() else page.parent
 
 
 def browser_run(page: Path, profile: Path) -> tuple[float, dict | None]:
@@ -85,11 +99,15 @@ def browser_run(page: Path, profile: Path) -> tuple[float, dict | None]:
 
 
 def load_times(page: Path, repeat: int, work: Path) -> dict[str, float]:
-    probed = work / f"timed_{page.parent.name}_{page.name}"
+    # beside the page: it loads plotly.js and its thumbnails by relative paths
+    probed = page.resolve().with_name(f".timed_{page.name}")
     probed.write_text(page.read_text().replace("<head>", "<head>\n" + TIMING, 1))
     empty = work / "empty.html"
     empty.write_text("<!DOCTYPE html><html><head></head><body></body></html>")
-    runs = [browser_run(probed, work / f"profile{k}") for k in range(repeat)]
+    try:
+        runs = [browser_run(probed, work / f"profile{k}") for k in range(repeat)]
+    finally:
+        probed.unlink()
     base = [browser_run(empty, work / f"profile_e{k}")[0] for k in range(repeat)]
     med = statistics.median
     return {
@@ -116,10 +134,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for page in pages:
             text = page.read_text()
-            sizes = composition(text)
+            sizes = composition(text, page)
             times = load_times(page, args.repeat, Path(tmp))
             print(f"\n{page}\n  viewer: {frames_shown(text)}")
             print("  size MB: " + ", ".join(f"{k} {v:.2f}" for k, v in sizes.items()))
+            folder = report_folder(page)
+            print(f"  report folder {folder}: {_folder_mb(folder):.2f} MB")
             print(f"  Chromium (median of {args.repeat}): "
                   + ", ".join(f"{k} {v:.2f}" for k, v in times.items()))  # fmt: skip
 

@@ -20,6 +20,7 @@ from browser import (
     open_in_browser,
     screenshot,
 )
+from viewer_data import unpacked
 
 from roofing_pipeline.cli import main
 from roofing_pipeline.config.session import load_session
@@ -271,7 +272,7 @@ def test_viewer_data_holds_markers_and_flags(run):
     payload = viewer_payload(trial, Thresholds(), frames=viewer_frames(trial.n_frames))
     a = trial.marker_names.index(SWAPPED[0])
     start, stop = SWAP_FRAMES
-    errors = np.array(payload["markers"]["errors_tenth_mm"], float)[:, a] / 1e4
+    errors = np.array(unpacked(payload["markers"]["errors_tenth_mm"]), float)[:, a] / 1e4
     assert np.all(errors[start + 1 : stop - 1] > 0.04) and np.all(errors[: start - 2] < 0.04)
     flagged = flagged_samples(trial, Thresholds())
     assert {f["sample"] for f in flagged} >= set(range(start + 2, stop - 2))

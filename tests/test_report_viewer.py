@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 from test_report_units import make_trial
+from viewer_data import unpacked
 
 from roofing_pipeline.ik.flags import FrameFlag
 from roofing_pipeline.report.verdict import Thresholds
@@ -46,13 +47,14 @@ def test_frames_are_subsampled_to_the_budget():
 def test_payload_units_marks_and_flags():
     trial = marker_trial()
     payload = viewer_payload(trial, Thresholds(), frames=viewer_frames(trial.n_frames))
-    kp = np.array(payload["keypoints_mm"][3], float).reshape(-1, 3)
+    kp = np.array(unpacked(payload["keypoints_mm"])[3], float).reshape(-1, 3)
     np.testing.assert_allclose(kp, np.round(trial.keypoints_lab_m[3] * 1000))  # lab frame, mm
     markers = payload["markers"]
-    meas = np.array(markers["measured_mm"][5], float).reshape(-1, 3)
+    measured, errors = unpacked(markers["measured_mm"]), unpacked(markers["errors_tenth_mm"])
+    meas = np.array(measured[5], float).reshape(-1, 3)
     np.testing.assert_allclose(meas, np.round(trial.measured_lab_m[5] * 1000))
-    assert markers["errors_tenth_mm"][5][1] == round(0.05 * 1e4)
-    assert markers["errors_tenth_mm"][7][2] is None and markers["measured_mm"][7][6:] == [None] * 3
+    assert errors[5][1] == round(0.05 * 1e4)
+    assert errors[7][2] is None and measured[7][6:] == [None] * 3
     assert markers["filled"][10] == "100" and markers["filled"][12] == "000"
     assert payload["guides_mm"] == [20.0, 40.0]
     assert [f["sample"] for f in payload["flagged"]] == [5]

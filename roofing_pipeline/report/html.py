@@ -40,15 +40,20 @@ def badge(passed: bool) -> str:
     return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
 
 
-def data_uri(png: bytes) -> str:
-    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+JPEG_MAGIC = b"\xff\xd8\xff"
 
 
-def image(png: bytes, *, alt: str, caption: str = "", element_id: str = "") -> str:
-    """A <figure> with the PNG embedded as base64 and an optional caption."""
+def data_uri(image_bytes: bytes) -> str:
+    """A data: URI of a PNG or a JPEG (told apart by its first bytes)."""
+    kind = "jpeg" if image_bytes.startswith(JPEG_MAGIC) else "png"
+    return f"data:image/{kind};base64," + base64.b64encode(image_bytes).decode("ascii")
+
+
+def image(image_bytes: bytes, *, alt: str, caption: str = "", element_id: str = "") -> str:
+    """A <figure> with the PNG or JPEG embedded as base64 and an optional caption."""
     ident = f' id="{esc(element_id)}"' if element_id else ""
     cap = f"<figcaption>{esc(caption)}</figcaption>" if caption else ""
-    return f'<figure{ident}><img src="{data_uri(png)}" alt="{esc(alt)}">{cap}</figure>'
+    return f'<figure{ident}><img src="{data_uri(image_bytes)}" alt="{esc(alt)}">{cap}</figure>'
 
 
 class Markup(str):

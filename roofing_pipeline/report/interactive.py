@@ -140,14 +140,36 @@ def trajectory_plot(rows: Sequence[Sequence], *, alt: str) -> InteractiveFigure:
     return InteractiveFigure({"data": traces, "layout": layout}, alt, series, step)
 
 
+def shared_x(spec: Mapping) -> dict:
+    """The spec with each distinct x array once, in "xs", and each trace's "x" its index
+    there: the lines of a figure share a time axis, drawn again for each (about half the
+    bytes of a trajectory figure); the page's script puts the arrays back."""
+    xs: list[list] = []
+    where: dict[tuple, int] = {}
+    traces = []
+    for trace in spec["data"]:
+        x = trace.get("x")
+        if x is None:
+            traces.append(trace)
+            continue
+        k = where.setdefault(tuple(x), len(xs))
+        if k == len(xs):
+            xs.append(x)
+        traces.append({**trace, "x": k})
+    return {**spec, "data": traces, "xs": xs}
+
+
 def figure_html(fig: InteractiveFigure, key: str, *, caption: str = "") -> str:
-    """A <figure> holding the plot's <div>, its spec (JSON) and the call that draws it."""
+    """A <figure> holding the plot's <div>, its spec (JSON, x arrays shared: shared_x) and
+    the call that draws it."""
     ident = f"plot-{key}"
-    spec = json.dumps(fig.spec, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    packed = shared_x(fig.spec)
+    spec = json.dumps(packed, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     note = f" (one sample in {fig.step} drawn)" if fig.step > 1 else ""
     cap = f"<figcaption>{esc(caption + note)}</figcaption>" if caption or note else ""
     script = (f'(function(){{var s=JSON.parse(document.getElementById("{ident}-spec")'
-              f'.textContent);Plotly.newPlot("{ident}",s.data,s.layout,'
+              f'.textContent);s.data.forEach(function(t){{if(typeof t.x==="number")'
+              f't.x=s.xs[t.x];}});Plotly.newPlot("{ident}",s.data,s.layout,'
               f"{json.dumps(CONFIG)});}})();")  # fmt: skip
     return (
         f'<figure id="fig-{esc(key)}"><div id="{ident}" class="plot" role="img" '

@@ -1,8 +1,12 @@
-"""plotly.js, inlined once in each page that draws with it (no CDN: pages open offline)."""
+"""plotly.js, written once per report folder and loaded by its pages (no CDN: pages open
+offline, also from a copied folder, since they name it by a relative path)."""
 
 from __future__ import annotations
 
 from functools import cache
+from pathlib import Path
+
+from roofing_pipeline.atomic import atomic_path
 
 
 @cache
@@ -13,6 +17,25 @@ def plotly_js() -> str:
     return get_plotlyjs()
 
 
-def plotly_head() -> str:
-    """The <script> element a page's <head> carries for plotly.js."""
-    return f"<script>{plotly_js()}</script>\n"
+@cache
+def plotly_file_name() -> str:
+    """The bundle's file name, with plotly.js's version: pages of two versions never mix."""
+    from plotly.offline import get_plotlyjs_version
+
+    return f"plotly-{get_plotlyjs_version()}.min.js"
+
+
+def write_plotly(folder: Path) -> Path:
+    """The bundle in `folder` (written atomically unless already there, byte for byte)."""
+    path = Path(folder) / plotly_file_name()
+    data = plotly_js().encode("utf-8")
+    if path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data:
+        return path
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return path
+
+
+def plotly_head(src: str) -> str:
+    """The <script> element a page's <head> carries for plotly.js at `src` (relative URL)."""
+    return f'<script src="{src}" charset="utf-8"></script>\n'

@@ -32,6 +32,7 @@ SKELETON = (
 )  # fmt: skip
 # Overlay colours (BGR), chosen to stand out on video: right yellow, left cyan, trunk magenta.
 SIDE_BGR = {"r": (0, 220, 255), "l": (255, 255, 0), "": (255, 0, 255)}
+JPEG_QUALITY = 85
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,7 @@ class ReprojectionView:
     video_frame: int
     mocap_sample: int
     time_s: float
-    png: bytes
+    jpeg: bytes
     keypoints_drawn: int
 
 
@@ -119,10 +120,11 @@ def _encode(image: np.ndarray, width_px: int) -> bytes:
     if image.shape[1] > width_px:
         height = round(image.shape[0] * width_px / image.shape[1])
         image = cv2.resize(image, (width_px, height), interpolation=cv2.INTER_AREA)
-    ok, png = cv2.imencode(".png", image)
+    # JPEG: a video frame holds camera noise PNG cannot compress (3x the bytes, measured)
+    ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
-        raise RuntimeError("OpenCV could not encode a PNG")
-    return png.tobytes()
+        raise RuntimeError("OpenCV could not encode a JPEG")
+    return jpeg.tobytes()
 
 
 def _camera_views(
@@ -137,9 +139,9 @@ def _camera_views(
             drawn = draw_skeleton(image, px, trial.keypoint_names)
             if truth_px is not None and i < len(truth_px):
                 draw_crosses(image, truth_px[i])
-            png = _encode(image, width_px)
+            jpeg = _encode(image, width_px)
             views.append(ReprojectionView(camera.name, int(i), sample,
-                                          float(trial.time_s[sample]), png, drawn))  # fmt: skip
+                                          float(trial.time_s[sample]), jpeg, drawn))  # fmt: skip
     return views
 
 

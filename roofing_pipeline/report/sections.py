@@ -166,7 +166,7 @@ def reprojection_section(result: Reprojection | None) -> str:
         text = "No calibration and videos for this trial (--session, or --calibration and --video)."
         return section("Reprojection check", paragraph(text, css="note"), element_id="reprojection")
     figures = [
-        image(v.png, alt=f"{v.camera} frame {v.video_frame}",
+        image(v.jpeg, alt=f"{v.camera} frame {v.video_frame}",
               caption=f"{v.camera}: video frame {v.video_frame}, mocap sample {v.mocap_sample} "
                       f"({v.time_s:.2f} s), {v.keypoints_drawn} keypoints")
         for v in result.views

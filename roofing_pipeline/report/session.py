@@ -17,6 +17,7 @@ from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.config.session import SessionConfig, TrialConfig, load_session
 from roofing_pipeline.errors import ConfigError, InputFileError
 from roofing_pipeline.report.index_page import TrialRow, index_html
+from roofing_pipeline.report.plotly_js import plotly_file_name, write_plotly
 from roofing_pipeline.report.references import read_truth
 from roofing_pipeline.report.reprojection import TrialVideos
 from roofing_pipeline.report.trial_data import read_trial
@@ -166,6 +167,7 @@ def render_page(job: PageJob) -> PageResult:
         subject_dir=find_subject_dir(trial),
         video=trial_videos(job.entry),
         index_href=f"../../../{INDEX_FILE}",
+        plotly_src=f"../../../{plotly_file_name()}",
     )
     page_path = write_page(built, job.out_dir / "trials" / job.subject / job.trial)
     href = page_path.relative_to(job.out_dir).as_posix()
@@ -196,6 +198,7 @@ def write_run_report(
     out = Path(out_dir) if out_dir is not None else run_dir / REPORT_DIR
     folders = run_trials(run_dir)
     config = _session(run_dir, session, folders)
+    write_plotly(out)  # once for every page of the folder, before any page names it
     jobs = []
     for folder in folders:
         subject, name = folder.parent.name, folder.name

@@ -6,22 +6,24 @@ default `<trial folder>/report/`), each atomically.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import atomic_dir, atomic_path
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.report import fig_markers, fig_subject, fig_trajectories, sections
 from roofing_pipeline.report.html import badge, esc, page, section
-from roofing_pipeline.report.plotly_js import plotly_head
+from roofing_pipeline.report.plotly_js import plotly_file_name, plotly_head, write_plotly
 from roofing_pipeline.report.references import MotData, TruthData, read_mot, read_truth
 from roofing_pipeline.report.reprojection import Reprojection, TrialVideos, reprojection_views
 from roofing_pipeline.report.sections import Figure
 from roofing_pipeline.report.trial_data import TrialData, read_trial
 from roofing_pipeline.report.verdict import Thresholds, Verdict, evaluate, verdict_dict
 from roofing_pipeline.report.viewer import viewer_html
-from roofing_pipeline.report.viewer_video import video_thumbnails
+from roofing_pipeline.report.viewer_video import MEDIA_DIR, video_thumbnails
 
 PAGE_FILE = "report.html"
 VERDICT_FILE = "verdict.json"
@@ -37,6 +39,7 @@ class TrialPage:
     verdict: Verdict
     figures: dict[str, Figure | None]
     reprojection: Reprojection | None
+    media: dict[str, bytes] = dataclasses.field(default_factory=dict)
 
 
 def find_subject_dir(trial: TrialData, given: Path | None = None) -> Path | None:
@@ -141,8 +144,10 @@ def build_trial_page(
     subject_dir: Path | None = None,
     video: TrialVideos | None = None,
     index_href: str | None = None,
+    plotly_src: str | None = None,
 ) -> TrialPage:
-    """Evaluate the trial and lay out its page (nothing written)."""
+    """Evaluate the trial and lay out its page (nothing written). plotly_src: the page's
+    relative URL of plotly.js (default: beside the page, as write_trial_report puts it)."""
     thresholds = thresholds or Thresholds()
     verdict = evaluate(trial, thresholds)
     report = _scale_report(subject_dir)
@@ -164,12 +169,23 @@ def build_trial_page(
         sections.subject_section(report, subject_dir, figs),
         sections.reprojection_section(reproj),
     ))  # fmt: skip
-    html = page(f"{trial.subject} / {trial.name}: quality report", body, head=plotly_head())
-    return TrialPage(html, verdict, figs, reproj)
+    head = plotly_head(plotly_src or plotly_file_name())
+    html = page(f"{trial.subject} / {trial.name}: quality report", body, head=head)
+    media = thumbnails.files() if thumbnails is not None else {}
+    return TrialPage(html, verdict, figs, reproj, media)
 
 
 def write_page(page_: TrialPage, out_dir: Path) -> Path:
-    """Write report.html and verdict.json into out_dir atomically; returns the HTML path."""
+    """Write the page's media folder, verdict.json and report.html into out_dir, each
+    atomically, the page last (it never names a file not yet there); returns its path."""
+    if page_.media:
+        with atomic_dir(out_dir / MEDIA_DIR) as tmp:
+            for name, data in page_.media.items():
+                target = tmp / Path(name).relative_to(MEDIA_DIR)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+    elif (out_dir / MEDIA_DIR).is_dir():  # an earlier page's: this one names none
+        shutil.rmtree(out_dir / MEDIA_DIR)
     with atomic_path(out_dir / VERDICT_FILE) as tmp:
         text = json.dumps(verdict_dict(page_.verdict), indent=2, allow_nan=False)
         tmp.write_text(text + "\n", encoding="utf-8")
@@ -211,4 +227,6 @@ def write_trial_report(
         video=video,
         index_href=index_href,
     )
-    return write_page(built, Path(out_dir) if out_dir is not None else trial.folder / "report")
+    out = Path(out_dir) if out_dir is not None else trial.folder / "report"
+    write_plotly(out)
+    return write_page(built, out)

@@ -6,6 +6,38 @@
   "use strict";
   var root = document.getElementById("viewer");
   var data = JSON.parse(document.getElementById("viewer-data").textContent);
+  // Packed series (viewer.py _packed): base64 of deflated planar int16 steps from frame to
+  // frame, a missing bit mask; back to one array a frame with null where missing.
+  function bytesOf(b64) {
+    var text = atob(b64), out = new Uint8Array(text.length);
+    for (var b = 0; b < text.length; b++) out[b] = text.charCodeAt(b);
+    return out;
+  }
+  function inflate(b64) {
+    var stream = new Blob([bytesOf(b64)]).stream().pipeThrough(new DecompressionStream("deflate"));
+    return new Response(stream).arrayBuffer().then(function (buf) { return new Uint8Array(buf); });
+  }
+  function unpack(p) {
+    return inflate(p.deflate_b64).then(function (planar) {
+      var count = p.frames * p.per_frame, missing = bytesOf(p.missing_b64), rows = [];
+      var value = new Int16Array(p.per_frame);
+      for (var f = 0; f < p.frames; f++) {
+        var row = new Array(p.per_frame);
+        for (var k = 0; k < p.per_frame; k++) {
+          var i = f * p.per_frame + k, step = (planar[i] | (planar[count + i] << 8)) << 16 >> 16;
+          value[k] = value[k] + step;  // int16 arithmetic, as the steps were made
+          row[k] = (missing[i >> 3] >> (7 - (i & 7))) & 1 ? null : value[k];
+        }
+        rows.push(row);
+      }
+      return rows;
+    });
+  }
+  var unpacked = Promise.all([
+    unpack(data.keypoints_mm).then(function (rows) { data.keypoints_mm = rows; })
+  ].concat(data.markers ? ["measured_mm", "model_mm", "errors_tenth_mm"].map(function (key) {
+    return unpack(data.markers[key]).then(function (rows) { data.markers[key] = rows; });
+  }) : []));
   var SIDE = {r: "#e69f00", l: "#0072b2", "": "#cc79a7"};
   var SIDE_NAME = {r: "right", l: "left", "": "trunk"};
   var ERR = [["#2e7d32", "error < " + data.guides_mm[0] + " mm"],
@@ -155,21 +187,23 @@
   function nearestFrame(sample) {
     return Math.max(0, Math.min(n - 1, Math.round(sample / data.step)));
   }
+  // The thumbnails are files beside the page: a frame is shown once its picture is decoded.
   function showVideo(i) {
-    if (!camSelect) return;
+    if (!camSelect) return Promise.resolve();
     var cam = video.cameras[camSelect.value], k = cam.nearest[i];
     camImage.src = cam.images[k];
     camLabel.textContent = camSelect.value + ": video frame " + cam.video_frames[k] +
       ", mocap sample " + cam.samples[k];
+    return camImage.decode ? camImage.decode().catch(function () {}) : Promise.resolve();
   }
   function show(i) {
     current = Math.max(0, Math.min(n - 1, i | 0));
     slider.value = current;
     label.textContent = "frame " + (data.samples[current] + data.first_frame) + " (" +
       data.time_s[current].toFixed(2) + " s) " + (current + 1) + "/" + n;
-    showVideo(current);
     var t = data.time_s[current];
     return Promise.all([
+      showVideo(current),
       Plotly.restyle(plot3d, restyleOf(current), indices),
       Plotly.relayout(timeline, {"shapes[2].x0": t, "shapes[2].x1": t})
     ]);
@@ -199,10 +233,12 @@
   if (camSelect) camSelect.addEventListener("change", function () { showVideo(current); });
 
   var tl = timelineFigure();
-  var ready = Promise.all([
-    Plotly.newPlot(plot3d, initialTraces(), layout, config),
-    Plotly.newPlot(timeline, tl.traces, tl.layout, config)
-  ]).then(function () {
+  var ready = unpacked.then(function () {
+    return Promise.all([
+      Plotly.newPlot(plot3d, initialTraces(), layout, config),
+      Plotly.newPlot(timeline, tl.traces, tl.layout, config)
+    ]);
+  }).then(function () {
     timeline.on("plotly_click", function (ev) {
       if (!ev.points.length) return;
       var p = ev.points[0];

@@ -8,7 +8,9 @@ plotly figure at each frame.
 
 from __future__ import annotations
 
+import base64
 import json
+import zlib
 from dataclasses import dataclass
 from importlib import resources
 
@@ -39,16 +41,40 @@ def viewer_frames(n_samples: int, *, max_frames: int = MAX_FRAMES) -> ViewerFram
     return ViewerFrames(np.arange(0, n_samples, step), step, n_samples)
 
 
-def _mm(values_m: np.ndarray) -> list:
-    """Metres to whole millimetres, NaN as None (JSON null), flattened per frame."""
-    rounded = np.round(np.asarray(values_m, float) * 1000.0)
-    flat = rounded.reshape(len(rounded), -1)
-    return [[None if v != v else int(v) for v in row] for row in flat.tolist()]
+# Packed series (viewer.js unpacks them): int16 in the series' unit (clipped to +-32767), a
+# missing value carried from the frame before and marked in a bit mask; per column the change
+# from the frame before; low bytes then high bytes; deflated (zlib) and base64. Markers move
+# little between frames: a tenth of the bytes of JSON numbers for a trial's every marker.
+MISSING_INT16 = -32768
 
 
-def _tenths_mm(values_m: np.ndarray) -> list:
-    rounded = np.round(np.asarray(values_m, float) * 1e4)
-    return [[None if v != v else int(v) for v in row] for row in rounded.tolist()]
+def _packed(values: np.ndarray, *, per_unit: float) -> dict:
+    """(F, ...) values times per_unit, flattened per frame, packed as above:
+    {"deflate_b64", "missing_b64" (np.packbits of the (F, N) mask), "frames", "per_frame"}."""
+    scaled = np.round(np.asarray(values, float) * per_unit)
+    flat = scaled.reshape(len(scaled), -1)
+    missing = ~np.isfinite(flat)
+    ints = np.where(missing, 0.0, np.clip(flat, -32767, 32767)).astype(np.int64)
+    for f in range(1, len(ints)):  # a missing value repeats the one before: no jump to code
+        ints[f] = np.where(missing[f], ints[f - 1], ints[f])
+    steps = np.diff(ints, axis=0, prepend=0).astype("<i2")  # wraps like the int16 sum in JS
+    pairs = np.frombuffer(steps.tobytes(), np.uint8).reshape(-1, 2)
+    planar = pairs[:, 0].tobytes() + pairs[:, 1].tobytes()
+    return {
+        "deflate_b64": base64.b64encode(zlib.compress(planar, 9)).decode("ascii"),
+        "missing_b64": base64.b64encode(np.packbits(missing).tobytes()).decode("ascii"),
+        "frames": int(flat.shape[0]),
+        "per_frame": int(flat.shape[1]),
+    }
+
+
+def _mm(values_m: np.ndarray) -> dict:
+    """Metres as whole millimetres, packed (see _packed)."""
+    return _packed(values_m, per_unit=1000.0)
+
+
+def _tenths_mm(values_m: np.ndarray) -> dict:
+    return _packed(values_m, per_unit=1e4)
 
 
 def _bits(mask: np.ndarray) -> list[str]:

@@ -1,4 +1,6 @@
-"""Video thumbnails of the 3D viewer: small JPEG frames of every camera, inlined as base64.
+"""Video thumbnails of the 3D viewer: small JPEG frames of every camera, written as files in
+the page's media folder (MEDIA_DIR) and named in the page by relative paths, so a page stays
+small and its folder opens offline wherever it is copied.
 
 Each thumbnail is a video frame with the solved keypoints of its own nearest mocap sample
 projected and drawn on it (reprojection.draw_skeleton), so the picture and its overlay always
@@ -8,7 +10,6 @@ thumbnails per camera is set by a byte budget, measured on the first one encoded
 
 from __future__ import annotations
 
-import base64
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,8 @@ from roofing_pipeline.report.reprojection import (
 )
 from roofing_pipeline.report.trial_data import TrialData
 
-BUDGET_BYTES = 4_000_000  # base64 thumbnails of all cameras together
+BUDGET_BYTES = 1_500_000  # JPEG bytes of the thumbnails of all cameras together (files)
+MEDIA_DIR = "report_media"  # beside report.html
 WIDTH_PX = 256
 JPEG_QUALITY = 65
 MAX_PER_CAMERA = 1000
@@ -36,12 +38,12 @@ MAX_PER_CAMERA = 1000
 
 @dataclass(frozen=True)
 class CameraThumbnails:
-    """One camera's thumbnails: video frame, mocap sample and base64 JPEG of each."""
+    """One camera's thumbnails: video frame, mocap sample and JPEG bytes of each."""
 
     camera: str
     video_frames: tuple[int, ...]
     samples: tuple[int, ...]
-    jpeg_b64: tuple[str, ...]
+    jpegs: tuple[bytes, ...]
 
 
 @dataclass(frozen=True)
@@ -51,14 +53,23 @@ class VideoThumbnails:
     cameras: tuple[CameraThumbnails, ...]
     notes: tuple[str, ...]
 
+    def files(self) -> dict[str, bytes]:
+        """The thumbnails by path relative to the page: MEDIA_DIR/c<camera index>/<k>.jpg
+        (the index, not the camera's name: a name is no file name)."""
+        return {
+            _path(i, k): jpeg
+            for i, cam in enumerate(self.cameras)
+            for k, jpeg in enumerate(cam.jpegs)
+        }
+
     def payload(self, viewer_samples: np.ndarray) -> dict:
-        """For viewer.js: per camera its images and, per viewer frame, the nearest one."""
+        """For viewer.js: per camera its images' paths and, per viewer frame, the nearest."""
         out = {}
-        for cam in self.cameras:
+        for i, cam in enumerate(self.cameras):
             samples = np.asarray(cam.samples)
             nearest = np.abs(viewer_samples[:, None] - samples[None, :]).argmin(axis=1)
             out[cam.camera] = {
-                "images": [f"data:image/jpeg;base64,{b}" for b in cam.jpeg_b64],
+                "images": [_path(i, k) for k in range(len(cam.jpegs))],
                 "video_frames": list(cam.video_frames),
                 "samples": list(cam.samples),
                 "nearest": nearest.tolist(),
@@ -72,16 +83,20 @@ class VideoThumbnails:
         return " ".join((text, *self.notes))
 
 
-def _encode(image: np.ndarray, width_px: int) -> str:
+def _path(camera_index: int, k: int) -> str:
+    return f"{MEDIA_DIR}/c{camera_index}/{k:05d}.jpg"
+
+
+def _encode(image: np.ndarray, width_px: int) -> bytes:
     height = round(image.shape[0] * width_px / image.shape[1])
     small = cv2.resize(image, (width_px, height), interpolation=cv2.INTER_AREA)
     ok, jpeg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise RuntimeError("OpenCV could not encode a JPEG")
-    return base64.b64encode(jpeg.tobytes()).decode("ascii")
+    return jpeg.tobytes()
 
 
-def _thumbnail(reader, camera, trial: TrialData, sync: VideoSync, frame: int) -> tuple[int, str]:
+def _thumbnail(reader, camera, trial: TrialData, sync: VideoSync, frame: int) -> tuple[int, bytes]:
     sample = int(sync.nearest_mocap_sample(frame))
     image = reader.read(frame).copy()
     px = project_points(camera, trial.keypoints_lab_m[sample]).points_px
@@ -105,7 +120,7 @@ def _camera(camera, path: Path, trial: TrialData, sync: VideoSync, budget: int):
 def video_thumbnails(
     videos: TrialVideos, trial: TrialData, *, budget_bytes: int = BUDGET_BYTES
 ) -> VideoThumbnails:
-    """Thumbnails of every video of the trial, the budget (bytes of base64) shared evenly."""
+    """Thumbnails of every video of the trial, the budget (JPEG bytes) shared evenly."""
     try:
         rig, sync = rig_and_sync(videos, trial)
     except RoofingError as exc:
