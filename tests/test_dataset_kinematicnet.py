@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import h5py
 import numpy as np
@@ -57,11 +59,17 @@ def converted(tmp_path_factory):
 
 def test_annotations_load_with_the_training_repository_dtypes(converted):
     dataset, _, labels, summary, _ = converted
-    assert labels["subject_names"] == ["S01", "S02"]
+    # S01 trains (split train): a training name of the repository; S02, held out, a name it
+    # keeps out of training; then the five other names its constructor looks up.
+    assert labels["subject_names"] == ["S04", "S08", "S05", "S06", "S07", "S09", "S10"]
+    assert labels["conversion"]["subject_map"] == {"S01": "S04", "S02": "S08"}
+    assert labels["conversion"]["placeholder_subjects"] == ["S05", "S06", "S07", "S09", "S10"]
     assert labels["camera_names"] == ["cam_1", "cam_2", "cam_3"]
     assert labels["action_names"] == ["T1"]
-    assert labels["split"] == {"train": ["S01"], "test": ["S02"]}
-    assert labels["cameras"].dtype == CAMERAS and labels["cameras"].shape == (2, 3)
+    assert labels["split"] == {"train": ["S04"], "test": ["S08"]}
+    assert labels["cameras"].dtype == CAMERAS and labels["cameras"].shape == (7, 3)
+    assert np.isnan(labels["cameras"]["t"][2:]).all()
+    assert not (labels["table"]["subject_idx"] > 1).any()
     assert labels["table"].dtype == TABLE
     with h5py.File(dataset) as h5:
         assert len(labels["table"]) == summary.n_samples == len(h5["samples/frame_idx"])
@@ -69,13 +77,15 @@ def test_annotations_load_with_the_training_repository_dtypes(converted):
 
 def test_table_is_in_millimetres_and_degrees(converted):
     dataset, _, labels, _, _ = converted
-    table = labels["table"]
+    table, origin = labels["table"], labels["conversion"]["origin_lab_mm"]
     with h5py.File(dataset) as h5:
         s = h5["samples"]
-        np.testing.assert_allclose(table["keypoints"], s["keypoints_lab_m"][()] * 1000, rtol=1e-6)
-        np.testing.assert_allclose(
-            table["translations"], s["keypoints_lab_m"][:, 0] * 1000, rtol=1e-6
-        )
+        lab_mm = s["keypoints_lab_m"][()] * 1000
+        # Lab axes, from the centre of the samples' extent (whole millimetres).
+        np.testing.assert_allclose(table["keypoints"] + origin, lab_mm, rtol=0, atol=1e-3)
+        centre = (lab_mm.reshape(-1, 3).min(0) + lab_mm.reshape(-1, 3).max(0)) / 2
+        assert np.abs(origin - centre).max() <= 0.5 and np.all(origin == np.round(origin))
+        np.testing.assert_allclose(table["translations"] + origin, lab_mm[:, 0], atol=1e-3)
         # ZXY of the stored matrices, by hand (not the file's own zxy_deg); hinges keep
         # their flexion only. Measured within 1e-5 deg (float32).
         zxy = zxy_deg(s["rotations/matrix"][()])
@@ -84,12 +94,31 @@ def test_table_is_in_millimetres_and_degrees(converted):
         np.testing.assert_array_equal(table["bbox_by_camera_tlbr"], s["bbox_tlbr_px"][()])
         np.testing.assert_array_equal(table["frame_idx"], s["frame_idx"][()])
         np.testing.assert_array_equal(table["subject_idx"], s["subject_idx"][()])
-        assert 900 < np.abs(table["keypoints"][:, 0, 2]).mean() < 1100  # pelvis ~1 m high
-        t_m = h5["recordings/cameras/t_cam_world_m"][1]
-        np.testing.assert_allclose(labels["cameras"][1]["t"], t_m * 1000, rtol=1e-6)
+        assert 900 < (table["keypoints"] + origin)[:, 0, 2].mean() < 1100  # pelvis ~1 m high
+        t_m, R = h5["recordings/cameras/t_cam_world_m"][1], h5["recordings/cameras/R_cam_world"][1]
+        np.testing.assert_allclose(labels["cameras"][1]["t"], t_m * 1000 + R @ origin, atol=1e-3)
         np.testing.assert_allclose(
             labels["cameras"][1]["K"], h5["recordings/cameras/K_px"][1], rtol=1e-6
         )
+
+
+def test_positions_move_with_the_cameras_and_origin_lab_keeps_the_lab(converted, tmp_path):
+    dataset, _, labels, _, _ = converted
+    to_kinematicnet(dataset, tmp_path / "kn", origin="lab", rotations="full", progress=False)
+    lab = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()
+    assert np.all(lab["conversion"]["origin_lab_mm"] == 0.0)
+    with h5py.File(dataset) as h5:
+        lab_mm = h5["samples/keypoints_lab_m"][()] * 1000
+    np.testing.assert_allclose(lab["table"]["keypoints"], lab_mm, rtol=1e-6)
+    assert np.abs(lab["table"]["keypoints"] - labels["table"]["keypoints"]).max() > 100
+
+    def pixels(written, s, c):  # K [R | t] of the written camera, as the reader projects
+        cam, rows = written["cameras"][s, c], written["table"]["subject_idx"] == s
+        x = written["table"]["keypoints"][rows].astype(float) @ cam["R"].T.astype(float) + cam["t"]
+        return (x @ cam["K"].T.astype(float))[..., :2] / (x @ cam["K"].T.astype(float))[..., 2:]
+
+    for s, c in ((0, 0), (1, 2)):
+        assert np.abs(pixels(labels, s, c) - pixels(lab, s, c)).max() < 1e-3
 
 
 def test_seed_rotations_are_identity_for_ankles_and_wrists_only(converted, tmp_path):
@@ -113,7 +142,7 @@ def test_full_frames_are_the_video_frames(converted):
     images = sorted((out / "images").rglob("*.jpg"))
     assert len(images) == summary.n_images == 3 * summary.n_samples
     row = labels["table"][5]
-    path = out / "images" / "S01" / "T1" / "cam_2" / f"{row['frame_idx']}.jpg"
+    path = out / "images" / "S04" / "T1" / "cam_2" / f"{row['frame_idx']}.jpg"
     image = cv2.imread(str(path))
     capture = cv2.VideoCapture(str(made[("S01", "T1")].videos["cam_2"]))
     for _ in range(row["frame_idx"] + 1):
@@ -160,7 +189,7 @@ def test_crop_frames_are_the_stored_bytes(converted, tmp_path):
     row = labels["table"][3]
     with h5py.File(dataset) as h5:
         stored = h5["crops/jpeg"][3, 0].tobytes()
-    path = tmp_path / "kn" / "images" / "S01" / "T1" / "cam_1" / f"{row['frame_idx']}.jpg"
+    path = tmp_path / "kn" / "images" / "S04" / "T1" / "cam_1" / f"{row['frame_idx']}.jpg"
     assert path.read_bytes() == stored
     assert cv2.imread(str(path)).shape == (256, 256, 3)
 
@@ -181,7 +210,8 @@ def test_subjects_with_several_calibrations_keep_the_first_and_warn(tmp_path):
         to_kinematicnet(dataset, tmp_path / "kn", progress=False)
     labels = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()
     first = read_rig(made[("S01", "T1")].calibration)["cam_1"]
-    np.testing.assert_allclose(labels["cameras"][0, 0]["t"], first.t_cam_world_m * 1000, rtol=1e-6)
+    t_mm = first.t_cam_world_m * 1000 + first.R_cam_world @ labels["conversion"]["origin_lab_mm"]
+    np.testing.assert_allclose(labels["cameras"][0, 0]["t"], t_mm, atol=1e-3)
 
 
 def test_refusals_name_the_file(converted, tmp_path):
@@ -211,26 +241,36 @@ def test_full_frames_need_the_exported_videos_unchanged(tmp_path):
 def test_command_line(converted, tmp_path, capsys):
     dataset = converted[0]
     argv = ["to-kinematicnet", str(dataset), str(tmp_path / "kn"), "--no-progress"]
-    # S01/S02 are not in the training repository's lists: written, but the check fails.
+    # Names that honour the split by default. These 12-frame subjects are fewer samples than
+    # the configs' batch of 32: the check's one error, which --batch-size sets.
     assert main(argv) == 2
     out = capsys.readouterr().out
-    assert "annotations.npy" in out and "error: subject S01 is not in the repository" in out
-    assert main([*argv, "--subject-map", "S01=S04,S02=S05"]) == 0
+    assert "subjects: S01=S04 (train), S02=S08 (held out); placeholders (no samples): S05, " in out
+    (error,) = [line for line in out.splitlines() if line.startswith("error:")]
+    assert "training set has 12 samples, fewer than a batch (32)" in error
+    written = json.loads((tmp_path / "kn" / "subject_map.json").read_text())
+    assert written["subject_map"] == {"S01": "S04", "S02": "S08"}
+    assert main([*argv, "--subject-map", "S01=S05"]) == 2
     out = capsys.readouterr().out
-    # This standing figure's shoulders are 1.37 m above its left ankle: outside the cuboid,
-    # which only degrades training (a warning, exit 0).
-    assert "S05 cam_3: 12 views, keypoints inside boxes 100.00 %" in out
-    assert "verdict: 0 error(s), 1 warning(s)" in out and "(largest 1370 mm, r_shoulder)" in out
+    assert "subjects: S01=S05 (train), S02=S08 (held out)" in out
+    assert main(["check-kinematicnet", str(tmp_path / "kn"), "--batch-size", "8"]) == 0
+    out = capsys.readouterr().out
+    # This standing figure's shoulders are 1.37 m above its left ankle: outside the global/
+    # configs' cuboid, which only degrades training (a warning, exit 0).
+    assert "S08 cam_3: 12 views, keypoints inside boxes 100.00 %" in out
+    assert "verdict: 0 error(s), 1 warning(s)" in out and "largest 1370 mm, r_shoulder)" in out
+    assert "train=True [dataset/roofing.py:63, 66, 70-72]: 12 samples of S05" in out
     labels = np.load(tmp_path / "kn" / "annotations.npy", allow_pickle=True).item()
-    assert labels["subject_names"] == ["S04", "S05"]
-    assert labels["split"] == {"train": ["S04"], "test": ["S05"]}
-    assert (tmp_path / "kn" / "images" / "S05" / "T1" / "cam_1").is_dir()
-    assert main(["check-kinematicnet", str(tmp_path / "kn")]) == 0
-    capsys.readouterr()
-    for bad in ("S01=S04,S01=S05", "S09=S04", "S01", "S01=S02"):
+    assert labels["subject_names"][:2] == ["S05", "S08"]
+    assert labels["split"] == {"train": ["S05"], "test": ["S08"]}
+    assert (tmp_path / "kn" / "images" / "S08" / "T1" / "cam_1").is_dir()
+    for bad in ("S01=S04,S01=S05", "S09=S04", "S01", "S01=S02", "S02=S05", "S02=P2", "S01=S08"):
         assert main([*argv, "--subject-map", bad]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("roofing-pipeline: error: --subject-map") and "\n" not in err
+    with pytest.raises(SystemExit) as exit_:
+        main(["check-kinematicnet", str(tmp_path / "kn"), "--batch-size", "0"])
+    assert exit_.value.code == 2 and "must be 1 or more" in capsys.readouterr().err
     assert main(["to-kinematicnet", str(tmp_path / "none.h5"), str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("roofing-pipeline: error:") and "none.h5" in err and "\n" not in err

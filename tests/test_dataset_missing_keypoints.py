@@ -169,7 +169,7 @@ def test_check_kinematicnet_names_keypoints_that_are_not_finite(tmp_path):
     check = check_kinematicnet(tmp_path / "legs")
     (error,) = [e for e in check.errors if "finite" in e]
     assert f"keypoints {', '.join(ARMS)} are not finite in 6 of 6 samples" in error
-    assert check.exit_code == 2 and np.isfinite(check.largest_offset_mm)
+    assert check.exit_code == 2 and np.isfinite(check.largest_offset_mm["global"])
 
 
 def test_validate_checks_the_mask(exported, tmp_path):

@@ -22,6 +22,8 @@ from roofing_pipeline.dataset.synthetic import COLOURS_BGR, TrialSpec, synthetic
 K1 = -0.3
 SIZE = (640, 360)
 WRISTS = (10, 13)
+# These exports hold 12 video frames per subject, fewer than the configs' batch of 32.
+SMALL_BATCHES = KinematicNetCheckSettings(batch_size=8)
 _standing = synthetic_trials.keypoints_at
 
 
@@ -75,7 +77,7 @@ def test_undistorted_cameras_keep_k_and_write_no_distortion(lens):
     with h5py.File(dataset) as h5:
         K = h5["recordings/cameras/K_px"][0]
         np.testing.assert_allclose(labels["cameras"][0]["K"], K, rtol=1e-6)
-        assert np.all(labels["cameras"]["dist"] == 0.0)
+        assert np.all(labels["cameras"]["dist"][:2] == 0.0)  # then placeholders: NaN
         np.testing.assert_allclose(raw["cameras"][0]["dist"][:, 0], K1, rtol=1e-6)
         stored = h5["samples/bbox_tlbr_px"][()]
     np.testing.assert_array_equal(raw["table"]["bbox_by_camera_tlbr"], stored)
@@ -88,8 +90,9 @@ def test_boxes_hold_the_pinhole_projection_with_the_export_margin(lens):
     with h5py.File(dataset) as h5:
         cameras = recording_cameras(h5, 1)
     rows = labels["table"][labels["table"]["subject_idx"] == 1]
+    lab_m = (rows["keypoints"] + labels["conversion"]["origin_lab_mm"]) / 1000
     for c, camera in enumerate(cameras):
-        px = project_points(pinhole(camera), rows["keypoints"].reshape(-1, 3) / 1000).points_px
+        px = project_points(pinhole(camera), lab_m.reshape(-1, 3)).points_px
         px = px.reshape(len(rows), 14, 2)
         _, left, bottom, _ = np.moveaxis(rows["bbox_by_camera_tlbr"][:, c], -1, 0)
         # box_tlbr: [min - margin, max + margin] grown to whole pixels (margin 10 px).
@@ -117,7 +120,7 @@ def test_frames_are_remapped_to_the_pinhole_image(lens):
     assert np.abs(ours[8:-8, 8:-8] - opencv[8:-8, 8:-8]).mean() < 2.0
     # Each keypoint's disc is where the pinhole camera puts it: the wrist bent most by the
     # lens (> 5 px, the disc radius) has its colour there, and the recorded frame does not.
-    points = row["keypoints"].astype(float) / 1000
+    points = (row["keypoints"] + labels["conversion"]["origin_lab_mm"]) / 1000
     ideal = project_points(pinhole(camera), points).points_px
     bent = project_points(camera, points).points_px
     k = max(WRISTS, key=lambda j: np.linalg.norm(ideal[j] - bent[j]))
@@ -142,12 +145,16 @@ def _disc_centre(image, near_px, k, *, window=10):
 
 def test_check_passes_the_undistorted_export(lens):
     _, _, folder, _, _, _ = lens
-    check = check_kinematicnet(folder / "kn")
+    check = check_kinematicnet(folder / "kn", SMALL_BATCHES)
     assert check.exit_code == 0 and not check.warnings, check.text
     assert set(check.inside_fraction.values()) == {1.0}
     assert max(check.distortion_px.values()) < 1e-9
-    assert check.outside_cuboid_fraction == 0.0 and 1000 < check.largest_offset_mm < 1250
+    assert check.outside_cuboid_fraction == {"global": 0.0, "local": 0.0}
+    assert 1000 < check.largest_offset_mm["global"] < 1250
     assert check.split_samples == {"train": 12, "test": 12}  # 12 video frames each
+    # With the configs' own batch of 32, these 12 training samples make no batch.
+    (error,) = check_kinematicnet(folder / "kn").errors
+    assert "training set has 12 samples, fewer than a batch (32)" in error
 
 
 def test_check_finds_distorted_frames(lens, capsys):
@@ -162,7 +169,8 @@ def test_check_finds_distorted_frames(lens, capsys):
     assert any("keypoints inside their boxes" in e for e in check.errors)
     assert min(check.inside_fraction.values()) < 0.95
     loose = check_kinematicnet(
-        folder / "raw", KinematicNetCheckSettings(max_distortion_px=40, min_inside_fraction=0.5)
+        folder / "raw",
+        KinematicNetCheckSettings(max_distortion_px=40, min_inside_fraction=0.5, batch_size=8),
     )
     assert loose.exit_code == 0 and any("keep lens distortion" in w for w in loose.warnings)
     assert main(["check-kinematicnet", str(folder / "raw")]) == 2
@@ -175,32 +183,29 @@ def test_command_line_without_undistortion_warns_and_fails_the_check(lens, tmp_p
     with pytest.warns(UserWarning, match=r"lens distortion \(largest coefficient 0\.3, up to 165"):
         assert main([*argv, "--no-undistort", "--rotations", "full"]) == 2
     out = capfd.readouterr().out
-    assert "(as recorded)" in out and "rotations full" in out and "verdict: 7 error(s)" in out
-
-
-def test_check_finds_a_subject_name_the_repository_does_not_load(lens, tmp_path):
-    dataset = lens[0]
-    to_kinematicnet(dataset, tmp_path / "kn", subject_map={"S05": "P2"}, progress=False)
-    check = check_kinematicnet(tmp_path / "kn")
-    assert check.exit_code == 2
-    assert check.errors == (
-        "subject P2 is not in the repository's split lists: its samples are never loaded; "
-        "rename it (e.g. --subject-map P2=S05)",
-    )
+    # 7 of the distortion and boxes (as before), 1 of the batch of 32 (12 training samples).
+    assert "(as recorded)" in out and "rotations full" in out and "verdict: 8 error(s)" in out
+    assert out.count("error: ") == 8 and out.count("fewer than a batch") == 1
 
 
 def test_check_finds_hands_overhead_outside_the_cuboid(tmp_path, capsys):
     dataset, _ = _export(tmp_path, _hands_overhead, subjects=("S04",))
     to_kinematicnet(dataset, tmp_path / "kn", progress=False)
-    check = check_kinematicnet(tmp_path / "kn")
+    check = check_kinematicnet(tmp_path / "kn", SMALL_BATCHES)
     assert check.exit_code == 0  # degrades training, does not break it
-    assert check.outside_cuboid_fraction == 0.5
-    assert check.largest_offset_mm > 1500
+    assert check.outside_cuboid_fraction["global"] == 0.5
+    assert check.largest_offset_mm["global"] > 1500
     assert any("outside the +-1250 mm cuboid around l_ankle" in w for w in check.warnings)
     assert "r_wrist" in check.text or "l_wrist" in check.text
     # The flag sets the side: a 4 m cuboid holds every joint.
-    assert main(["check-kinematicnet", str(tmp_path / "kn"), "--cuboid-half-side-mm", "2000"]) == 0
-    assert "0.00 % of samples have a joint outside" in capsys.readouterr().out
+    argv = ["check-kinematicnet", str(tmp_path / "kn"), "--batch-size", "8"]
+    assert main([*argv, "--cuboid-half-side-mm", "2000"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("0.00 % of samples have a joint outside") == 2  # global/ and local/
+    # --root-mode keeps one config family's cuboid.
+    assert main([*argv, "--cuboid-half-side-mm", "2000", "--root-mode", "local"]) == 0
+    out = capsys.readouterr().out
+    assert "cuboid of the local/ configs" in out and "cuboid of the global/" not in out
 
 
 def test_check_finds_missing_images_and_refuses_other_folders(lens, tmp_path, capsys):

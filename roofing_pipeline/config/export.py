@@ -34,8 +34,13 @@ class ExportSettings:
 class KinematicNetCheckSettings:
     """Limits of `check-kinematicnet` (see docs/dataset_h5.md, "Checking a conversion").
 
-    cuboid_half_side_mm: half side of the training repository's cuboid around keypoint 6
-        (its 2500 mm cuboid: 1250); a sample with a joint outside it is warned about.
+    cuboid_half_side_mm: half side of the training repository's cuboid (its configs'
+        model.cuboid_side 2500 mm: 1250). A sample with its pelvis outside is an error (the
+        volume misses the body), one with another joint outside a warning.
+    root_modes: the configs checked, by their model.root_mode: "global" centres the cuboid
+        on keypoint 6, "local" on the origin of the written frame.
+    batch_size, val_batch_size: the configs' opt.batch_size and opt.val_batch_size; the
+        repository's loaders drop a last partial batch, so fewer samples is an error.
     min_inside_fraction: per subject and camera, the least fraction (0-1) of keypoints of
         visible views whose pinhole projection lies inside the box; less is an error.
     max_distortion_px: the largest shift (px) the written cameras' dist makes at the
@@ -44,5 +49,8 @@ class KinematicNetCheckSettings:
     """
 
     cuboid_half_side_mm: float = 1250.0
+    root_modes: tuple[str, ...] = ("global", "local")
+    batch_size: int = 32
+    val_batch_size: int = 8
     min_inside_fraction: float = 0.99
     max_distortion_px: float = 5.0

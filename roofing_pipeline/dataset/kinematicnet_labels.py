@@ -1,11 +1,8 @@
-"""What to_kinematicnet can change in the labels: subject names and the rotation convention.
+"""The rotation convention to_kinematicnet writes (subject names: kinematicnet_subjects).
 
-- Subject names: the training repository hard-codes its split lists (subjects S04 to S10,
-  in its dataset/roofing.py), so a session with other names is renamed on the way out:
-  `--subject-map S1=S04,S2=S05`.
-- Rotations: "full" writes what we solve; "seed" writes what the original label generator
-  wrote, identity (zero angles) for the ankles and wrists, so that a model trained on a mix
-  of both datasets gets one target per pose.
+"full" writes what we solve; "seed" writes what the original label generator wrote, identity
+(zero angles) for the ankles and wrists, so that a model trained on a mix of both datasets gets
+one target per pose. Its knees and elbows need nothing more: see SEED_IDENTITY_KEYPOINTS.
 """
 
 from __future__ import annotations
@@ -15,37 +12,13 @@ import numpy as np
 from roofing_pipeline.errors import ConfigError
 
 ROTATION_MODES = ("seed", "full")
-# The seed's generator wrote identity rotations for these keypoints.
+# The seed's generator wrote identity rotations for these keypoints. Its knees and elbows
+# (preprocessing/generate_labels.py:164-219): the index list [10, -1, -1] escapes its own
+# `an[0] == -1` test, so x and y get the .mot file's last column. With its model (Hamner
+# 2010, the roofing marker set's) that column is wrist_dev_l, locked at 0 (its published IK:
+# 0 in every row), so its knees are [flexion, 0, 0] as ours; its elbows [0.974 flexion, 0.089,
+# 0], its approximation of the oblique axis we solve. Nothing to add here (docs/dataset_h5.md).
 SEED_IDENTITY_KEYPOINTS = ("r_ankle", "l_ankle", "r_wrist", "l_wrist")
-
-
-def parse_subject_map(text: str) -> dict[str, str]:
-    """{old: new} of "OLD=NEW,OLD=NEW" (the --subject-map flag)."""
-    mapping: dict[str, str] = {}
-    for item in (part.strip() for part in text.split(",")):
-        old, sep, new = (s.strip() for s in item.partition("="))
-        if not sep or not old or not new:
-            raise ConfigError(f"--subject-map entry {item!r} is not OLD=NEW")
-        if old in mapping:
-            raise ConfigError(f"--subject-map names subject {old!r} twice")
-        mapping[old] = new
-    return mapping
-
-
-def mapped_subjects(names: list[str], subject_map: dict[str, str] | None) -> list[str]:
-    """Subject names after `subject_map` (unmapped names kept); refuses unknown or clashing."""
-    subject_map = subject_map or {}
-    unknown = sorted(set(subject_map) - set(names))
-    if unknown:
-        raise ConfigError(f"--subject-map names {unknown[0]!r}, not a subject of the dataset")
-    out = [subject_map.get(n, n) for n in names]
-    for new in out:
-        if new in ("", ".", "..") or any(c in new for c in "/\\\0"):
-            raise ConfigError(f"--subject-map: {new!r} cannot name a folder")
-    if len(set(out)) != len(out):
-        twice = next(n for n in out if out.count(n) > 1)
-        raise ConfigError(f"--subject-map gives two subjects the name {twice!r}")
-    return out
 
 
 def label_rotations(zxy_deg: np.ndarray, keypoint_names: list[str], *, mode: str) -> np.ndarray:
