@@ -23,17 +23,24 @@ def coordinate_rotational(human: HumanModel) -> np.ndarray:
     return np.array(human.root.rotational() + tuple(c.rotational for c in human.coordinates))
 
 
-def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> FramePlacements:
-    """The compiled placements pose_outputs needs: the keypoints' joint frames, then their
-    parent and child bodies, and per keypoint the pair (parent body, child body). Made once
-    per model structure and process; `ik` makes it before its solve starts."""
+def keypoint_frames(human: HumanModel) -> tuple[tuple[int, ...], tuple[tuple[int, int], ...]]:
+    """(frame ids, pairs): the keypoints' joint frames, then their parent and child bodies;
+    per keypoint the pair (parent body, child body) as indices into the frames (-1: the
+    model world)."""
     kps, K = human.definition.keypoints, len(human.definition.keypoints)
     bodies = sorted({b for kp in kps for b in (kp.parent_body, kp.child_body)} - {"world"})
     frame_ids = [human.joint_frame_id(kp.joint) for kp in kps]
     frame_ids += [human.body_frame_id(b) for b in bodies]
     index = {b: K + i for i, b in enumerate(bodies)} | {"world": -1}
     pairs = tuple((index[kp.parent_body], index[kp.child_body]) for kp in kps)
-    return frame_placements(human, tuple(frame_ids), pairs, cache_dir=cache_dir)
+    return tuple(frame_ids), pairs
+
+
+def keypoint_placements(human: HumanModel, *, cache_dir: Path | None = None) -> FramePlacements:
+    """The compiled placements pose_outputs needs (keypoint_frames). Made once per model
+    structure and process; `ik` makes it before its solve starts."""
+    frame_ids, pairs = keypoint_frames(human)
+    return frame_placements(human, frame_ids, pairs, cache_dir=cache_dir)
 
 
 def pose_maker(human: HumanModel, *, cache_dir: Path | None = None) -> PoseMaker:

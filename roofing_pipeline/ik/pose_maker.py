@@ -222,36 +222,45 @@ class ChunkOutputs:
     pose: its PoseOutputs (root angles as read off the matrices: `ik` unwraps them, and
     rewrites the .mot lines of the rows that changes); rotations: their other forms;
     mot_lines, sto_lines: (F,) the chunk's lines of ik.mot and marker_errors.sto.
+    uncertainty: its ik.uncertainty_chunk.ChunkUncertainty (None: not asked for).
     """
 
     pose: PoseOutputs
     rotations: DerivedRotations
     mot_lines: np.ndarray
     sto_lines: np.ndarray
+    uncertainty: object = None
 
 
 @dataclass(frozen=True)
 class ChunkOutputMaker:
     """A chunk's ChunkOutputs: `then` of ik.trial.solve_chunks_then (picklable).
 
-    rotational: (C,) True for the coordinates written in degrees; hinge: (K,) bool.
+    rotational: (C,) True for the coordinates written in degrees; hinge: (K,) bool;
+    uncertainty: an ik.uncertainty_chunk.UncertaintyMaker (None: no error bars).
     """
 
     pose: PoseMaker
     rotational: np.ndarray
     hinge: np.ndarray
+    uncertainty: object = None
 
     def __call__(self, chunk, result: ChunkResult) -> ChunkOutputs:
         """chunk: its ik.trial.ChunkInput."""
-        return self.outputs(chunk.time_s, result)
+        return self.outputs(chunk.time_s, result, chunk)
 
-    def outputs(self, time_s: np.ndarray, result: ChunkResult) -> ChunkOutputs:
-        """The outputs of solved frames at times time_s (s)."""
+    def outputs(self, time_s: np.ndarray, result: ChunkResult, chunk=None) -> ChunkOutputs:
+        """The outputs of solved frames at times time_s (s); chunk: their solver inputs
+        (an ik.chunks.ChunkInput, or None: no uncertainty)."""
         pose = self.pose(result)
         pose, rotations = stored_precision(pose, derived_rotations(pose, self.hinge))
+        bars = None
+        if self.uncertainty is not None and chunk is not None:
+            bars = self.uncertainty(result, chunk.sqrt_w, chunk.filled, start=chunk.start)
         return ChunkOutputs(
             pose=pose,
             rotations=rotations,
             mot_lines=format_lines(mot_rows(time_s, self.rotational, pose.coordinates)),
             sto_lines=format_lines(marker_error_rows(time_s, result.marker_errors_m)),
+            uncertainty=bars,
         )

@@ -10,6 +10,7 @@ from roofing_pipeline.errors import ConfigError
 _AT_LEAST_ONE = (
     "max_iterations", "first_frame_iterations", "min_root_markers", "chunk_frames",
     "retry_every", "workers", "model_fill_min_segment_markers", "restart_patience",
+    "uncertainty_stride",
 )  # fmt: skip
 _AT_LEAST_ZERO = ("cold_restarts", "min_parallel_frames")
 
@@ -55,6 +56,15 @@ class IKSettings:
         puts them, in frames whose segment is measured by other markers (trial.model_fill).
     model_fill_min_segment_markers: present weighted markers of the marker's segment that
         such a frame needs besides the missing one.
+    uncertainty: write every frame's error bars (ik.h5 uncertainty/, ik.uncertainty).
+    noise_floor_m: the least marker noise (m per axis) the error bars assume, whatever the
+        residuals say: a calibrated optical system reconstructs markers to 0.1-0.3 mm, and
+        a fit with more freedom than its markers (or noise-free synthetic markers) leaves
+        residuals below what the markers can tell.
+    uncertainty_stride: frames at most between two frames whose covariance is computed
+        (ik.uncertainty_chunk: interpolated linearly between them).
+    uncertainty_anchor_deg: or fewer, where a coordinate or the root turns by more than this
+        since the last such frame.
     """
 
     max_iterations: int = 25
@@ -77,6 +87,10 @@ class IKSettings:
     min_parallel_frames: int = 5000
     model_fill: bool = True
     model_fill_min_segment_markers: int = 2
+    uncertainty: bool = True
+    noise_floor_m: float = 0.0002
+    uncertainty_stride: int = 12
+    uncertainty_anchor_deg: float = 10.0
 
     def __post_init__(self) -> None:
         for name, least in [(n, 1) for n in _AT_LEAST_ONE] + [(n, 0) for n in _AT_LEAST_ZERO]:

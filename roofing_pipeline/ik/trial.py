@@ -182,7 +182,10 @@ def join_chunks(parts: list):
 
 
 def _join(values: list):
-    """Records (dataclasses of per-frame arrays, nested ones too) or arrays, concatenated."""
+    """Records (dataclasses of per-frame arrays, nested ones too) or arrays, concatenated
+    (fields that are None stay None)."""
+    if values[0] is None:
+        return None
     if dataclasses.is_dataclass(values[0]):
         return join_chunks(values)
     return np.concatenate(values)

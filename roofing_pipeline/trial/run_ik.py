@@ -35,7 +35,11 @@ from roofing_pipeline.ik.trial import (
     batched,
     no_frame_solved_reason,
     solve_chunks_then,
+    trial_arrays,
 )
+from roofing_pipeline.ik.uncertainty_io import write_uncertainty
+from roofing_pipeline.ik.uncertainty_jacobians import uncertainty_maker
+from roofing_pipeline.ik.uncertainty_trial import TrialUncertainty
 from roofing_pipeline.markers.cleaning import (
     CleanSettings,
     clean_markers,
@@ -160,7 +164,9 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     # A chunk's outputs are made where it was solved (in the workers too, when that needs
     # no Pinocchio): this process writes them.
     hinge = np.array([k.hinge for k in subject.human.definition.keypoints], bool)
-    make = ChunkOutputMaker(maker, rotational, hinge)
+    bars = uncertainty_maker(subject.human, problem, cache_dir=cache_dir) if (
+        options.ik.uncertainty) else None  # fmt: skip
+    make = ChunkOutputMaker(maker, rotational, hinge, bars)
     then = make if maker.worker_safe else None
     if pool:
         pool.prepare(problem, then)  # the workers load it while this process reads on
@@ -201,6 +207,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         problem, markers, min_segment_markers=options.ik.model_fill_min_segment_markers
     )
     time_s = markers.time_s
+    uncertainty = TrialUncertainty(markers.n_frames) if bars else None
     t0, cpu_start_s = time.perf_counter(), time.process_time()
     with atomic_dir(out_dir) as tmp:
         with (
@@ -224,20 +231,32 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             writer = _h5_writer(h5, subject, problem, hinge, attrs)
             mot.write(ik_text.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_text.marker_errors_header(trial_path.stem, markers.n_frames))
+            inputs = None  # the solver inputs, for outputs made here (no compiled kinematics)
             for start, chunk, made in itertools.chain([first] if first else [], batches):
                 t = time_s[start : start + len(chunk.flags)]
-                made = made or make.outputs(t, chunk)
+                if made is None:
+                    inputs = inputs or _chunk_inputs(problem, markers) if bars else None
+                    made = make.outputs(t, chunk, inputs and inputs(start, len(t)))
                 pose, mot_lines, last = _unwrapped(made, angles, last, t, rotational)
                 writer.append(t, pose, chunk, made.rotations)
                 mot.write("".join(mot_lines))
                 sto.write("".join(made.sto_lines))
                 solved = np.isfinite(pose.q[:, 0])
+                if uncertainty is not None:
+                    uncertainty.add(start, made.uncertainty, solved)
                 stats.add(chunk.marker_errors_m, chunk.flags, solved, chunk.restarts)
                 if options.ik.model_fill:
                     filler.add(start, chunk)
-            seconds, cpu_s = time.perf_counter() - t0, time.process_time() - cpu_start_s
             if not stats.solved:  # outputs of nothing are an error, not a result
                 raise SolverError(no_frame_solved_reason(problem, markers))
+            if uncertainty is not None:
+                applied_hz = cleaned.report.settings.lowpass_hz
+                levels = write_uncertainty(
+                    h5, uncertainty, hinge=hinge, floor_m=options.ik.noise_floor_m,
+                    attrs=_uncertainty_attrs(options, applied_hz, markers.rate_hz),
+                )  # fmt: skip
+                attrs["uncertainty_noise_levels"] = levels.as_dict()
+            seconds, cpu_s = time.perf_counter() - t0, time.process_time() - cpu_start_s
             fill = filler.result(cleaned.report.gaps)
             masks.update(_model_masks(problem.marker_names, fill))
             for key, mask in masks.items():
@@ -264,6 +283,32 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         clean = report_dict(clean_report, fill.markers, source=str(trial_path))
         write_report(clean, tmp / CLEAN_REPORT)
     return report
+
+
+def _chunk_inputs(problem, markers):
+    """(start, frames) -> the ChunkInput of those frames (the outputs made in this process,
+    without compiled kinematics, need the solver inputs for their uncertainty)."""
+    from roofing_pipeline.ik.chunks import ChunkInput
+
+    targets, sqrt_w, filled = trial_arrays(problem, markers)
+
+    def inputs(start: int, frames: int) -> ChunkInput:
+        rows = slice(start, start + frames)
+        return ChunkInput(start, targets[rows], sqrt_w[rows], filled[rows], markers.time_s[rows])
+
+    return inputs
+
+
+def _uncertainty_attrs(options: IKOptions, lowpass_hz: float | None, rate_hz: float) -> dict:
+    """What the error bars depend on besides the residuals (ik.h5 uncertainty/ attributes);
+    lowpass_hz: the cut-off cleaning applied (None: none)."""
+    return {
+        "lowpass_hz": "none" if lowpass_hz is None else lowpass_hz,
+        "rate_hz": rate_hz,
+        "anchors": f"covariances at anchor frames (every {options.ik.uncertainty_stride} "
+        f"frames at most, or where a coordinate turned by {options.ik.uncertainty_anchor_deg} "
+        "deg, and where the markers change), interpolated linearly between them",
+    }
 
 
 def _masks(names: tuple[str, ...], raw) -> dict[str, np.ndarray]:
@@ -325,6 +370,8 @@ def _report(stats: ErrorStats, seconds: float, trial_path: Path, attrs: dict) ->
     summary["solve_seconds"] = seconds
     summary["flag_counts"] = {FrameFlag(k).name: v for k, v in sorted(stats.flag_counts.items())}
     summary["undetermined_coordinates"] = attrs["undetermined_coordinates"]
+    if "uncertainty_noise_levels" in attrs:
+        summary["uncertainty_noise_levels"] = attrs["uncertainty_noise_levels"]
     summary["solve_window"] = attrs["solve_window"]
     summary["lab_up"] = attrs["lab_up_evidence"]
     summary["input_file"] = str(trial_path)

@@ -1,0 +1,167 @@
+"""Jacobians of a solved frame's outputs with respect to the IK unknowns, compiled.
+
+The uncertainty of a frame (ik.uncertainty) is the covariance of the IK unknowns x = [p_lab_root
+(3, m), omega (3, rad: the root's local rotation increment, R = R0 (I + [omega]x)), free
+coordinates (n)], carried to the outputs by their Jacobians at the solution: the keypoints
+(lab, m per unit of x), the keypoints' parent-to-child rotations (the rotation increment
+delta_theta of R_parent_child, R -> exp([delta_theta]x) R, in the parent body's frame: rad per
+unit of x) and every output coordinate (the six root coordinates, then all model coordinates,
+ik.h5/coordinates' columns). They are CasADi derivatives of the same forward kinematics as
+ik.pose_frames, compiled like it and evaluated row by row in C; a worker process evaluates them
+without CasADi or Pinocchio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from roofing_pipeline.ik.compiled import CompiledFunction, compile_or_fallback
+from roofing_pipeline.model.human import HumanModel
+
+
+def _vee(S):
+    """The axial vector of the skew part of a 3 x 3 CasADi matrix."""
+    import casadi as ca
+
+    return 0.5 * ca.vertcat(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
+
+
+def build_output_jacobians_function(
+    human: HumanModel, parent_joints: tuple[int, ...], pairs: tuple[tuple[int, int], ...], K: int
+):
+    """CasADi function of the output Jacobians at omega = 0.
+
+    Inputs: p (3) m, R0 (3, 3), x (n), joint translations (3, njoints) m, drive scales
+    (n_drives), the frames' placements in their joints (3, F) m and (9, F) (column-major
+    3 x 3 per column), R_lab_world (3, 3); frames 0..K-1 are the keypoints' joint frames.
+    Outputs (dense): J_keypoints (3K, 6 + n), J_rotations (3P, 6 + n), J_coordinates
+    (6 + n_coordinates, 6 + n).
+    """
+    import casadi as ca
+
+    from roofing_pipeline.model.kinematics import joint_placements_sx, skew_sx
+
+    model, cmap = human.model, human.coordinate_map
+    n, nf = len(cmap.free_indices), len(parent_joints)
+    p, R0, x = ca.SX.sym("p", 3), ca.SX.sym("R0", 3, 3), ca.SX.sym("x", n)
+    omega = ca.SX.sym("omega", 3)
+    translations = ca.SX.sym("T", 3, model.njoints)
+    scales = ca.SX.sym("scales", len(human.drives))
+    local_p, local_R = ca.SX.sym("local_p", 3, nf), ca.SX.sym("local_R", 9, nf)
+    R_lab_world = ca.SX.sym("R_lab_world", 3, 3)
+    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
+    unknowns = ca.vertcat(p, omega, x)
+    placements = joint_placements_sx(model, p, R, cmap.joint_values_sx(x, scales), translations)
+    positions, rotations = [], []
+    for k, j in enumerate(parent_joints):
+        R_joint, p_joint = placements[j]
+        positions.append(p_joint + R_joint @ local_p[:, k])
+        rotations.append(R_joint @ ca.reshape(local_R[:, k], 3, 3))
+    J_keypoints = ca.jacobian(ca.vertcat(*positions[:K]), unknowns)
+    rows = []
+    for a, b in pairs:
+        R_rel = (R_lab_world if a < 0 else rotations[a]).T @ rotations[b]
+        dR = ca.jacobian(ca.vec(R_rel), unknowns)
+        columns = [_vee(ca.reshape(dR[:, c], 3, 3) @ R_rel.T) for c in range(unknowns.shape[0])]
+        rows.append(ca.horzcat(*columns))
+    J_rotations = ca.vertcat(*rows) if rows else ca.SX(0, unknowns.shape[0])
+    coordinates = human.root.coordinates_sx(p, R, human.definition.R_model_lab)
+    coordinates += cmap.full_sx(x)
+    J_coordinates = ca.jacobian(ca.vertcat(*coordinates), unknowns)
+    outputs = [ca.substitute(J, omega, ca.SX.zeros(3)) for J in (J_keypoints, J_rotations,
+                                                                  J_coordinates)]  # fmt: skip
+    inputs = [p, R0, x, translations, scales, local_p, local_R, R_lab_world]
+    return ca.Function(f"output_jacobians_k{K}_f{nf}_p{len(pairs)}", inputs, outputs)
+
+
+@dataclass(frozen=True)
+class OutputJacobians:
+    """The compiled output Jacobians of one (scaled) model, picklable (by library path).
+
+    constants: (translations, drive scales, frame positions, frame rotations, R_lab_world),
+    the subject's own numbers (one library serves every model of the structure).
+    """
+
+    function: object
+    constants: tuple[np.ndarray, ...]
+    n_keypoints: int
+    n_pairs: int
+    n_unknowns: int
+    n_coordinates: int
+
+    @property
+    def compiled(self) -> bool:
+        return isinstance(self.function, CompiledFunction)
+
+    def evaluate(self, p_lab_root_m, R_lab_root, coordinates):
+        """(J_keypoints (F, 3K, nx), J_rotations (F, 3P, nx), J_coordinates (F, C, nx)) at
+        F solved poses: p (F, 3) m, R (F, 3, 3), free coordinates (F, n)."""
+        F, nx = len(p_lab_root_m), self.n_unknowns
+        if not self.compiled:
+            return self._evaluate_vm(p_lab_root_m, R_lab_root, coordinates)
+        self.function.load(None, None, None, *self.constants)
+        R_column_major = np.swapaxes(R_lab_root, 1, 2).reshape(F, 9)
+        outs = self.function.rows(p_lab_root_m, R_column_major, coordinates, *[None] * 5)
+        # each row holds a (rows, nx) matrix column-major
+        return tuple(np.swapaxes(o.reshape(F, nx, -1), 1, 2) for o in outs)
+
+    def _evaluate_vm(self, p_lab_root_m, R_lab_root, coordinates):
+        outs = [[], [], []]
+        for p, R, x in zip(p_lab_root_m, R_lab_root, coordinates, strict=True):
+            for k, value in enumerate(self.function(p, R, x, *self.constants)):
+                outs[k].append(np.asarray(value))
+        nx = self.n_unknowns
+        return tuple(np.array(o) if o else np.zeros((0, 0, nx)) for o in outs)
+
+
+_COMPILED: dict[tuple, object] = {}
+
+
+def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> OutputJacobians:
+    """The output Jacobians of `human` (its keypoints, their rotations, its coordinates),
+    compiled once per model structure (cached on disk like the IK residual)."""
+    from roofing_pipeline.ik.pose import keypoint_frames
+    from roofing_pipeline.ik.problem import structure_key
+    from roofing_pipeline.model.kinematics import joint_translations
+
+    frame_ids, pairs = keypoint_frames(human)
+    model, K = human.model, len(human.definition.keypoints)
+    parents = tuple(int(model.frames[i].parentJoint) for i in frame_ids)
+    key = (structure_key(human, parents, cache_dir), pairs, "output_jacobians")
+    if key not in _COMPILED:
+        function = build_output_jacobians_function(human, parents, pairs, K)
+        _COMPILED[key] = compile_or_fallback(function, cache_dir, dense=True)
+    local = [model.frames[i].placement for i in frame_ids]
+    constants = (
+        joint_translations(model),
+        np.array([d.scale for d in human.drives], dtype=float),
+        np.stack([m.translation for m in local], axis=1),
+        np.stack([m.rotation.T.reshape(-1) for m in local], axis=1),
+        human.definition.R_model_lab.reshape(-1),  # R_lab_world^T, column-major
+    )
+    for value in constants:
+        value.setflags(write=False)
+    n = len(human.coordinate_map.free_indices)
+    n_coordinates = len(human.root.names) + len(human.coordinates)
+    return OutputJacobians(_COMPILED[key], constants, K, len(pairs), 6 + n, n_coordinates)
+
+
+def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = None):
+    """The UncertaintyMaker of `problem` (built for `human`) with the settings' anchor rule;
+    compiles the output Jacobians once per model structure."""
+    from roofing_pipeline.ik.problem import _coupled_pairs
+    from roofing_pipeline.ik.uncertainty_chunk import UncertaintyMaker, prior_sd, separate_residual
+
+    coupled = np.array([(a, b) for a, b, _ in _coupled_pairs(human)], dtype=int).reshape(-1, 2)
+    settings = problem.settings
+    return UncertaintyMaker(
+        problem=problem,
+        residual=separate_residual(problem.residual),
+        jacobians=output_jacobians(human, cache_dir=cache_dir),
+        prior_sd=prior_sd(problem, coupled),
+        stride=settings.uncertainty_stride,
+        anchor_rad=float(np.deg2rad(settings.uncertainty_anchor_deg)),
+    )

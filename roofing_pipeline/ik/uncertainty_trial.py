@@ -1,0 +1,174 @@
+"""A trial's uncertainty: its marker noise from the residuals, then every frame's error bars.
+
+The noise of a class (ik.uncertainty.NOISE_CLASSES) is one level per trial, sigma_c (m per
+axis), from the residuals of the anchor frames: the sum of squared marker residuals of a class
+is, in expectation, sum_g sigma_g^2 design[c, g] + prior[c] (ik.uncertainty.NoiseSums: the
+leverage of each fitted sample, 3 - 2 h_i, plus the fitted marker's own variance), solved for
+the sigma_c^2. So the residuals, which the fit has shrunk, are inflated by what the fit took
+from them, as measured at each frame. Floor: `noise_floor_m` (IKSettings); a filled sample
+is taken as no more precise than a measured one (a class without samples: the measured level).
+The residuals are those of the markers the IK fitted, after cleaning and its low-pass (20 Hz
+by default): the level is that of the filtered markers, which the per-frame covariance needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from roofing_pipeline.ik.uncertainty import NOISE_CLASSES, AnchorCovariances, NoiseSums
+
+
+@dataclass(frozen=True)
+class NoiseLevels:
+    """sd_m: (classes,) the marker noise per axis (m) after the floor; estimated_m: before
+    it (NaN: no samples); samples: (classes,) fitted samples the estimate used."""
+
+    sd_m: np.ndarray
+    estimated_m: np.ndarray
+    samples: np.ndarray
+
+    def as_dict(self) -> dict:
+        rows = zip(NOISE_CLASSES, self.sd_m, self.estimated_m, self.samples, strict=True)
+        return {
+            name: {"sd_m": float(s), "estimated_m": float(e), "samples": int(n)}
+            for name, s, e, n in rows
+        }
+
+
+def estimate_noise(sums: NoiseSums, *, floor_m: float) -> NoiseLevels:
+    """The trial's noise levels from its NoiseSums (module docstring)."""
+    sums = sums.total()
+    sums = NoiseSums(sums.residual_m2[0], sums.design[0], sums.prior[0], sums.samples[0])
+    have = sums.samples > 0
+    variance = np.full(len(NOISE_CLASSES), np.nan)
+    if have.any():
+        A = sums.design[np.ix_(have, have)]
+        b = sums.residual_m2[have] - sums.prior[have]
+        try:
+            variance[have] = np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:
+            variance[have] = b / np.diag(A)
+    estimated = np.sqrt(np.clip(variance, 0.0, None))
+    measured = estimated[0] if np.isfinite(estimated[0]) else floor_m
+    sd = np.where(np.isfinite(estimated), estimated, measured)
+    sd[1:] = np.maximum(sd[1:], sd[0])  # a fill is never more precise than a measurement
+    sd = np.maximum(sd, floor_m)
+    return NoiseLevels(sd, estimated, sums.samples.astype(int))
+
+
+class TrialUncertainty:
+    """The anchors of a trial's chunks, gathered in frame order, and their noise sums."""
+
+    def __init__(self, n_frames: int) -> None:
+        self.noise = NoiseSums.zero()
+        self._frames: list[np.ndarray] = []
+        self._parts: list[AnchorCovariances] = []
+        self.solved = np.zeros(n_frames, bool)
+
+    def add(self, start: int, chunk, solved: np.ndarray) -> None:
+        """A batch's ChunkUncertainty (anchor frames: the trial's) whose first frame is
+        `start`; solved: its (F,) mask."""
+        self.noise = self.noise + chunk.noise.total()
+        self._frames.append(chunk.anchors.frames)
+        self._parts.append(chunk.anchors)
+        self.solved[start : start + len(solved)] = solved
+
+    def anchors(self) -> tuple[np.ndarray, AnchorCovariances]:
+        """(global anchor frames (A,), their AnchorCovariances joined)."""
+        frames = np.concatenate(self._frames) if self._frames else np.zeros(0, int)
+        parts = self._parts
+        if not parts:
+            return frames, None
+        names = ("keypoints", "rotations", "coordinates")
+        joined = [np.concatenate([getattr(p, n) for p in parts]) for n in names]
+        return frames, AnchorCovariances(frames, *joined)
+
+
+@dataclass(frozen=True)
+class FrameUncertainty:
+    """Error bars of frames (NaN where not solved).
+
+    keypoints_cov_m2: (F, K, 3, 3) lab frame; keypoints_sd_m: (F, K, 3) the square roots of
+    its diagonal; rotations_zxy_sd_deg: (F, K, 3) of the stored (z, x, y) angles (hinges:
+    x and y are stored as 0, their sd 0); rotations_angle_sd_deg: (F, K) the rotation
+    angle's, sqrt(trace) of delta_theta's covariance (for the matrix, quaternion, 6D forms);
+    coordinates_sd: (F, C) rad or m per column.
+    """
+
+    keypoints_cov_m2: np.ndarray
+    keypoints_sd_m: np.ndarray
+    rotations_zxy_sd_deg: np.ndarray
+    rotations_angle_sd_deg: np.ndarray
+    coordinates_sd: np.ndarray
+
+
+def _interpolation(frames: np.ndarray, anchors: np.ndarray, solved: np.ndarray):
+    """(i0, i1, t) for each of `frames`: its anchors before and after and the weight of the
+    second; i0 = -1 where the frame is not solved."""
+    i1 = np.searchsorted(anchors, frames, side="left")
+    i1 = np.minimum(i1, len(anchors) - 1)
+    exact = anchors[i1] == frames
+    i0 = np.where(exact, i1, i1 - 1)
+    a0, a1 = anchors[np.maximum(i0, 0)], anchors[i1]
+    span = np.where(a1 > a0, a1 - a0, 1)
+    t = np.where(exact, 0.0, (frames - a0) / span)
+    i0 = np.where(solved[frames] & (i0 >= 0), i0, -1)
+    return i0, i1, t
+
+
+def _euler_rates_inverse(zxy_rad: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) E^-1: d(z, x, y) = E^-1 delta_theta for R = Rz(z) Rx(x) Ry(y), delta_theta
+    the rotation increment in the parent frame (E's columns: e_z, Rz e_x, Rz Rx e_y)."""
+    a, b = zxy_rad[..., 0], zxy_rad[..., 1]
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    zero, one = np.zeros_like(a), np.ones_like(a)
+    E = np.stack([
+        np.stack([zero, ca, -sa * cb], -1),
+        np.stack([zero, sa, ca * cb], -1),
+        np.stack([one, zero, sb], -1),
+    ], -2)  # fmt: skip
+    return np.linalg.inv(E)
+
+
+def frame_uncertainty(
+    frames: np.ndarray,
+    anchor_frames: np.ndarray,
+    anchors: AnchorCovariances | None,
+    solved: np.ndarray,
+    levels: NoiseLevels,
+    zxy_deg: np.ndarray,
+    hinge: np.ndarray,
+) -> FrameUncertainty:
+    """The error bars of `frames` (global indices, (F,)): the anchors' components weighted by
+    the noise variances (1 for the prior), interpolated linearly; zxy_deg: (F, K, 3) the
+    frames' stored angles; hinge: (K,) bool."""
+    F, K = len(frames), len(hinge)
+    C = anchors.coordinates.shape[2] if anchors is not None else 0
+    scale = np.concatenate([levels.sd_m**2, [1.0]])
+    nan = np.full((F, K, 3, 3), np.nan)
+    if anchors is None or not len(anchor_frames):
+        out = (nan, nan.copy(), np.full((F, C), np.nan))
+    else:
+        i0, i1, t = _interpolation(frames, anchor_frames, solved)
+        ok = i0 >= 0
+        out = []
+        for name in ("keypoints", "rotations", "coordinates"):
+            combined = np.tensordot(getattr(anchors, name), scale, axes=([1], [0]))
+            value = (1 - t[ok]).reshape(-1, *[1] * (combined.ndim - 1)) * combined[i0[ok]]
+            value = value + t[ok].reshape(value.shape[:1] + (1,) * (value.ndim - 1)) * combined[
+                i1[ok]]  # fmt: skip
+            full = np.full((F, *combined.shape[1:]), np.nan)
+            full[ok] = value
+            out.append(full)
+    kp, rot, coords = out
+    kp_sd = np.sqrt(np.clip(np.diagonal(kp, axis1=-2, axis2=-1), 0.0, None))
+    E_inv = _euler_rates_inverse(np.deg2rad(np.nan_to_num(zxy_deg.astype(float))))
+    zxy_var = np.einsum("fkij,fkjl,fkml->fkim", E_inv, rot, E_inv)
+    zxy_sd = np.rad2deg(np.sqrt(np.clip(np.diagonal(zxy_var, axis1=-2, axis2=-1), 0.0, None)))
+    zxy_sd[:, np.asarray(hinge, bool), 1:] = np.where(
+        np.isfinite(zxy_sd[:, np.asarray(hinge, bool), 1:]), 0.0, np.nan
+    )
+    angle_sd = np.rad2deg(np.sqrt(np.clip(np.trace(rot, axis1=-2, axis2=-1), 0.0, None)))
+    return FrameUncertainty(kp, kp_sd, zxy_sd, angle_sd, np.sqrt(np.clip(coords, 0.0, None)))
