@@ -123,13 +123,22 @@ def row_weights(inputs: AnchorInputs) -> np.ndarray:
 
 
 def _weighted_grams(J: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """(A, G, nx, nx): J^T diag(d_g) J for (A, R, nx) J and (A, G, R) d."""
-    scaled = J[:, None] * np.sqrt(d)[..., None]
-    return np.swapaxes(scaled, -1, -2) @ scaled
+    """(A, G, nx, nx): J^T diag(d_g) J for (A, R, nx) J and (A, G, R) d; only the rows a
+    component weighs (the prior's: the pull rows) and only components with any."""
+    A, Gc, _ = d.shape
+    nx = J.shape[2]
+    out = np.zeros((A, Gc, nx, nx))
+    for g in range(Gc):
+        rows = np.flatnonzero(d[:, g].any(axis=0))
+        if len(rows):
+            scaled = J[:, rows] * np.sqrt(d[:, g, rows])[..., None]
+            out[:, g] = np.swapaxes(scaled, -1, -2) @ scaled
+    return out
 
 
-def covariances(inputs: AnchorInputs, *, noise: bool = True):
-    """(AnchorCovariances without frames, NoiseSums or None) of a batch of anchors."""
+def covariances(inputs: AnchorInputs, *, noise: np.ndarray):
+    """((keypoints, rotations, coordinates) as in AnchorCovariances, NoiseSums) of a batch
+    of anchors; noise: (A,) bool, the anchors whose residuals the noise estimate uses."""
     J, free = inputs.J, inputs.free.astype(float)
     nx = J.shape[2]
     H = np.swapaxes(J, -1, -2) @ J
@@ -146,22 +155,33 @@ def covariances(inputs: AnchorInputs, *, noise: bool = True):
     idx = np.arange(nx)
     cov[..., idx, idx] += held_var
     outputs = _propagate(cov, inputs.outputs)
-    sums = _noise_sums(inputs, H_inv, cov) if noise else None
+    sums = NoiseSums.zero()
+    rows = np.flatnonzero(noise)
+    if len(rows):
+        sums = _noise_sums(_rows(inputs, rows), H_inv[rows], cov[rows])
     return outputs, sums
+
+
+def _rows(inputs: AnchorInputs, rows: np.ndarray) -> AnchorInputs:
+    """The anchors `rows` of a batch."""
+    return AnchorInputs(
+        inputs.J[rows], inputs.sqrt_w[rows], inputs.filled[rows], inputs.prior_var[rows],
+        inputs.free[rows], inputs.errors_m[rows], tuple(o[rows] for o in inputs.outputs),
+    )  # fmt: skip
 
 
 def _propagate(cov: np.ndarray, outputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Keypoints' and rotations' 3 x 3 blocks and the coordinates' variances of (A, G, nx,
     nx) covariances through the output Jacobians."""
     Jk, Jr, Jc = outputs
-    A, Gc = cov.shape[:2]
+    A, Gc, nx = cov.shape[:3]
 
     def blocks(Jo):
-        T = Jo[:, None] @ cov  # (A, G, 3K, nx)
         K = Jo.shape[1] // 3
-        return np.einsum("agkin,akjn->agkij", T.reshape(A, Gc, K, 3, -1), Jo.reshape(A, K, 3, -1))
+        T = (Jo[:, None] @ cov).reshape(A, Gc, K, 3, nx)
+        return T @ np.swapaxes(Jo.reshape(A, 1, K, 3, nx), -1, -2)
 
-    coords = np.einsum("agcn,acn->agc", Jc[:, None] @ cov, Jc)
+    coords = np.sum((Jc[:, None] @ cov) * Jc[:, None], axis=-1)
     return blocks(Jk), blocks(Jr), coords
 
 
@@ -172,9 +192,9 @@ def _noise_sums(inputs: AnchorInputs, H_inv: np.ndarray, cov: np.ndarray) -> Noi
     A, M = sqrt_w.shape
     Jm = J[:, : 3 * M]
     present = sqrt_w > 0
-    leverage = np.einsum("arn,arn->ar", Jm @ H_inv, Jm).reshape(A, M, 3).sum(axis=2)
+    leverage = np.sum((Jm @ H_inv) * Jm, axis=-1).reshape(A, M, 3).sum(axis=2)
     # tr(J_i Cov_g J_i^T) of the unweighted rows J_i = Jw_i / sqrt(w_i)
-    fitted = np.einsum("agrn,arn->agr", Jm[:, None] @ cov, Jm).reshape(A, G, M, 3).sum(axis=3)
+    fitted = np.sum((Jm[:, None] @ cov) * Jm[:, None], axis=-1).reshape(A, G, M, 3).sum(axis=3)
     w = np.where(present, sqrt_w**2, 1.0)
     fitted = fitted / w[:, None]
     errors = np.where(present, inputs.errors_m, 0.0)

@@ -24,6 +24,9 @@ from roofing_pipeline.ik.uncertainty_jacobians import OutputJacobians
 BATCH = 32
 # A coordinate this close to a bound is held by it (the solver clips onto bounds).
 BOUND_TOLERANCE = 1e-10
+# Every NOISE_EVERY-th anchor, and every anchor with filled samples, lends its residuals to
+# the noise estimate (a trial-wide average: a sample of frames tells it; 4 measured).
+NOISE_EVERY = 4
 
 
 @dataclass(frozen=True)
@@ -54,17 +57,18 @@ def choose_anchors(
     R_lab_root: np.ndarray,
     sqrt_w: np.ndarray,
     filled: np.ndarray,
+    held: np.ndarray,
     *,
     stride: int,
     anchor_rad: float,
 ) -> np.ndarray:
     """(A,) the anchor frames of a chunk (module docstring); coordinates (F, n) NaN where not
-    solved, R_lab_root (F, 3, 3), sqrt_w and filled (F, M)."""
+    solved, R_lab_root (F, 3, 3), sqrt_w and filled (F, M), held (F, n) on a bound."""
     solved = np.isfinite(coordinates[:, 0]) if coordinates.shape[1] else np.isfinite(
         R_lab_root[:, 0, 0]
     )  # fmt: skip
     F = len(solved)
-    pattern = np.concatenate([sqrt_w, filled], axis=1)
+    pattern = np.concatenate([sqrt_w, filled, held], axis=1)
     changed = np.ones(F, bool)
     changed[1:] = np.any(pattern[1:] != pattern[:-1], axis=1) | (solved[1:] != solved[:-1])
     anchors: list[int] = []
@@ -115,14 +119,15 @@ class UncertaintyMaker:
         """result: the chunk's ChunkResult; sqrt_w, filled: (F, M) its solver inputs; start:
         its first frame in the trial (the anchors' frames are the trial's)."""
         frames = choose_anchors(
-            result.coordinates, result.R_lab_root, sqrt_w, filled,
+            result.coordinates, result.R_lab_root, sqrt_w, filled, self._held(result.coordinates),
             stride=self.stride, anchor_rad=self.anchor_rad,
         )  # fmt: skip
         parts, noise = [], NoiseSums.zero()
         for first in range(0, len(frames), BATCH):
             batch = frames[first : first + BATCH]
             inputs = self._inputs(result, sqrt_w, filled, batch)
-            (kp, rot, coords), sums = covariances(inputs)
+            every = (first + np.arange(len(batch))) % NOISE_EVERY == 0
+            (kp, rot, coords), sums = covariances(inputs, noise=every | inputs.filled.any(axis=1))
             parts.append((kp, rot, coords))
             noise = noise + sums
         if parts:
@@ -131,6 +136,11 @@ class UncertaintyMaker:
             kp = rot = np.zeros((0, 3, self.jacobians.n_keypoints, 3, 3))
             coords = np.zeros((0, 3, self.jacobians.n_coordinates))
         return ChunkUncertainty(AnchorCovariances(start + frames, kp, rot, coords), noise)
+
+    def _held(self, x: np.ndarray) -> np.ndarray:
+        """(F, n) coordinates on a bound (held there)."""
+        prob = self.problem
+        return (x <= prob.lower + BOUND_TOLERANCE) | (x >= prob.upper - BOUND_TOLERANCE)
 
     def _inputs(self, result, sqrt_w, filled, frames) -> AnchorInputs:
         prob = self.problem
@@ -147,8 +157,7 @@ class UncertaintyMaker:
             Js.append(np.array(J))
             sqrt_pull = np.concatenate([pulls[0], pulls[2]])
             prior.append(sqrt_pull**2 * self.prior_sd**2)
-        at_bound = (x <= prob.lower + BOUND_TOLERANCE) | (x >= prob.upper - BOUND_TOLERANCE)
-        free = np.concatenate([np.ones((len(frames), 6), bool), ~at_bound], axis=1)
+        free = np.concatenate([np.ones((len(frames), 6), bool), ~self._held(x)], axis=1)
         return AnchorInputs(
             J=np.array(Js),
             sqrt_w=sqrt_w[frames],

@@ -1,0 +1,78 @@
+"""What the error bars cost: `ik` with and without uncertainty on the OpenSim-made bench trial.
+
+The trial is scripts/bench_vs_opensim.py's (the pose2sim model scaled by known factors,
+moved by OpenSim along the pycgm movement played to --frames at 120 Hz, 56 markers, 2 mm
+noise, 8 mm soft tissue, 40 gaps). Rounds of `ik` on one process with settings.ik.uncertainty
+false and true, in turn first (this machine's speed drifts); prints ik_report.json's
+frames/s (solve and outputs, the uncertainty's included) as median (min-max) and the paired
+ratio of the rounds, then the same on the real pycgm movement (pose2sim, Plug-in Gait).
+Usage: .venv/bin/python scripts/bench_uncertainty.py [--frames 6000] [--rounds 7] [--work DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from bench_vs_opensim import REAL, _cli, _ratios, _spread, make_trial
+
+
+def _fps(trc: Path, subject: Path, work: Path, uncertainty: bool) -> float:
+    out = work / f"ours_{uncertainty}"
+    if out.exists():
+        shutil.rmtree(out)
+    config = work / f"uncertainty_{uncertainty}.toml"
+    config.write_text(f"[settings.ik]\nworkers = 1\nuncertainty = {str(uncertainty).lower()}\n")
+    _cli("ik", str(trc), "--subject", str(subject), "-o", str(out), "--no-progress",
+         "--config", str(config))  # fmt: skip
+    return json.loads((out / "ik_report.json").read_text())["frames_per_second"]
+
+
+def rounds(trc: Path, subject: Path, work: Path, n: int) -> dict[bool, list[float]]:
+    fps: dict[bool, list[float]] = {False: [], True: []}
+    for r in range(n):
+        for flag in (False, True) if r % 2 == 0 else (True, False):
+            fps[flag].append(_fps(trc, subject, work, flag))
+    return fps
+
+
+def _print(label: str, fps: dict[bool, list[float]]) -> None:
+    off, on = (np.asarray(fps[f]) for f in (False, True))
+    cost = 100 * (np.median(off / on) - 1)
+    print(f"{label}: without {_spread(off)} frames/s, with {_spread(on)}; without / with "
+          f"{_ratios(off, on)} paired by round: the error bars cost {cost:.1f} % of the IK "
+          "time (median)")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--work", type=Path)
+    args = parser.parse_args(argv)
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_uncertainty_"))
+    work.mkdir(parents=True, exist_ok=True)
+    data = make_trial(work, args.frames)
+    _print(
+        f"OpenSim-made bench trial ({args.frames} frames), 1 process, {args.rounds} rounds",
+        rounds(work / "trial_lab.trc", data["subject"], work, args.rounds),
+    )
+    subject = work / "pycgm_subject"
+    _cli("scale", str(REAL / "pycgm" / "Static_trial.c3d"), "--markerset", "plug_in_gait",
+         "--mass", "85", "-o", str(subject))  # fmt: skip
+    _print(
+        f"real pycgm movement (323 frames), 1 process, {args.rounds} rounds",
+        rounds(REAL / "pycgm" / "Movement_trial.c3d", subject, work, args.rounds),
+    )
+    if args.work is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

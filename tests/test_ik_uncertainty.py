@@ -1,0 +1,186 @@
+"""Per-frame uncertainty (ik.uncertainty*): the estimator against analytic covariances, the
+prior of what no marker determines, the weights' effect, and ik.h5's uncertainty/ fields.
+Its calibration against OpenSim-made truth: scripts/calibrate_uncertainty.py."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+from ik_trials import small_trial
+
+from roofing_pipeline.ik.trial import solve_trial, trial_arrays
+from roofing_pipeline.ik.uncertainty import AnchorInputs, covariances
+from roofing_pipeline.ik.uncertainty_jacobians import uncertainty_maker
+from roofing_pipeline.ik.uncertainty_trial import (
+    NoiseLevels,
+    TrialUncertainty,
+    estimate_noise,
+    frame_uncertainty,
+)
+
+
+def _pendulum(theta: float, lengths, weights, *, filled=None, prior=(1e-7, 0.5), L=1.0):
+    """AnchorInputs of a planar one-joint toy: x = [theta], markers at `lengths` (m) along a
+    link at angle theta, one pull row sqrt(p) (theta - target) with prior sd; the keypoint at
+    L (its Jacobian L (-sin, cos, 0)); the rotation's Jacobian e_z; the coordinate itself."""
+    t = np.array([-np.sin(theta), np.cos(theta), 0.0])
+    w = np.asarray(weights, float)
+    rows = [np.sqrt(wi) * li * t for li, wi in zip(lengths, w, strict=True)]
+    p, sd_p = prior
+    J = np.concatenate([*rows, [np.sqrt(p)]]).reshape(1, -1, 1)
+    M = len(lengths)
+    filled = np.zeros((1, M), bool) if filled is None else np.array([filled])
+    outputs = (L * t.reshape(1, 3, 1), np.array([[[0.0], [0.0], [1.0]]]), np.ones((1, 1, 1)))
+    return AnchorInputs(
+        J=J, sqrt_w=np.sqrt(w)[None], filled=filled, prior_var=np.array([[p * sd_p**2]]),
+        free=np.ones((1, 1), bool), errors_m=np.zeros((1, M)), outputs=outputs,
+    )  # fmt: skip
+
+
+def test_one_joint_toy_equals_the_analytic_sandwich():
+    lengths, weights, theta, sigma = [0.3, 0.5, 0.8], [1.0, 4.0, 10.0], 0.7, 0.002
+    p, sd_p = 1e-3, 0.5
+    (kp, rot, coords), _ = covariances(
+        _pendulum(theta, lengths, weights, prior=(p, sd_p)), noise=np.zeros(1, bool)
+    )
+    l, w = np.array(lengths), np.array(weights)
+    H = np.sum(w * l**2) + p
+    var_unit = np.sum(w**2 * l**2) / H**2  # per m^2 of marker noise (the tangent axis only)
+    var_prior = p**2 * sd_p**2 / H**2
+    np.testing.assert_allclose(coords[0, 0, 0], var_unit, rtol=1e-12)
+    np.testing.assert_allclose(coords[0, 2, 0], var_prior, rtol=1e-12)
+    t = np.array([-np.sin(theta), np.cos(theta), 0.0])
+    total = sigma**2 * kp[0, 0, 0] + kp[0, 2, 0]
+    np.testing.assert_allclose(total, (sigma**2 * var_unit + var_prior) * np.outer(t, t),
+                               rtol=1e-12, atol=1e-20)  # fmt: skip
+    np.testing.assert_allclose(rot[0, 0, 0][2, 2], var_unit, rtol=1e-12)  # about z, rad^2
+
+
+def test_a_coordinate_no_marker_moves_takes_its_range_not_the_pull():
+    """With no marker (weights 0) the 1e-7 pull is all there is: the sd is the prior's."""
+    (_, _, coords), _ = covariances(
+        _pendulum(0.3, [0.5], [0.0], prior=(1e-7, 0.9)), noise=np.zeros(1, bool)
+    )
+    assert coords[0, 0, 0] == 0.0  # no marker noise reaches it
+    np.testing.assert_allclose(np.sqrt(coords[0, 2, 0]), 0.9, rtol=1e-9)
+
+
+def test_a_doubled_weight_on_a_precise_marker_shrinks_its_coordinate_only():
+    """Weights as the inverse of the noise (a marker twice as precise, weighed twice): the
+    coordinate it determines shrinks by sqrt(2). With the noise unchanged, doubling the
+    weight of a coordinate's only marker changes nothing: the weights are not variances."""
+
+    def sd(weights, filled, sigmas):
+        (_, _, coords), _ = covariances(
+            _pendulum(0.4, [0.5, 0.6], weights, filled=filled), noise=np.zeros(1, bool)
+        )
+        return np.sqrt(coords[0, 0, 0] * sigmas[0] ** 2 + coords[0, 1, 0] * sigmas[1] ** 2)
+
+    sigma = 0.002
+    base = sd([1.0, 1.0], [False, True], (sigma, sigma))
+    precise = sd([1.0, 2.0], [False, True], (sigma, sigma / np.sqrt(2)))
+    assert precise < base
+    # one marker alone: sd = sigma / lever arm, whatever its weight
+    one = [sd([w, 0.0], [False, True], (sigma, sigma)) for w in (1.0, 2.0)]
+    np.testing.assert_allclose(one, [sigma / 0.5] * 2, rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """small_trial with the hands' markers weighing 0: the wrists are determined by none."""
+    import dataclasses
+
+    from roofing_pipeline.model.build import build_human_model
+
+    problem, markers = small_trial(frames=60, chunk_frames=60)
+    hands = np.array(["hand" in s for s in problem.marker_segments])
+    assert hands.any()
+    problem = dataclasses.replace(problem, weights=np.where(hands, 0.0, problem.weights))
+    human = build_human_model()
+    solution = solve_trial(problem, markers, workers=1).result
+    _, sqrt_w, filled = trial_arrays(problem, markers)
+    return human, problem, solution, sqrt_w, filled
+
+
+def _bars(human, problem, solution, sqrt_w, filled):
+    maker = uncertainty_maker(human, problem)
+    chunk = maker(solution, sqrt_w, filled, start=0)
+    trial = TrialUncertainty(len(sqrt_w))
+    trial.add(0, chunk, np.isfinite(solution.coordinates[:, 0]))
+    return maker, chunk, trial
+
+
+def test_undetermined_coordinates_come_out_large(small):
+    from roofing_pipeline.ik.problem import undetermined_coordinates
+
+    human, problem, solution, sqrt_w, filled = small
+    names = tuple(c.name for c in human.free_coordinates)
+    undetermined = undetermined_coordinates(problem, names)
+    assert any("wrist" in n for n in undetermined), undetermined
+    _, _, trial = _bars(human, problem, solution, sqrt_w, filled)
+    levels = NoiseLevels(np.array([0.003, 0.003]), np.array([0.003, 0.003]), np.array([1, 1]))
+    frames = np.arange(len(sqrt_w))
+    anchor_frames, anchors = trial.anchors()
+    K = anchors.keypoints.shape[2]
+    bars = frame_uncertainty(frames, anchor_frames, anchors, trial.solved, levels,
+                             np.zeros((len(frames), K, 3)), np.zeros(K, bool))  # fmt: skip
+    columns = human.root.names + tuple(c.name for c in human.coordinates)
+    sd_deg = np.rad2deg(np.nanmedian(bars.coordinates_sd, axis=0))
+    for name in undetermined:
+        assert sd_deg[columns.index(name)] > 10.0, (name, sd_deg[columns.index(name)])
+    hips = [columns.index(n) for n in columns if "hip" in n.lower()]
+    assert hips and np.all(sd_deg[hips] < 2.0), sd_deg[hips]
+
+
+def test_noise_estimate_recovers_the_trials_noise(small):
+    """small_trial's markers carry 3 mm of noise per axis: the leverage-corrected residuals
+    say so (the raw residual RMS is below it)."""
+    human, problem, solution, sqrt_w, filled = small
+    _, _, trial = _bars(human, problem, solution, sqrt_w, filled)
+    levels = estimate_noise(trial.noise, floor_m=1e-4)
+    assert 0.0027 < levels.sd_m[0] < 0.0033, levels
+    raw = np.sqrt(np.nanmean(solution.marker_errors_m**2) / 3)
+    assert raw < levels.sd_m[0]
+
+
+def test_ik_h5_uncertainty_fields(tmp_path, real_data):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cli = str(Path(sys.executable).with_name("roofing-pipeline"))
+    subject, out = tmp_path / "subject", tmp_path / "trial"
+    pycgm = real_data / "pycgm"
+    subprocess.run([cli, "scale", str(pycgm / "Static_trial.c3d"), "--model", "human36",
+                    "--markerset", "plug_in_gait", "-o", str(subject)], check=True,
+                   capture_output=True)  # fmt: skip
+    subprocess.run([cli, "ik", str(pycgm / "Movement_trial.c3d"), "--subject", str(subject),
+                    "-o", str(out), "--no-progress"], check=True, capture_output=True)  # fmt: skip
+    with h5py.File(out / "ik.h5") as h5:
+        F, K, C = h5["keypoints_lab_m"].shape[0], h5["keypoints_lab_m"].shape[1], h5[
+            "coordinates"].shape[1]  # fmt: skip
+        g = h5["uncertainty"]
+        shapes = {"coordinates_sd": (F, C), "keypoints_cov_m2": (F, K, 3, 3),
+                  "keypoints_sd_m": (F, K, 3), "rotations_zxy_sd_deg": (F, K, 3),
+                  "rotations_angle_sd_deg": (F, K)}  # fmt: skip
+        for name, shape in shapes.items():
+            assert g[name].shape == shape, name
+        assert g["keypoints_cov_m2"].attrs["units"] == "m^2"
+        assert g["keypoints_sd_m"].attrs["units"] == "m"
+        assert g["rotations_zxy_sd_deg"].attrs["units"] == "deg"
+        assert list(g["coordinates_sd"].attrs["units"]) == list(h5["coordinates"].attrs["units"])
+        cov, sd = g["keypoints_cov_m2"][:], g["keypoints_sd_m"][:]
+        np.testing.assert_allclose(np.sqrt(np.diagonal(cov, axis1=-2, axis2=-1)), sd, rtol=1e-5)
+        assert np.all(np.linalg.eigvalsh(cov.astype(float)) > -1e-12)
+        hinge = h5["hinge"][:]
+        assert np.all(g["rotations_zxy_sd_deg"][:, hinge, 1:] == 0)
+        levels = json.loads(g.attrs["noise_levels"])
+        assert levels["measured"]["sd_m"] >= g.attrs["noise_floor_m"]
+        assert "sandwich" in g.attrs["noise_model"]
+        # real markers on a model that does not fit them to a few mm: a noise of mm, not um
+        assert 0.002 < levels["measured"]["sd_m"] < 0.05
+    report = json.loads((out / "ik_report.json").read_text())
+    assert report["uncertainty_noise_levels"]["measured"]["samples"] > 0
