@@ -40,6 +40,7 @@ from roofing_pipeline.ik.trial import (
     solve_trial,
     trial_arrays,
 )
+from roofing_pipeline.ik.uncertainty_jacobians import uncertainty_maker
 from roofing_pipeline.model.build import build_human_model
 
 N_CHUNKS = 22  # of the trial fixture
@@ -206,8 +207,10 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
     poses = pose_maker(human)
     assert poses.worker_safe
     rotational = coordinate_rotational(human)
+    bars = uncertainty_maker(human, problem)
+    assert bars.shape is not None  # the C kernel's path, as `ik` runs it
     maker = ChunkOutputMaker(
-        poses, rotational, np.array([k.hinge for k in human.definition.keypoints])
+        poses, rotational, np.array([k.hinge for k in human.definition.keypoints]), bars
     )
     chunk = next(iter_chunks(problem, markers))
     job = tmp_path / "job.pkl"
@@ -228,6 +231,8 @@ def test_a_worker_loads_no_heavy_module(trial, tmp_path):
     )
     assert done.stdout.strip() == "[]", done.stdout + done.stderr
     result, made = pickle.loads(out.read_bytes())
+    assert len(made.uncertainty.anchors.frames) > 1  # error bars made in the worker
+    assert np.isfinite(made.uncertainty.anchors.keypoints).all()
     here = pose_outputs(human, result)
     assert np.isfinite(made.pose.keypoints_lab_m).all()
     for name in ("q", "coordinates"):  # float64, as stored

@@ -184,3 +184,82 @@ def test_ik_h5_uncertainty_fields(tmp_path, real_data):
         assert 0.002 < levels["measured"]["sd_m"] < 0.05
     report = json.loads((out / "ik_report.json").read_text())
     assert report["uncertainty_noise_levels"]["measured"]["samples"] > 0
+
+
+def test_the_c_kernel_gives_what_the_numpy_path_gives(small):
+    """uncertainty_kernel.c against ik.uncertainty.covariances on the same anchors: measured
+    and gap-filled samples, coordinates on a bound (a bound put through one coordinate's
+    path, so that it is held in about half of the frames) and the noise sums."""
+    import dataclasses
+
+    human, problem, solution, sqrt_w, filled = small
+    j = int(np.argmax(np.ptp(solution.coordinates, axis=0)))
+    lower = problem.lower.copy()
+    lower[j] = np.median(solution.coordinates[:, j])
+    problem = dataclasses.replace(problem, lower=lower)
+    filled = filled.copy()
+    filled[10:30, :4] = sqrt_w[10:30, :4] > 0  # pretend four markers were gap-filled there
+    maker = dataclasses.replace(uncertainty_maker(human, problem), stride=4)
+    assert maker.shape is not None  # compiled here: the kernel's path
+    held = maker._held(solution.coordinates)
+    assert 0 < held[:, j].sum() < len(held)
+    fast = maker(solution, sqrt_w, filled, start=0)
+    slow = dataclasses.replace(maker, shape=None)(solution, sqrt_w, filled, start=0)
+    np.testing.assert_array_equal(fast.anchors.frames, slow.anchors.frames)
+    for name in ("keypoints", "rotations", "coordinates"):
+        a, b = getattr(fast.anchors, name), getattr(slow.anchors, name)
+        for g in range(3):
+            scale = np.abs(b[:, g]).max()
+            assert scale > 0, (name, g)
+            np.testing.assert_allclose(a[:, g], b[:, g], rtol=1e-7, atol=1e-9 * scale)
+    for name in ("residual_m2", "design", "prior", "samples"):
+        np.testing.assert_allclose(getattr(fast.noise, name), getattr(slow.noise, name),
+                                   rtol=1e-9, atol=1e-15)  # fmt: skip
+    assert fast.noise.samples[0, 1] > 0  # the filled class had samples
+
+
+def test_the_c_anchor_rule_is_the_python_one():
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from roofing_pipeline.ik.compiled import default_cache_dir
+    from roofing_pipeline.ik.uncertainty_chunk import _runs, choose_anchors
+    from roofing_pipeline.ik.uncertainty_native import kernel_library, native_anchors
+    from roofing_pipeline.rotations import exp_so3
+
+    rng = np.random.default_rng(3)
+    F, n, M = 400, 5, 4
+    x = np.cumsum(rng.normal(scale=0.05, size=(F, n)), axis=0)
+    x[150:160] = np.nan  # an unsolved spell
+    R = np.array([exp_so3(np.array([0.0, 0.0, 0.01 * f])) for f in range(F)])
+    sqrt_w = np.ones((F, M))
+    sqrt_w[200:230, 1] = 0.0
+    filled = np.zeros((F, M), bool)
+    filled[300:310, 2] = True
+    held = np.zeros((F, n), bool)
+    held[50:90, 0] = True
+    result = SimpleNamespace(coordinates=x, R_lab_root=R)  # what _runs reads of a result
+    lib = kernel_library(Path(default_cache_dir()))
+    for stride, deg in ((24, 20.0), (1, 0.0), (1000, 5.0)):
+        rad = np.deg2rad(deg)
+        python = choose_anchors(x, R, sqrt_w, filled, held, stride=stride, anchor_rad=rad)
+        native = native_anchors(lib, x, R, *_runs(result, sqrt_w, filled, held), stride=stride,
+                                anchor_rad=rad)  # fmt: skip
+        np.testing.assert_array_equal(native, python)
+
+
+def test_a_coordinate_flickering_on_its_bound_keeps_one_state():
+    """settled: spells on (or off) a bound shorter than `frames` take the state before them;
+    long ones stay; frames=1 keeps every change."""
+    from roofing_pipeline.ik.uncertainty_chunk import settled
+
+    h = np.zeros((60, 2), bool)
+    h[10:13, 0] = True  # a 3-frame flicker onto the bound: dropped
+    h[20:50, 0] = True  # a long hold
+    h[30:32, 0] = False  # a 2-frame flicker off it: dropped
+    h[:4, 1] = True  # a short first run takes the first long run's state (off)
+    out = settled(h, frames=5)
+    expected = np.zeros((60, 2), bool)
+    expected[20:50, 0] = True
+    np.testing.assert_array_equal(out, expected)
+    np.testing.assert_array_equal(settled(h, frames=1), h)

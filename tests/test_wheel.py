@@ -66,6 +66,7 @@ def test_a_wheel_carries_the_models_and_marker_sets(tmp_path, wheel):
     for shipped in shipped_files:
         assert f"roofing_pipeline/_data/{shipped}" in names
     assert "roofing_pipeline/report/viewer.js" in names  # package data, read by the report
+    assert "roofing_pipeline/ik/uncertainty_kernel.c" in names  # compiled at run time
     # Run from an empty folder with the wheel's files first on the path: no repository.
     run = subprocess.run(
         [sys.executable, "-c", CHECK, str(site)],

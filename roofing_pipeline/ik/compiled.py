@@ -178,12 +178,13 @@ class CompiledFunction:
         self._sent[i] = None  # its content no longer matches the last array sent
         return self._in[i]
 
-    def rows(self, *inputs: np.ndarray | None) -> list[np.ndarray]:
+    def rows(self, *inputs: np.ndarray | None, raw: bool = False) -> list[np.ndarray]:
         """Evaluate on F rows at once, in C: an input given as an (F, ...) array varies by
         row (each row its column-major values), one given as None keeps the value loaded in
         its buffer (`load`). Returns each output as (F, rows * columns), row f its
-        column-major values. Needs dense outputs (made with dense=True)."""
-        if any(pattern is not None for pattern in self.patterns):
+        column-major values; needs dense outputs (made with dense=True), unless `raw`: then
+        each output as (F, len(pattern)), row f the nonzeros the C code writes (`raw`)."""
+        if not raw and any(pattern is not None for pattern in self.patterns):
             raise ValueError(f"{self.name}: rows() needs dense outputs")
         varying = [None if x is None else np.ascontiguousarray(x, dtype=float) for x in inputs]
         F = next(len(x) for x in varying if x is not None)
@@ -191,7 +192,11 @@ class CompiledFunction:
         for x, size in zip(varying, sizes_in, strict=True):
             if x is not None and x.size != F * size:
                 raise ValueError(f"{self.name}: an input of {x.shape} for {F} rows of {size}")
-        outs = [np.empty((F, r * c)) for r, c in self._shapes_out]
+        sizes_out = [
+            r * c if pattern is None or not raw else len(pattern)
+            for (r, c), pattern in zip(self._shapes_out, self.patterns, strict=True)
+        ]
+        outs = [np.empty((F, size)) for size in sizes_out]
         ints = [F, len(varying), len(outs), self._work[0], self._work[1]]
         ints += [0 if x is None else size for x, size in zip(varying, sizes_in, strict=True)]
         ints += [o.shape[1] for o in outs]

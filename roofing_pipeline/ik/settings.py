@@ -90,7 +90,7 @@ class IKSettings:
     uncertainty: bool = True
     noise_floor_m: float = 0.0002
     uncertainty_stride: int = 24
-    uncertainty_anchor_deg: float = 20.0
+    uncertainty_anchor_deg: float = 30.0
 
     def __post_init__(self) -> None:
         for name, least in [(n, 1) for n in _AT_LEAST_ONE] + [(n, 0) for n in _AT_LEAST_ZERO]:

@@ -13,15 +13,19 @@ Covariances that turn by theta between two anchors are off by O(theta^2) in betw
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.uncertainty import AnchorCovariances, AnchorInputs, NoiseSums, covariances
 from roofing_pipeline.ik.uncertainty_jacobians import OutputJacobians
+from roofing_pipeline.ik.uncertainty_native import native_anchors, native_covariances
 
-# Anchors computed together: the batch's arrays stay within a few MB.
+# Anchors computed together: the batch's arrays stay within a few MB (NumPy's dense ones;
+# the kernel's: its inputs and outputs, ~30 kB an anchor).
 BATCH = 32
+NATIVE_BATCH = 256
 # A coordinate this close to a bound is held by it (the solver clips onto bounds).
 BOUND_TOLERANCE = 1e-10
 # Every NOISE_EVERY-th anchor, and every anchor with filled samples, lends its residuals to
@@ -97,13 +101,39 @@ def choose_anchors(
     return np.array(sorted(set(anchors)), dtype=int)
 
 
+def settled(held: np.ndarray, *, frames: int) -> np.ndarray:
+    """(F, n) `held` (a coordinate on its bound) without its short spells: a run of frames on,
+    or off, a bound shorter than `frames` takes the state of the run before it (the first
+    run: of the first long one). A coordinate that flickers onto its bound and off again
+    (the solver clips it there every few frames, as pro_sup does on the bench trial, 476
+    times in 6000 frames) would otherwise make two anchors per flicker, for covariances
+    that differ by whether one coordinate is held; frames=1 keeps every change."""
+    out = held.copy()
+    if frames <= 1:
+        return out
+    for j in np.flatnonzero(held.any(axis=0) & ~held.all(axis=0)):
+        h = held[:, j]
+        starts = np.flatnonzero(np.concatenate([[True], h[1:] != h[:-1]]))
+        lengths = np.diff(np.concatenate([starts, [len(h)]]))
+        long = lengths >= frames
+        if not long.any():
+            continue
+        source = np.where(long, np.arange(len(starts)), -1)
+        source = np.maximum.accumulate(source)  # the last long run at or before each run
+        first = int(np.argmax(long))
+        source[source < 0] = first
+        out[:, j] = np.repeat(h[starts][source], lengths)
+    return out
+
+
 @dataclass(frozen=True)
 class UncertaintyMaker:
     """A chunk's ChunkUncertainty (picklable; `then`'s part in ik.pose_maker).
 
     problem: the IK problem (its weights, pulls, bounds); residual: a compiled residual of
     its own (not the solver's buffers); jacobians: the model's OutputJacobians;
-    prior_sd: prior_sd(problem); stride, anchor_rad: the anchors' rule.
+    prior_sd: prior_sd(problem); stride, anchor_rad: the anchors' rule; shape: the C
+    kernel's uncertainty_native.KernelShape (None: the NumPy path, ik.uncertainty).
     """
 
     problem: IKProblem
@@ -112,22 +142,32 @@ class UncertaintyMaker:
     prior_sd: np.ndarray
     stride: int
     anchor_rad: float
+    shape: object = None
 
     def __call__(
         self, result, sqrt_w: np.ndarray, filled: np.ndarray, *, start: int
     ) -> ChunkUncertainty:
         """result: the chunk's ChunkResult; sqrt_w, filled: (F, M) its solver inputs; start:
         its first frame in the trial (the anchors' frames are the trial's)."""
-        frames = choose_anchors(
-            result.coordinates, result.R_lab_root, sqrt_w, filled, self._held(result.coordinates),
-            stride=self.stride, anchor_rad=self.anchor_rad,
-        )  # fmt: skip
+        held = settled(self._held(result.coordinates), frames=self.stride)
+        lib = self._library()
+        if lib is None:
+            frames = choose_anchors(
+                result.coordinates, result.R_lab_root, sqrt_w, filled, held,
+                stride=self.stride, anchor_rad=self.anchor_rad,
+            )  # fmt: skip
+        else:
+            frames = native_anchors(
+                lib, result.coordinates, result.R_lab_root, *_runs(result, sqrt_w, filled, held),
+                stride=self.stride, anchor_rad=self.anchor_rad,
+            )  # fmt: skip
         parts, noise = [], NoiseSums.zero()
-        for first in range(0, len(frames), BATCH):
-            batch = frames[first : first + BATCH]
-            inputs = self._inputs(result, sqrt_w, filled, batch)
+        batch_size = BATCH if lib is None else NATIVE_BATCH
+        for first in range(0, len(frames), batch_size):
+            batch = frames[first : first + batch_size]
             every = (first + np.arange(len(batch))) % NOISE_EVERY == 0
-            (kp, rot, coords), sums = covariances(inputs, noise=every | inputs.filled.any(axis=1))
+            flags = every | (filled[batch] & (sqrt_w[batch] > 0)).any(axis=1)
+            (kp, rot, coords), sums = self._batch(lib, result, sqrt_w, filled, held, batch, flags)
             parts.append((kp, rot, coords))
             noise = noise + sums
         if parts:
@@ -137,36 +177,85 @@ class UncertaintyMaker:
             coords = np.zeros((0, 3, self.jacobians.n_coordinates))
         return ChunkUncertainty(AnchorCovariances(start + frames, kp, rot, coords), noise)
 
+    def _library(self):
+        """The kernel's library (None: the NumPy path)."""
+        if self.shape is None:
+            return None
+        from roofing_pipeline.ik.uncertainty_native import kernel_library
+
+        return kernel_library(Path(self.residual._library).parent)
+
     def _held(self, x: np.ndarray) -> np.ndarray:
         """(F, n) coordinates on a bound (held there)."""
         prob = self.problem
         return (x <= prob.lower + BOUND_TOLERANCE) | (x >= prob.upper - BOUND_TOLERANCE)
 
-    def _inputs(self, result, sqrt_w, filled, frames) -> AnchorInputs:
+    def _pulls(self, sqrt_w: np.ndarray):
+        """IKProblem.pulls of A frames at once: (sqrt_reg, reg_target, root_sqrt_w) (A, ...)
+        and the prior's variance per pull row (A, R - 3M), cost units."""
+        prob = self.problem
+        total = np.sum(sqrt_w**2, axis=1)[:, None]
+        task = prob.task_weights * total
+        weight = prob.regularization + task
+        moment = prob.regularization * prob.start + task * prob.task_targets
+        target = np.where(weight > 0, moment / np.where(weight > 0, weight, 1.0), prob.start)
+        coupling = np.broadcast_to(prob.coupling_sqrt, (len(total), len(prob.coupling_sqrt)))
+        sqrt_reg = np.concatenate([np.sqrt(weight), coupling], axis=1)
+        root = np.sqrt(prob.root_task_weights * total)
+        sqrt_pull = np.concatenate([sqrt_reg, root], axis=1)
+        return sqrt_reg, target, root, sqrt_pull**2 * self.prior_sd**2
+
+    def _batch(self, lib, result, sqrt_w, filled, held, frames, noise):
         prob = self.problem
         p, R, x = result.p_lab_root_m[frames], result.R_lab_root[frames], result.coordinates[frames]
-        Js, prior = [], []
+        w = sqrt_w[frames]
+        sqrt_reg, target, root, prior_var = self._pulls(w)
+        free = np.concatenate([np.ones((len(frames), 6), bool), ~held[frames]], axis=1)
+        fill = filled[frames] & (w > 0)
+        errors = result.marker_errors_m[frames]
+        if lib is None:
+            J = self._dense_jacobians(p, R, x, w, sqrt_reg, target, root)
+            inputs = AnchorInputs(
+                J=J, sqrt_w=w, filled=fill, prior_var=prior_var, free=free, errors_m=errors,
+                outputs=self.jacobians.evaluate(p, R, x),
+            )  # fmt: skip
+            return covariances(inputs, noise=noise)
+        res = self.residual
+        res.load(None, None, None, np.zeros((3, prob.n_markers)), None, prob.offsets_in_joint_m,
+                 prob.translations_m, prob.drive_scales, None, None, None,
+                 prob.root_task_targets)  # fmt: skip
+        R_cm = np.swapaxes(R, 1, 2).reshape(len(frames), 9)
+        _, Jv, _ = res.rows(p, R_cm, x, None, w, None, None, None, sqrt_reg, target, root, None,
+                            raw=True)  # fmt: skip
+        values = (Jv, *self.jacobians.nonzeros(p, R, x))
+        return native_covariances(
+            lib, self.shape, values, sqrt_w=w, filled=fill, prior_var=prior_var, free=free,
+            errors_m=errors, noise=noise,
+        )  # fmt: skip
+
+    def _dense_jacobians(self, p, R, x, sqrt_w, sqrt_reg, target, root) -> np.ndarray:
+        """(A, R, nx) the residual's dense Jacobian at A frames (the NumPy path)."""
+        prob = self.problem
         targets = np.zeros((3, prob.n_markers))
-        for f, pf, Rf, xf in zip(frames, p, R, x, strict=True):
-            w = sqrt_w[f]
-            pulls = prob.pulls(float(np.dot(w, w)))
+        Js = []
+        for k in range(len(p)):
             _, J, _ = self.residual(
-                pf, Rf, xf, targets, w, prob.offsets_in_joint_m, prob.translations_m,
-                prob.drive_scales, *pulls,
+                p[k], R[k], x[k], targets, sqrt_w[k], prob.offsets_in_joint_m,
+                prob.translations_m, prob.drive_scales, sqrt_reg[k], target[k], root[k],
+                prob.root_task_targets,
             )  # fmt: skip
             Js.append(np.array(J))
-            sqrt_pull = np.concatenate([pulls[0], pulls[2]])
-            prior.append(sqrt_pull**2 * self.prior_sd**2)
-        free = np.concatenate([np.ones((len(frames), 6), bool), ~self._held(x)], axis=1)
-        return AnchorInputs(
-            J=np.array(Js),
-            sqrt_w=sqrt_w[frames],
-            filled=filled[frames] & (sqrt_w[frames] > 0),
-            prior_var=np.array(prior),
-            free=free,
-            errors_m=result.marker_errors_m[frames],
-            outputs=self.jacobians.evaluate(p, R, x),
-        )
+        return np.array(Js)
+
+
+def _runs(result, sqrt_w, filled, held):
+    """(solved (F,), changed (F,)) as choose_anchors makes them."""
+    x = result.coordinates
+    solved = np.isfinite(x[:, 0]) if x.shape[1] else np.isfinite(result.R_lab_root[:, 0, 0])
+    pattern = np.concatenate([sqrt_w, filled, held], axis=1)
+    changed = np.ones(len(solved), bool)
+    changed[1:] = np.any(pattern[1:] != pattern[:-1], axis=1) | (solved[1:] != solved[:-1])
+    return solved, changed
 
 
 def separate_residual(residual):

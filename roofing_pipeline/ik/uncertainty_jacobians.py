@@ -7,19 +7,22 @@ coordinates (n)], carried to the outputs by their Jacobians at the solution: the
 delta_theta of R_parent_child, R -> exp([delta_theta]x) R, in the parent body's frame: rad per
 unit of x) and every output coordinate (the six root coordinates, then all model coordinates,
 ik.h5/coordinates' columns). They are CasADi derivatives of the same forward kinematics as
-ik.pose_frames, compiled like it and evaluated row by row in C; a worker process evaluates them
-without CasADi or Pinocchio.
+ik.pose_frames, compiled like it (their nonzeros) and evaluated row by row in C; a worker
+process evaluates them without CasADi or Pinocchio.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from roofing_pipeline.ik.compiled import CompiledFunction, compile_or_fallback
-from roofing_pipeline.model.human import HumanModel
+
+if TYPE_CHECKING:  # a worker unpickles OutputJacobians without Pinocchio
+    from roofing_pipeline.model.human import HumanModel
 
 
 def _vee(S):
@@ -99,14 +102,28 @@ class OutputJacobians:
     def evaluate(self, p_lab_root_m, R_lab_root, coordinates):
         """(J_keypoints (F, 3K, nx), J_rotations (F, 3P, nx), J_coordinates (F, C, nx)) at
         F solved poses: p (F, 3) m, R (F, 3, 3), free coordinates (F, n)."""
-        F, nx = len(p_lab_root_m), self.n_unknowns
         if not self.compiled:
             return self._evaluate_vm(p_lab_root_m, R_lab_root, coordinates)
+        raw = self.nonzeros(p_lab_root_m, R_lab_root, coordinates)
+        return tuple(layout.dense(v) for layout, v in zip(self.layouts(), raw, strict=True))
+
+    def nonzeros(self, p_lab_root_m, R_lab_root, coordinates) -> list[np.ndarray]:
+        """The three Jacobians' nonzeros (F, nnz) as the compiled code writes them (their
+        order: `layouts`); compiled only."""
+        F = len(p_lab_root_m)
         self.function.load(None, None, None, *self.constants)
         R_column_major = np.swapaxes(R_lab_root, 1, 2).reshape(F, 9)
-        outs = self.function.rows(p_lab_root_m, R_column_major, coordinates, *[None] * 5)
-        # each row holds a (rows, nx) matrix column-major
-        return tuple(np.swapaxes(o.reshape(F, nx, -1), 1, 2) for o in outs)
+        return self.function.rows(p_lab_root_m, R_column_major, coordinates, *[None] * 5, raw=True)
+
+    def layouts(self):
+        """The three Jacobians' uncertainty_native.SparseLayout (compiled only)."""
+        from roofing_pipeline.ik.uncertainty_native import SparseLayout
+
+        shapes = self.function._shapes_out
+        return tuple(
+            SparseLayout.of(r, c, pattern)
+            for (r, c), pattern in zip(shapes, self.function.patterns, strict=True)
+        )
 
     def _evaluate_vm(self, p_lab_root_m, R_lab_root, coordinates):
         outs = [[], [], []]
@@ -133,7 +150,8 @@ def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> Out
     key = (structure_key(human, parents, cache_dir), pairs, "output_jacobians")
     if key not in _COMPILED:
         function = build_output_jacobians_function(human, parents, pairs, K)
-        _COMPILED[key] = compile_or_fallback(function, cache_dir, dense=True)
+        # their nonzeros only: an output reads its own chain (uncertainty_kernel.c)
+        _COMPILED[key] = compile_or_fallback(function, cache_dir)
     local = [model.frames[i].placement for i in frame_ids]
     constants = (
         joint_translations(model),
@@ -157,11 +175,40 @@ def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = No
 
     coupled = np.array([(a, b) for a, b, _ in _coupled_pairs(human)], dtype=int).reshape(-1, 2)
     settings = problem.settings
+    jacobians = output_jacobians(human, cache_dir=cache_dir)
     return UncertaintyMaker(
         problem=problem,
         residual=separate_residual(problem.residual),
-        jacobians=output_jacobians(human, cache_dir=cache_dir),
+        jacobians=jacobians,
         prior_sd=prior_sd(problem, coupled),
         stride=settings.uncertainty_stride,
         anchor_rad=float(np.deg2rad(settings.uncertainty_anchor_deg)),
+        shape=_kernel_shape(problem, jacobians),
     )
+
+
+def _kernel_shape(problem, jacobians: OutputJacobians):
+    """The C kernel's KernelShape of a compiled problem (None: the NumPy path: no compiled
+    code, or a model too large for the kernel's buffers)."""
+    from roofing_pipeline.errors import SolverError
+    from roofing_pipeline.ik.compiled import _jacobian_layout
+    from roofing_pipeline.ik.uncertainty_native import (
+        MAX_UNKNOWNS,
+        SparseLayout,
+        kernel_library,
+        kernel_shape,
+    )
+
+    residual = problem.residual
+    if not (isinstance(residual, CompiledFunction) and jacobians.compiled):
+        return None
+    if jacobians.n_unknowns > MAX_UNKNOWNS:
+        return None
+    try:
+        kernel_library(Path(residual._library).parent)  # built now, before the clock starts
+    except (SolverError, OSError):
+        return None
+    rows, nx = residual._shapes_out[1]
+    J = SparseLayout.of(rows, nx, residual.patterns[1])
+    order = _jacobian_layout(residual)[-nx:]
+    return kernel_shape(J, jacobians.layouts(), order, problem.n_markers)

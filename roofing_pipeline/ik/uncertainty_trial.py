@@ -120,16 +120,16 @@ def _interpolation(frames: np.ndarray, anchors: np.ndarray, solved: np.ndarray):
 
 def _euler_rates_inverse(zxy_rad: np.ndarray) -> np.ndarray:
     """(..., 3, 3) E^-1: d(z, x, y) = E^-1 delta_theta for R = Rz(z) Rx(x) Ry(y), delta_theta
-    the rotation increment in the parent frame (E's columns: e_z, Rz e_x, Rz Rx e_y)."""
+    the rotation increment in the parent frame (E's columns: e_z, Rz e_x, Rz Rx e_y; det E =
+    cos x, so the closed form below)."""
     a, b = zxy_rad[..., 0], zxy_rad[..., 1]
     ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
     zero, one = np.zeros_like(a), np.ones_like(a)
-    E = np.stack([
-        np.stack([zero, ca, -sa * cb], -1),
-        np.stack([zero, sa, ca * cb], -1),
-        np.stack([one, zero, sb], -1),
+    return np.stack([
+        np.stack([sb * sa / cb, -sb * ca / cb, one], -1),
+        np.stack([ca, sa, zero], -1),
+        np.stack([-sa / cb, ca / cb, zero], -1),
     ], -2)  # fmt: skip
-    return np.linalg.inv(E)
 
 
 def frame_uncertainty(
@@ -147,26 +147,30 @@ def frame_uncertainty(
     F, K = len(frames), len(hinge)
     C = anchors.coordinates.shape[2] if anchors is not None else 0
     scale = np.concatenate([levels.sd_m**2, [1.0]])
-    nan = np.full((F, K, 3, 3), np.nan)
+    names = ("keypoints", "rotations", "coordinates")
     if anchors is None or not len(anchor_frames):
-        out = (nan, nan.copy(), np.full((F, C), np.nan))
+        values = np.full((F, 2 * K * 9 + C), np.nan)
     else:
         i0, i1, t = _interpolation(frames, anchor_frames, solved)
-        ok = i0 >= 0
-        out = []
-        for name in ("keypoints", "rotations", "coordinates"):
-            combined = np.tensordot(getattr(anchors, name), scale, axes=([1], [0]))
-            value = (1 - t[ok]).reshape(-1, *[1] * (combined.ndim - 1)) * combined[i0[ok]]
-            value = value + t[ok].reshape(value.shape[:1] + (1,) * (value.ndim - 1)) * combined[
-                i1[ok]]  # fmt: skip
-            full = np.full((F, *combined.shape[1:]), np.nan)
-            full[ok] = value
-            out.append(full)
-    kp, rot, coords = out
+        # the three outputs side by side, one row per anchor, interpolated at once
+        combined = np.concatenate([
+            np.tensordot(getattr(anchors, n), scale, axes=([1], [0])).reshape(
+                len(anchor_frames), -1) for n in names
+        ], axis=1)  # fmt: skip
+        start = combined[np.maximum(i0, 0)]
+        values = start + t[:, None] * (combined[i1] - start)
+        values[i0 < 0] = np.nan
+    kp = values[:, : K * 9].reshape(F, K, 3, 3)
+    rot = values[:, K * 9 : 2 * K * 9].reshape(F, K, 3, 3)
+    coords = values[:, 2 * K * 9 :]
     kp_sd = np.sqrt(np.clip(np.diagonal(kp, axis1=-2, axis2=-1), 0.0, None))
     E_inv = _euler_rates_inverse(np.deg2rad(np.nan_to_num(zxy_deg.astype(float))))
-    zxy_var = np.einsum("fkij,fkjl,fkml->fkim", E_inv, rot, E_inv)
-    zxy_sd = np.rad2deg(np.sqrt(np.clip(np.diagonal(zxy_var, axis1=-2, axis2=-1), 0.0, None)))
+    # the diagonal of E^-1 rot E^-T only: sum_jl E_ij rot_jl E_il
+    zxy_var = np.zeros(E_inv.shape[:-1])
+    for j in range(3):  # nine whole-array products: faster than a stacked matmul of 3 x 3s
+        for m in range(3):
+            zxy_var += E_inv[..., :, j] * E_inv[..., :, m] * rot[..., None, j, m]
+    zxy_sd = np.rad2deg(np.sqrt(np.clip(zxy_var, 0.0, None)))
     zxy_sd[:, np.asarray(hinge, bool), 1:] = np.where(
         np.isfinite(zxy_sd[:, np.asarray(hinge, bool), 1:]), 0.0, np.nan
     )

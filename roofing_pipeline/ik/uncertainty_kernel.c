@@ -1,0 +1,347 @@
+/* The covariances of a chunk's anchor frames (ik.uncertainty_native binds this file).
+
+   The same numbers as ik.uncertainty.covariances (its docstring has the model), from the
+   nonzeros of the Jacobians rather than their dense arrays: a marker row touches only the
+   root and its own chain (about 9 of 40 unknowns), and an output only its chain, so the
+   sums run over nonzeros and the covariance is computed only where an output or a marker
+   row reads it. Per anchor: H and the components' M_g from the residual's Jacobian, the
+   Cholesky factor of H over the free unknowns (in the IK's fill-reducing order), W = H^-1,
+   S_g = M_g W and Cov_g = W M_g W on the entries needed, the held coordinates' conditional
+   variances, then the outputs' blocks and (flagged anchors) the noise sums. Only the
+   summation order differs from NumPy's: a rounding-level difference.
+   Also the anchors' choice (ik.uncertainty_chunk.choose_anchors, rule for rule). */
+
+#include <math.h>
+#include <string.h>
+
+typedef long long ll;
+
+#define G 3 /* components: measured, filled (1 m^2 per axis), prior */
+
+/* Cholesky A = U^T U in place (A: n x n, upper triangle row-major, overwritten by U).
+   Returns 1 when A is not positive definite. Rows with a zero multiplier are skipped:
+   in a fill-reducing order most of them (limbs do not couple). */
+static int cholesky_factor(double *A, ll n) {
+    for (ll j = 0; j < n; j++) {
+        double *Uj = A + j * n;
+        double d = Uj[j];
+        if (!(d > 0.0)) return 1;
+        d = sqrt(d);
+        Uj[j] = d;
+        double inv = 1.0 / d;
+        for (ll i = j + 1; i < n; i++) Uj[i] *= inv;
+        for (ll k = j + 1; k < n; k++) {
+            double u = Uj[k], *Ak = A + k * n;
+            if (u == 0.0) continue;
+            for (ll i = k; i < n; i++) Ak[i] -= u * Uj[i];
+        }
+    }
+    return 0;
+}
+
+/* X = U^-1 (upper triangular, n x n row-major), row by row from the last: row i of X is
+   (e_i - sum_{k > i} U_ik X_k) / U_ii, X_k the rows already made (zero multipliers
+   skipped). */
+static void triangular_inverse(const double *U, ll n, double *X) {
+    memset(X, 0, (size_t)(n * n) * sizeof(double));
+    for (ll i = n - 1; i >= 0; i--) {
+        const double *Ui = U + i * n;
+        double *Xi = X + i * n, inv = 1.0 / Ui[i];
+        for (ll k = i + 1; k < n; k++) {
+            double u = Ui[k];
+            if (u == 0.0) continue;
+            const double *Xk = X + k * n;
+            for (ll j = k; j < n; j++) Xi[j] -= u * Xk[j];
+        }
+        for (ll j = i + 1; j < n; j++) Xi[j] *= inv;
+        Xi[i] = inv;
+    }
+}
+
+/* Everything one call reads and writes (the Python side fills it: uncertainty_native). */
+typedef struct {
+    ll A, nx, R, M, K, P, C, nJ, nK, nP, nC, nN;
+    const ll *J_layout, *K_layout, *P_layout, *C_layout; /* rowptr, col, pos per matrix */
+    const ll *order, *pairs;                               /* elimination order; (nN, 2) */
+    const double *Jv, *Kv, *Pv, *Cv;                       /* nonzeros per anchor */
+    const double *sqrt_w, *prior_var, *errors;
+    const unsigned char *filled, *free_, *noise;
+    double *kp, *rot, *coords, *sums;
+    double *work;
+    ll *iwork;
+} inputs;
+
+/* The 3 x 3 blocks (rows 3b .. 3b + 2) of a sparse output Jacobian times Cov times its
+   transpose, for `blocks` blocks; Cov full symmetric (nx x nx, the entries any output reads
+   filled); out: blocks x 9 row-major. mark: nx ints of scratch, all -1. */
+static void output_blocks(const ll *layout, ll rows, const double *v, const double *cov,
+                          ll nx, ll blocks, double *out, ll *mark) {
+    const ll *rowptr = layout, *col = rowptr + rows + 1, *pos = col + rowptr[rows];
+    for (ll b = 0; b < blocks; b++) {
+        ll support[64], ns = 0; /* the block's columns: u_a = J_a Cov is read only there */
+        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++)
+            if (mark[col[e]] != b) mark[col[e]] = b, support[ns++] = col[e];
+        double u[3][64];
+        for (int a = 0; a < 3; a++) {
+            ll r = 3 * b + a;
+            for (ll s = 0; s < ns; s++) u[a][s] = 0.0;
+            for (ll e = rowptr[r]; e < rowptr[r + 1]; e++) {
+                double j = v[pos[e]];
+                if (j == 0.0) continue;
+                const double *row = cov + col[e] * nx;
+                for (ll s = 0; s < ns; s++) u[a][s] += j * row[support[s]];
+            }
+        }
+        double J3[3][64]; /* the block's rows on its support */
+        for (int c = 0; c < 3; c++) {
+            for (ll s = 0; s < ns; s++) J3[c][s] = 0.0;
+            for (ll e = rowptr[3 * b + c]; e < rowptr[3 * b + c + 1]; e++)
+                for (ll s = 0; s < ns; s++)
+                    if (support[s] == col[e]) J3[c][s] = v[pos[e]];
+        }
+        for (int a = 0; a < 3; a++)
+            for (int c = 0; c < 3; c++) {
+                double t = 0.0;
+                for (ll s = 0; s < ns; s++) t += u[a][s] * J3[c][s];
+                out[9 * b + 3 * a + c] = t;
+            }
+    }
+    for (ll b = 0; b < blocks; b++) /* mark back to -1 for the next call */
+        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++) mark[col[e]] = -1;
+}
+
+/* diag(Jc Cov Jc^T): the coordinates' variances. */
+static void output_diagonal(const ll *layout, ll rows, const double *v, const double *cov,
+                            ll nx, double *out) {
+    const ll *rowptr = layout, *col = rowptr + rows + 1, *pos = col + rowptr[rows];
+    for (ll r = 0; r < rows; r++) {
+        double s = 0.0;
+        for (ll e = rowptr[r]; e < rowptr[r + 1]; e++)
+            for (ll f = rowptr[r]; f < rowptr[r + 1]; f++)
+                s += v[pos[e]] * cov[col[e] * nx + col[f]] * v[pos[f]];
+        out[r] = s;
+    }
+}
+
+/* a X a^T for a sparse row (nonzeros v[pos[e]] at col[e], e in [e0, e1)), X full. */
+static double quadratic(const double *v, const ll *col, const ll *pos, ll e0, ll e1,
+                        const double *X, ll nx) {
+    double s = 0.0;
+    for (ll e = e0; e < e1; e++) {
+        double ve = v[pos[e]];
+        if (ve == 0.0) continue;
+        const double *row = X + col[e] * nx;
+        double t = 0.0;
+        for (ll f = e0; f < e1; f++) t += row[col[f]] * v[pos[f]];
+        s += ve * t;
+    }
+    return s;
+}
+
+/* One anchor; returns 1 when H is not positive definite (its outputs: NaN). */
+static int anchor(const inputs *in, ll a) {
+    ll nx = in->nx, R = in->R, M = in->M, nn = nx * nx;
+    const ll *rowptr = in->J_layout, *col = rowptr + R + 1, *pos = col + rowptr[R];
+    const double *Jv = in->Jv + a * in->nJ, *sqrt_w = in->sqrt_w + a * M;
+    const double *prior_var = in->prior_var + a * (R - 3 * M);
+    const unsigned char *filled = in->filled + a * M, *free_ = in->free_ + a * nx;
+    double *H = in->work, *Mg = H + nn, *Uf = Mg + G * nn, *X = Uf + nn, *W = X + nn;
+    double *S = W + nn, *ST = S + nn, *cov = ST + nn, *val = cov + G * nn;
+    ll *free_list = in->iwork;
+    int any[G] = {0, 0, 0};
+    memset(H, 0, (size_t)((1 + G) * nn) * sizeof(double));
+    /* H and the M_g, lower triangles (columns ascend within a row) */
+    for (ll k = 0; k < R; k++) {
+        double d;
+        int g;
+        if (k < 3 * M) {
+            double s = sqrt_w[k / 3];
+            if (s == 0.0) continue; /* a missing marker: its rows are zero */
+            g = filled[k / 3] ? 1 : 0;
+            d = s * s;
+        } else {
+            g = 2;
+            d = prior_var[k - 3 * M];
+        }
+        ll e0 = rowptr[k], nz = rowptr[k + 1] - e0;
+        const ll *c = col + e0;
+        for (ll e = 0; e < nz; e++) val[e] = Jv[pos[e0 + e]];
+        double *Mk = Mg + g * nn;
+        for (ll e = 0; e < nz; e++) {
+            double ve = val[e];
+            if (ve == 0.0) continue;
+            double *Hrow = H + c[e] * nx, *Mrow = Mk + c[e] * nx;
+            for (ll f = 0; f <= e; f++) {
+                double t = ve * val[f];
+                Hrow[c[f]] += t;
+                Mrow[c[f]] += d * t;
+            }
+            any[g] |= d != 0.0;
+        }
+    }
+    for (ll i = 0; i < nx; i++)
+        for (ll j = 0; j < i; j++) {
+            H[j * nx + i] = H[i * nx + j];
+            for (int g = 0; g < G; g++) Mg[g * nn + j * nx + i] = Mg[g * nn + i * nx + j];
+        }
+    /* the free unknowns in elimination order; H over them, factored and inverted */
+    ll nf = 0;
+    for (ll t = 0; t < nx; t++)
+        if (free_[in->order[t]]) free_list[nf++] = in->order[t];
+    for (ll u = 0; u < nf; u++)
+        for (ll v = u; v < nf; v++) Uf[u * nf + v] = H[free_list[u] * nx + free_list[v]];
+    if (cholesky_factor(Uf, nf)) return 1;
+    triangular_inverse(Uf, nf, X);
+    memset(W, 0, (size_t)nn * sizeof(double));
+    for (ll u = 0; u < nf; u++)
+        for (ll v = u; v < nf; v++) { /* (X X^T)_uv: X upper, so k from v */
+            const double *Xu = X + u * nf, *Xv = X + v * nf;
+            double s = 0.0;
+            for (ll k = v; k < nf; k++) s += Xu[k] * Xv[k];
+            W[free_list[u] * nx + free_list[v]] = s;
+            W[free_list[v] * nx + free_list[u]] = s;
+        }
+    /* Cov_g = W M_g W on the needed entries: S = M_g W (rows of M_g's nonzeros times rows of
+       W), Cov_pq = S^T_p . W_q. W's held rows and columns are zero, which drops M_g's. */
+    double *kp = in->kp + a * G * in->K * 9, *rot = in->rot + a * G * in->P * 9;
+    double *coords = in->coords + a * G * in->C;
+    for (int g = 0; g < G; g++) {
+        double *Cg = cov + g * nn;
+        memset(Cg, 0, (size_t)nn * sizeof(double));
+        if (any[g]) {
+            const double *Mk = Mg + g * nn;
+            memset(S, 0, (size_t)nn * sizeof(double));
+            for (ll k = 0; k < nx; k++) {
+                if (!free_[k]) continue; /* W's row k is zero: Cov never reads S's */
+                double *Sk = S + k * nx;
+                const double *Mrow = Mk + k * nx;
+                for (ll j = 0; j < nx; j++) {
+                    double m = Mrow[j];
+                    if (m == 0.0 || !free_[j]) continue;
+                    const double *Wj = W + j * nx;
+                    for (ll q = 0; q < nx; q++) Sk[q] += m * Wj[q];
+                }
+            }
+            for (ll i = 0; i < nx; i++)
+                for (ll j = 0; j < nx; j++) ST[j * nx + i] = S[i * nx + j];
+            for (ll e = 0; e < in->nN; e++) {
+                ll p = in->pairs[2 * e], q = in->pairs[2 * e + 1];
+                if (!free_[p] || !free_[q]) continue;
+                const double *Sp = ST + p * nx, *Wq = W + q * nx;
+                double s = 0.0;
+                for (ll k = 0; k < nx; k++) s += Sp[k] * Wq[k];
+                Cg[p * nx + q] = s;
+                Cg[q * nx + p] = s;
+            }
+        }
+        /* a held coordinate's own conditional variance: M_jj / H_jj^2 */
+        for (ll j = 0; j < nx; j++)
+            if (!free_[j]) Cg[j * nx + j] = Mg[g * nn + j * nx + j] / (H[j * nx + j] * H[j * nx + j]);
+        if (!any[g]) { /* no row of this component (no filled marker): all zero */
+            memset(kp + g * in->K * 9, 0, (size_t)(in->K * 9) * sizeof(double));
+            memset(rot + g * in->P * 9, 0, (size_t)(in->P * 9) * sizeof(double));
+            memset(coords + g * in->C, 0, (size_t)in->C * sizeof(double));
+            continue;
+        }
+        output_blocks(in->K_layout, 3 * in->K, in->Kv + a * in->nK, Cg, nx, in->K,
+                      kp + g * in->K * 9, free_list + nx);
+        output_blocks(in->P_layout, 3 * in->P, in->Pv + a * in->nP, Cg, nx, in->P,
+                      rot + g * in->P * 9, free_list + nx);
+        output_diagonal(in->C_layout, in->C, in->Cv + a * in->nC, Cg, nx, coords + g * in->C);
+    }
+    if (!in->noise[a]) return 0;
+    /* the noise sums: leverage h_i = tr(Jw_i W Jw_i^T) and the fitted marker's variance
+       tr(J_i Cov_g J_i^T) = tr(Jw_i Cov_g Jw_i^T) / w_i, by class */
+    const double *errors = in->errors + a * M;
+    double *residual = in->sums, *design = residual + 2, *prior = design + 4;
+    double *samples = prior + 2;
+    for (ll m = 0; m < M; m++) {
+        double s = sqrt_w[m];
+        if (!(s > 0.0)) continue;
+        int c = filled[m] ? 1 : 0;
+        double h = 0.0, fitted[G] = {0.0, 0.0, 0.0};
+        for (ll k = 3 * m; k < 3 * m + 3; k++) {
+            h += quadratic(Jv, col, pos, rowptr[k], rowptr[k + 1], W, nx);
+            for (int g = 0; g < G; g++)
+                if (any[g])
+                    fitted[g] += quadratic(Jv, col, pos, rowptr[k], rowptr[k + 1], cov + g * nn,
+                                           nx);
+        }
+        double w = s * s;
+        residual[c] += errors[m] * errors[m];
+        samples[c] += 1.0;
+        design[2 * c + c] += 3.0 - 2.0 * h;
+        design[2 * c + 0] += fitted[0] / w;
+        design[2 * c + 1] += fitted[1] / w;
+        prior[c] += fitted[2] / w;
+    }
+    return 0;
+}
+
+/* The covariances of A anchors (ctx: the inputs struct's fields, in order, as the binding
+   lays them out). Returns the anchors whose H was not positive definite (NaN outputs). */
+int unc_covariances(const ll *ints, void *const *ptr) {
+    inputs in;
+    in.A = ints[0], in.nx = ints[1], in.R = ints[2], in.M = ints[3], in.K = ints[4];
+    in.P = ints[5], in.C = ints[6], in.nJ = ints[7], in.nK = ints[8], in.nP = ints[9];
+    in.nC = ints[10], in.nN = ints[11];
+    in.J_layout = ptr[0], in.K_layout = ptr[1], in.P_layout = ptr[2], in.C_layout = ptr[3];
+    in.order = ptr[4], in.pairs = ptr[5];
+    in.Jv = ptr[6], in.Kv = ptr[7], in.Pv = ptr[8], in.Cv = ptr[9];
+    in.sqrt_w = ptr[10], in.prior_var = ptr[11], in.errors = ptr[12];
+    in.filled = ptr[13], in.free_ = ptr[14], in.noise = ptr[15];
+    in.kp = ptr[16], in.rot = ptr[17], in.coords = ptr[18], in.sums = ptr[19];
+    in.work = ptr[20], in.iwork = ptr[21];
+    if (in.nx > 64) return -1;
+    for (ll i = 0; i < in.nx; i++) in.iwork[in.nx + i] = -1; /* output_blocks' marks */
+    int failed = 0;
+    for (ll a = 0; a < in.A; a++) {
+        if (anchor(&in, a)) {
+            failed++;
+            double nan = NAN;
+            for (ll i = 0; i < G * in.K * 9; i++) in.kp[a * G * in.K * 9 + i] = nan;
+            for (ll i = 0; i < G * in.P * 9; i++) in.rot[a * G * in.P * 9 + i] = nan;
+            for (ll i = 0; i < G * in.C; i++) in.coords[a * G * in.C + i] = nan;
+        }
+    }
+    return failed;
+}
+
+/* How far frame f has turned from frame a: the largest change of a coordinate (rad or m, as
+   choose_anchors takes it) or the root's rotation angle between them (R row-major). */
+static double turned(const double *x, const double *R, ll n, ll f, ll a) {
+    double angle = 0.0;
+    for (ll i = 0; i < n; i++) angle = fmax(angle, fabs(x[f * n + i] - x[a * n + i]));
+    const double *Ra = R + 9 * a, *Rf = R + 9 * f;
+    double trace = 0.0; /* tr(Ra^T Rf) */
+    for (int i = 0; i < 9; i++) trace += Ra[i] * Rf[i];
+    double c = (trace - 1.0) / 2.0;
+    c = c < -1.0 ? -1.0 : (c > 1.0 ? 1.0 : c);
+    return fmax(angle, acos(c));
+}
+
+/* choose_anchors' loop (ik.uncertainty_chunk), rule for rule: ints [F, n, stride]; x (F, n);
+   R (F, 9); flags (F, 2): solved, changed; out: the anchors, ascending. Returns their count. */
+ll unc_anchors(const ll *ints, const double *x, const double *R, const unsigned char *flags,
+               double anchor_rad, ll *out) {
+    ll F = ints[0], n = ints[1], stride = ints[2], count = 0, last = -1;
+    for (ll f = 0; f < F; f++) {
+        if (!flags[2 * f]) {
+            last = -1;
+            continue;
+        }
+        int ends_run = f + 1 == F || !flags[2 * (f + 1)] || flags[2 * (f + 1) + 1];
+        if (last < 0 || flags[2 * f + 1] || ends_run) {
+            out[count++] = f;
+            last = f;
+        } else if (f - last >= stride || turned(x, R, n, f, last) > anchor_rad) {
+            last = f - 1 > last ? f - 1 : f;
+            out[count++] = last;
+            if (last != f && turned(x, R, n, f, last) > anchor_rad) {
+                out[count++] = f;
+                last = f;
+            }
+        }
+    }
+    return count;
+}

@@ -1,0 +1,186 @@
+"""The anchors' covariances and their choice in C (uncertainty_kernel.c, package data).
+
+The kernel reads the Jacobians' nonzeros as the compiled functions write them (their `raw`
+rows) and computes what ik.uncertainty.covariances computes from dense arrays, for a small
+part of the work (the C file says how). Built once per machine into the IK cache, like
+lm_c's library; without a compiler the IK itself runs uncompiled and the uncertainty takes
+the NumPy path. NumPy and ctypes only (a worker's).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from roofing_pipeline.ik.uncertainty import NOISE_CLASSES, G, NoiseSums
+
+NAME = "ik_uncertainty"
+# The kernel keeps a few rows of nx doubles on its stack.
+MAX_UNKNOWNS = 64
+
+_LIBRARIES: dict[Path, ctypes.CDLL] = {}
+
+
+def kernel_source() -> str:
+    return resources.files("roofing_pipeline.ik").joinpath("uncertainty_kernel.c").read_text()
+
+
+def kernel_library(cache_dir: Path) -> ctypes.CDLL:
+    """The kernel's library, built once per machine into `cache_dir`, loaded once per
+    process (SolverError without a compiler)."""
+    if cache_dir not in _LIBRARIES:
+        from roofing_pipeline.ik.compiled import build_library
+
+        lib = ctypes.CDLL(str(build_library(NAME, kernel_source(), cache_dir, "-O3")))
+        lib.unc_covariances.restype = ctypes.c_int
+        lib.unc_covariances.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.unc_anchors.restype = ctypes.c_longlong
+        lib.unc_anchors.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_double, ctypes.c_void_p]
+        _LIBRARIES[cache_dir] = lib
+    return _LIBRARIES[cache_dir]
+
+
+@dataclass(frozen=True)
+class SparseLayout:
+    """A (rows, cols) matrix's nonzeros row by row, as a compiled function writes them
+    (column-major flat `pattern`; None: dense): layout = [rowptr (rows + 1), col, pos (the
+    nonzero's index among the written values)], columns ascending within a row."""
+
+    rows: int
+    cols: int
+    nnz: int
+    layout: np.ndarray
+
+    @staticmethod
+    def of(rows: int, cols: int, pattern: np.ndarray | None) -> SparseLayout:
+        flat = np.arange(rows * cols) if pattern is None else np.asarray(pattern)
+        r, c = flat % rows, flat // rows
+        order = np.lexsort((c, r))
+        rowptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=rows))])
+        layout = np.concatenate([rowptr, c[order], order]).astype(np.int64)
+        return SparseLayout(rows, cols, len(flat), layout)
+
+    def support(self) -> list[np.ndarray]:
+        """Per row, its nonzero columns."""
+        rowptr = self.layout[: self.rows + 1]
+        col = self.layout[self.rows + 1 : self.rows + 1 + self.nnz]
+        return [col[rowptr[k] : rowptr[k + 1]] for k in range(self.rows)]
+
+    def dense(self, values: np.ndarray) -> np.ndarray:
+        """(A, rows, cols) from (A, nnz) written values."""
+        rowptr = self.layout[: self.rows + 1]
+        col = self.layout[self.rows + 1 : self.rows + 1 + self.nnz]
+        pos = self.layout[self.rows + 1 + self.nnz :]
+        row = np.repeat(np.arange(self.rows), np.diff(rowptr))
+        out = np.zeros((len(values), self.rows, self.cols))
+        out[:, row, col] = values[:, pos]
+        return out
+
+
+def needed_pairs(nx: int, blocks: list[list[np.ndarray]]) -> np.ndarray:
+    """(N, 2) the covariance entries (p <= q) the kernel computes: every pair of unknowns
+    that one block of rows reads together (an output's 3 rows, a marker's 3, a
+    coordinate's 1), the diagonal included."""
+    needed = np.eye(nx, dtype=bool)
+    for group in blocks:
+        support = np.zeros(nx, bool)
+        support[np.concatenate(group) if group else []] = True
+        needed |= np.outer(support, support)
+    p, q = np.nonzero(np.triu(needed))
+    return np.stack([p, q], axis=1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class KernelShape:
+    """What the kernel needs of a problem besides the anchors: the layouts of J (residual)
+    and of the keypoints', rotations' and coordinates' Jacobians; the elimination order;
+    the entries to compute (needed_pairs); marker count M."""
+
+    J: SparseLayout
+    keypoints: SparseLayout
+    rotations: SparseLayout
+    coordinates: SparseLayout
+    order: np.ndarray
+    pairs: np.ndarray
+    n_markers: int
+
+
+def kernel_shape(J, outputs: tuple[SparseLayout, ...], order, n_markers: int) -> KernelShape:
+    kp, rot, coords = outputs
+    rows_J = J.support()
+    blocks = [rows_J[3 * m : 3 * m + 3] for m in range(n_markers)]
+    for layout in (kp, rot):
+        rows = layout.support()
+        blocks += [rows[3 * b : 3 * b + 3] for b in range(layout.rows // 3)]
+    blocks += [[row] for row in coords.support()]
+    pairs = needed_pairs(J.cols, blocks)
+    return KernelShape(J, kp, rot, coords, np.asarray(order, np.int64), pairs, n_markers)
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def native_covariances(
+    lib, shape: KernelShape, values: tuple[np.ndarray, ...], *, sqrt_w, filled, prior_var,
+    free, errors_m, noise,
+):  # fmt: skip
+    """((keypoints, rotations, coordinates), NoiseSums) as ik.uncertainty.covariances gives
+    them, from the written nonzeros values = (J (A, nnz), keypoints', rotations',
+    coordinates' (A, nnz)); the other arguments as AnchorInputs' fields; noise: (A,) bool."""
+    Jv, Kv, Pv, Cv = (np.ascontiguousarray(v, dtype=float) for v in values)
+    A, nx, M = len(Jv), shape.J.cols, shape.n_markers
+    K, P, C = shape.keypoints.rows // 3, shape.rotations.rows // 3, shape.coordinates.rows
+    kp, rot = np.empty((A, G, K, 3, 3)), np.empty((A, G, P, 3, 3))
+    coords = np.empty((A, G, C))
+    sums = np.zeros(10)
+    c_ = np.ascontiguousarray
+    arrays = [
+        shape.J.layout, shape.keypoints.layout, shape.rotations.layout,
+        shape.coordinates.layout, shape.order, shape.pairs, Jv, Kv, Pv, Cv,
+        c_(sqrt_w, dtype=float), c_(prior_var, dtype=float), c_(errors_m, dtype=float),
+        c_(filled, dtype=np.uint8), c_(free, dtype=np.uint8), c_(noise, dtype=np.uint8),
+        kp, rot, coords, sums, np.zeros((6 + 2 * G) * nx * nx + nx),
+        np.zeros(2 * nx, dtype=np.int64),
+    ]  # fmt: skip
+    ints = np.array(
+        [
+            A,
+            nx,
+            shape.J.rows,
+            M,
+            K,
+            P,
+            C,
+            shape.J.nnz,
+            shape.keypoints.nnz,
+            shape.rotations.nnz,
+            shape.coordinates.nnz,
+            len(shape.pairs),
+        ],
+        np.int64,
+    )
+    pointers = (ctypes.c_void_p * len(arrays))(*[_ptr(a) for a in arrays])
+    lib.unc_covariances(_ptr(ints), ctypes.addressof(pointers))
+    c = len(NOISE_CLASSES)
+    noise_sums = NoiseSums(
+        sums[0:2][None], sums[2:6].reshape(1, c, c), sums[6:8][None], sums[8:10][None]
+    )
+    return (kp, rot, coords), noise_sums
+
+
+def native_anchors(lib, coordinates, R_lab_root, solved, changed, *, stride, anchor_rad):
+    """ik.uncertainty_chunk.choose_anchors' loop in C: (A,) anchor frames from (F, n)
+    coordinates, (F, 3, 3) rotations, (F,) solved and changed masks."""
+    F, n = coordinates.shape
+    x = np.ascontiguousarray(np.nan_to_num(coordinates), dtype=float)
+    R = np.ascontiguousarray(np.nan_to_num(R_lab_root), dtype=float)
+    flags = np.ascontiguousarray(np.stack([solved, changed], axis=1), dtype=np.uint8)
+    ints = np.array([F, n, stride], np.int64)
+    out = np.empty(F, np.int64)
+    count = lib.unc_anchors(_ptr(ints), _ptr(x), _ptr(R), _ptr(flags), float(anchor_rad), _ptr(out))
+    return out[:count].astype(int)
