@@ -50,6 +50,16 @@ def add_lab_up(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_units(p: argparse.ArgumentParser) -> None:
+    """--units mm|cm|m: the length unit of a marker file that does not say."""
+    p.add_argument(
+        "--units",
+        choices=("mm", "cm", "m"),
+        help="length unit of a C3D without POINT:UNITS (a file whose units say otherwise is "
+        "refused)",
+    )
+
+
 CLOCK = "s, on the file's own clock: a TRC's Time column, 0 at a C3D's first frame"
 
 

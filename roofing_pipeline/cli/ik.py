@@ -8,6 +8,7 @@ from pathlib import Path
 from roofing_pipeline.cli.arguments import (
     add_lab_up,
     add_time_range,
+    add_units,
     non_negative,
     positive,
     positive_int,
@@ -49,6 +50,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_lab_up(p)
+    add_units(p)
     p.set_defaults(run=run)
 
 
@@ -88,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         options,
         progress=not args.no_progress,
         lab_up=args.lab_up,
+        units=args.units,
     )
     print(format_ik_summary(report))
     print(f"wrote {args.output}/ (ik.h5, ik.mot, marker_errors.sto, ik_report.json)")

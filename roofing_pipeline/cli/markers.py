@@ -7,7 +7,7 @@ import textwrap
 from collections import defaultdict
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, non_negative, positive
+from roofing_pipeline.cli.arguments import add_lab_up, add_units, non_negative, positive
 from roofing_pipeline.markers.labels import DUPLICATE_POLICIES, RAISE
 
 _WIDTH = 96
@@ -50,12 +50,15 @@ def _add_read_options(p: argparse.ArgumentParser) -> None:
         help="repeated marker label: stop with an error, or keep the first (warning)",
     )
     add_lab_up(p)
+    add_units(p)
 
 
 def _read(args: argparse.Namespace, path: Path):
     from roofing_pipeline.markers.io import read_markers
 
-    return read_markers(path, subject=args.subject, duplicates=args.duplicates, lab_up=args.lab_up)
+    return read_markers(
+        path, subject=args.subject, duplicates=args.duplicates, lab_up=args.lab_up, units=args.units
+    )
 
 
 def _wrapped(names, indent: str = "  ") -> list[str]:
@@ -87,6 +90,11 @@ def inspect_lines(markers) -> list[str]:
     for s in summarize_gaps(markers):
         longest = f"{s.longest_gap_frames} frames ({s.longest_gap_frames / rate:.3f} s)"
         lines.append(f"{s.marker:<12}{s.missing_frames:>8}{s.n_gaps:>6}  {longest}")
+    if meta.non_finite_samples:
+        lines.append(
+            f"dropped samples: {meta.non_finite_samples} (numbers that are not finite: nan, "
+            "inf, out of range; read as missing)"
+        )
     lines.append(f"dropped points ({len(meta.dropped_points)}):")
     by_reason = defaultdict(list)
     reasons = meta.dropped_reasons or ("dropped",) * len(meta.dropped_points)

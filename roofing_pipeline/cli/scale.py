@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, add_time_range
+from roofing_pipeline.cli.arguments import add_lab_up, add_time_range, add_units
 
 
 def register(subparsers) -> None:
@@ -52,6 +52,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--subject", help="subject prefix to keep when the file has several")
     add_lab_up(p)
+    add_units(p)
     p.add_argument("-o", "--output", type=Path, required=True, help="subject folder to write")
     p.set_defaults(run=run)
 
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--mass must be positive, got {args.mass}")
     generic = build_human_model(load_model_definition(args.model or DEFAULT_MODEL))
     markerset = markerset_for(args.markerset, generic)
-    static = read_markers(args.static, subject=args.subject, lab_up=args.lab_up)
+    static = read_markers(args.static, subject=args.subject, lab_up=args.lab_up, units=args.units)
     options = ScaleOptions(
         mass_kg=args.mass,
         time_range_s=tuple(args.time_range) if args.time_range else None,

@@ -1,21 +1,22 @@
 """C3D input and output through ezc3d, with the checks ezc3d does not make.
 
-ezc3d hangs on a file cut inside its parameter section and silently returns fewer frames for a
-file cut inside its data, so the header is read here first and the frame count checked after.
-It reads only little-endian files (big-endian ones are byte-swapped into a temporary copy), and
-reads frames with the parameters' stride even where the header disagrees (the frame layout is
-then chosen by the data size, c3d_bytes).
+ezc3d reads in a child process within a memory and time bound (c3d_sandbox), after the
+parameter section was walked as it walks it (c3d_checks: what would crash it or make it
+allocate what the file cannot hold is refused first). ezc3d hangs on a file cut inside its
+parameter section and silently returns fewer frames for a file cut inside its data, so the
+header is read here first and the frame count checked after. It reads only little-endian
+files (big-endian ones are byte-swapped into a copy held in memory), and reads frames with
+the parameters' stride even where the header disagrees (the frame layout is then chosen by
+the data size, c3d_bytes).
 """
 
 from __future__ import annotations
 
 import os
 import struct
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -31,45 +32,83 @@ from roofing_pipeline.markers.c3d_bytes import (
     read_c3d_header,
     swap_byte_order,
 )
+from roofing_pipeline.markers.c3d_checks import char_values, check_for_ezc3d, walk_parameters
+from roofing_pipeline.markers.c3d_sandbox import Ezc3dRead, read_limits, run_ezc3d
 from roofing_pipeline.markers.lab_frame import declared_up
 from roofing_pipeline.markers.labels import MODEL_OUTPUT_GROUPS, RAISE, select_markers
-from roofing_pipeline.markers.trajectories import MarkerTrajectories, TrajectoryMetadata
+from roofing_pipeline.markers.trajectories import (
+    MarkerTrajectories,
+    TrajectoryMetadata,
+    finite_points,
+)
 from roofing_pipeline.markers.units import metres_per_unit
 
 _BLOCK = BLOCK
 _SATURATED_FRAME = 65535  # header frame fields are 16-bit; longer files rely on parameters
 
 
-def _open_ezc3d(path: Path, *, named: Path | None = None):
-    """ezc3d's reading of `path`; errors name `named` (the user's file) when given."""
-    import ezc3d
-
+def _head(path: Path, header: C3dHeader) -> bytes:
+    """The header and parameter section (up to the data) of a checked C3D file."""
     try:
-        return ezc3d.c3d(str(path))
-    except Exception as exc:  # SWIG raises OSError, RuntimeError or others from C++
-        problem = str(exc).replace(": iostream error", "").strip() or type(exc).__name__
-        raise InputFileError(named or path, f"ezc3d cannot read it: {problem}") from exc
+        with path.open("rb") as f:
+            first = f.read(BLOCK)
+            f.seek(0)
+            size = max((first[0] - 1 + 256) * BLOCK, (header.data_start_block - 1) * BLOCK)
+            return f.read(size)
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from exc
 
 
-def _open_big_endian(path: Path):
-    """ezc3d reads only little-endian files: a MIPS/SGI file is byte-swapped into a
-    temporary Intel-order copy first (ezc3d loads it whole, so the copy is deleted after)."""
-    blob = path.read_bytes()
-    try:
-        swapped = swap_byte_order(blob, source_endian=">", processor=INTEL)
-    except (struct.error, ValueError, IndexError) as exc:
-        raise InputFileError(path, f"corrupt big-endian (MIPS) C3D: {exc}") from exc
-    with tempfile.TemporaryDirectory(prefix="roofing-c3d-") as folder:
-        copy = Path(folder) / "little_endian.c3d"
-        copy.write_bytes(swapped)
-        return _open_ezc3d(copy, named=path), swapped
+def _read_ezc3d(path: Path, header: C3dHeader) -> tuple[Ezc3dRead, bytes | None]:
+    """ezc3d's reading (bounded, c3d_sandbox) and the little-endian bytes it read when they
+    are in memory: a big-endian file is byte-swapped first (ezc3d reads Intel/DEC only)."""
+    blob = path.read_bytes() if header.endian == ">" else _head(path, header)
+    section = walk_parameters(blob, header, path=path)
+    check_for_ezc3d(section, blob, header, path=path)
+    limits = read_limits(header.size_bytes)
+    if header.endian == ">":
+        try:
+            blob = swap_byte_order(blob, source_endian=">", processor=INTEL)
+        except (struct.error, ValueError, IndexError) as exc:
+            raise InputFileError(path, f"corrupt big-endian (MIPS) C3D: {exc}") from exc
+        read = run_ezc3d(path, data=blob, lenient=section.slack, limits=limits)
+    else:
+        read = run_ezc3d(path, lenient=section.slack, limits=limits)
+        blob = None
+    if section.slack:
+        # ezc3d's lenient mode follows the offsets; what it read is checked against the bytes.
+        blob = blob if blob is not None else path.read_bytes()
+        _check_lenient_read(path, header, section, read, blob)
+    return read, blob
+
+
+def _check_lenient_read(path, header, section, read: Ezc3dRead, blob: bytes) -> None:
+    """InputFileError unless ezc3d's lenient reading has the labels and (Intel-order data,
+    frames laid out as the header says) the points of the raw bytes."""
+    point = read.parameters.get("POINT", {})
+    record = section.find("POINT", "LABELS")
+    if record is not None:
+        raw = char_values(blob, record)[: len(_param(point, "LABELS"))]
+        if [str(x).strip() for x in _param(point, "LABELS")] != raw:
+            raise InputFileError(path, "read leniently, its POINT:LABELS disagree with its bytes")
+    layout = FrameLayout(header.n_points, header.analog_words)
+    if blob[(blob[0] - 1) * BLOCK + 3] != INTEL or layout != _parameter_layout(read.parameters):
+        return  # DEC floats, or points decoded from the bytes anyway (_point_data)
+    n_frames = np.shape(read.points)[2]
+    xyz, residuals = decode_points(blob, endian="<", layout=layout, n_frames=n_frames,
+                                   data_offset=(header.data_start_block - 1) * BLOCK,
+                                   scale=header.scale)  # fmt: skip
+    mine, theirs = xyz[:3], np.asarray(read.points, dtype=float)[:3]
+    both = (residuals >= 0) & np.isfinite(theirs).all(axis=0)
+    if not np.allclose(mine[:, both[0]], theirs[:, both[0]], rtol=1e-7, atol=1e-6):
+        raise InputFileError(path, "read leniently, its points disagree with its bytes")
 
 
 def _param(group: dict, name: str) -> list:
     """A parameter's value as a list, [] when absent."""
     if name not in group:
         return []
-    value = group[name]["value"]
+    value = group[name]
     return list(np.ravel(value)) if isinstance(value, np.ndarray) else list(value)
 
 
@@ -137,12 +176,10 @@ def _parameter_layout(params) -> FrameLayout:
     return FrameLayout(int(used[0]) if used else 0, n_channels * per_frame)
 
 
-def _point_data(path: Path, header: C3dHeader, c3d, blob: bytes | None):
+def _point_data(path: Path, header: C3dHeader, read: Ezc3dRead, blob: bytes | None):
     """(points, residuals) as ezc3d arrays: ezc3d's own when the header and parameters agree
     on the frame layout, else decoded with the one layout that fits the data size."""
-    params = c3d["parameters"]
-    points = c3d["data"]["points"]
-    residuals = c3d["data"]["meta_points"]["residuals"]
+    params, points, residuals = read.parameters, read.points, read.residuals
     from_header = FrameLayout(header.n_points, header.analog_words)
     from_params = _parameter_layout(params)
     if from_header == from_params:
@@ -178,15 +215,20 @@ def _point_data(path: Path, header: C3dHeader, c3d, blob: bytes | None):
 
 @dataclass(frozen=True)
 class C3dPoints:
-    """A C3D file opened and checked as the marker reader checks it: its header, the ezc3d
-    object and its POINT group (the marker reader and the Nexus-output reader share it)."""
+    """A C3D file opened and checked as the marker reader checks it: its header, ezc3d's
+    parameters ({group: {name: value}}) and point rate, and the points (the marker reader
+    and the Nexus-output reader share it)."""
 
     path: Path
     header: C3dHeader
-    c3d: Any
-    point: dict
+    parameters: dict
+    frame_rate: float  # the header's point rate (Hz), as ezc3d updates it
     coordinates: np.ndarray  # (4, points, frames) as stored, ezc3d's layout
     residuals: np.ndarray  # (1, points, frames), negative for an invalid sample
+
+    @property
+    def point(self) -> dict:
+        return self.parameters.get("POINT", {})
 
     def param(self, name: str) -> list:
         """A POINT parameter's value as a list, [] when absent."""
@@ -200,60 +242,89 @@ class C3dPoints:
             values = values[: np.shape(self.coordinates)[1]]
         return values
 
-    def metres_per_unit(self) -> float:
-        """Metres per stored unit, from POINT:UNITS (InputFileError when unknown)."""
+    def stored_units(self) -> str:
+        """POINT:UNITS as stored, "" when absent or blank."""
         units = self.param("UNITS")
-        return metres_per_unit(self.path, str(units[0]) if units else None, where="POINT:UNITS")
+        return str(units[0]).strip() if units else ""
+
+    def metres_per_unit(self, units: str | None = None) -> float:
+        """Metres per stored unit, from POINT:UNITS, or `units` (mm, cm, m: --units) for a
+        file without them; InputFileError when unknown, missing, or contradicting `units`."""
+        stored = self.stored_units()
+        if not stored:
+            if units is None:
+                raise InputFileError(
+                    self.path,
+                    "POINT:UNITS missing: cannot tell millimetres from metres (give --units "
+                    "mm, cm or m)",
+                )
+            return metres_per_unit(self.path, units, where="--units")
+        scale = metres_per_unit(self.path, stored, where="POINT:UNITS")
+        if units is not None and metres_per_unit(self.path, units, where="--units") != scale:
+            raise InputFileError(
+                self.path, f"--units {units} contradicts the file's POINT:UNITS {stored!r}"
+            )
+        return scale
 
     def rate_hz(self) -> float:
+        """POINT:RATE, else the header's rate (Hz); InputFileError when not positive."""
         rate = self.param("RATE")
-        return float(rate[0]) if rate else float(self.c3d["header"]["points"]["frame_rate"])
+        value = float(rate[0]) if rate else self.frame_rate
+        if not (np.isfinite(value) and value > 0):
+            where = "POINT:RATE" if rate else "the header's frame rate"
+            raise InputFileError(self.path, f"{where} is {value:g} Hz: the frames have no clock")
+        return value
 
     def points(self, columns, *, scale: float = 1.0) -> np.ndarray:
-        """(frames, len(columns), 3) times `scale`, NaN where missing (residual < 0, or
-        exactly (0, 0, 0))."""
+        """(frames, len(columns), 3) times `scale`, NaN where missing (residual < 0, not
+        finite, or exactly (0, 0, 0))."""
         cols = list(columns)
         xyz = np.asarray(self.coordinates, dtype=np.float64)[:3, cols, :]
         xyz = xyz.transpose(2, 1, 0)
         residuals = np.asarray(self.residuals, dtype=np.float64)
         missing = residuals[0, cols, :].T < 0
         missing |= np.all(xyz == 0.0, axis=2)
+        missing |= ~finite_points(xyz)
         xyz = xyz * scale
         xyz[missing] = np.nan
         return xyz
 
 
 def open_c3d_points(path: str | Path) -> C3dPoints:
-    """Open a C3D with ezc3d after the header checks; InputFileError for a file without
-    points or frames, or holding fewer frames than its header says."""
+    """Open a C3D with ezc3d after the header and parameter checks, in a bounded child
+    process; InputFileError for a file without points or frames, or holding fewer frames
+    than its header says."""
     path = Path(path)
     header = read_c3d_header(path)
-    if header.endian == ">":
-        c3d, blob = _open_big_endian(path)
-    else:
-        c3d, blob = _open_ezc3d(path), None
-    params = c3d["parameters"]
-    point = params.get("POINT", {})
-    coordinates, residuals = _point_data(path, header, c3d, blob)
+    read, blob = _read_ezc3d(path, header)
+    params = read.parameters
+    coordinates, residuals = _point_data(path, header, read, blob)
     shape = np.shape(coordinates)
-    _check_points(path, shape, len(_merged(point, "LABELS")), _expected_frames(header, params))
-    return C3dPoints(path, header, c3d, point, coordinates, residuals)
+    labels = _merged(params.get("POINT", {}), "LABELS")
+    _check_points(path, shape, len(labels), _expected_frames(header, params))
+    return C3dPoints(path, header, params, read.frame_rate, coordinates, residuals)
 
 
 def read_c3d(
-    path: str | Path, *, subject: str | None = None, duplicates: str = RAISE
+    path: str | Path,
+    *,
+    subject: str | None = None,
+    duplicates: str = RAISE,
+    units: str | None = None,
 ) -> MarkerTrajectories:
     """Read the markers of a C3D file into metres; model outputs and unlabelled points dropped.
 
     subject: keep the markers prefixed `subject:`; None accepts a file with a single subject.
     duplicates: "error" (default) or "first" (keep the first, warn).
-    Missing samples (residual < 0, or exactly (0, 0, 0)) become NaN.
+    units: the length unit of a file without POINT:UNITS ("mm", "cm", "m"); a file whose
+        POINT:UNITS says otherwise is refused.
+    Missing samples (residual < 0, not finite, or exactly (0, 0, 0)) become NaN.
     """
     opened = open_c3d_points(path)
-    path, params, point = opened.path, opened.c3d["parameters"], opened.point
+    path, params, point = opened.path, opened.parameters, opened.point
     raw_labels = opened.labels()
-    scale = opened.metres_per_unit()
-    units = opened.param("UNITS")
+    scale = opened.metres_per_unit(units)
+    rate = opened.rate_hz()
     model_outputs = [x for g in MODEL_OUTPUT_GROUPS for x in _merged(point, g)]
     output_groups = [
         g for g in MODEL_OUTPUT_GROUPS if any(str(x).strip() for x in _merged(point, g))
@@ -273,7 +344,7 @@ def read_c3d(
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),
-        original_units=str(units[0]).strip(),
+        original_units=opened.stored_units() or f"{units} (--units)",
         manufacturer=_manufacturer(params),
         dropped_points=selection.dropped,
         dropped_reasons=selection.dropped_reasons,
@@ -284,7 +355,7 @@ def read_c3d(
     return MarkerTrajectories(
         labels=selection.labels,
         positions_m=positions,
-        rate_hz=opened.rate_hz(),
+        rate_hz=rate,
         first_frame=opened.header.first_frame,
         metadata=metadata,
         start_time_s=0.0,

@@ -167,6 +167,7 @@ def report_dict(
         "first_frame": markers.first_frame,
         "start_time_s": markers.start_time_s,
         "markers": list(markers.labels),
+        "non_finite_samples": meta.non_finite_samples,
         "dropped_points": [
             {"label": label, "reason": reason}
             for label, reason in zip(

@@ -21,6 +21,7 @@ def read_markers(
     subject: str | None = None,
     duplicates: str = RAISE,
     lab_up: str | None = None,
+    units: str | None = None,
 ) -> MarkerTrajectories:
     """Read a C3D or TRC file into a MarkerTrajectories record in metres, in the lab frame
     (Z up; a Y-up file is rotated, see markers.lab_frame).
@@ -29,17 +30,25 @@ def read_markers(
     duplicates: "error" (default) raises on a repeated label; "first" keeps the first and warns.
     lab_up: the file's up axis, "Z" or "Y"; None takes the file's declaration, else Z
         (`scale` and `ik` then check it against the markers: markers.up_axis).
+    units: the length unit ("mm", "cm", "m") of a file that does not say (a C3D without
+        POINT:UNITS); a file that says otherwise is refused.
+    A file without a single present sample is refused, as one without markers is.
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if not path.is_file():
         raise InputFileError(path, "no such file" if not path.exists() else "not a file")
     if suffix == ".c3d":
-        markers = read_c3d(path, subject=subject, duplicates=duplicates)
+        markers = read_c3d(path, subject=subject, duplicates=duplicates, units=units)
     elif suffix == ".trc":
-        markers = read_trc(path, subject=subject, duplicates=duplicates)
+        markers = read_trc(path, subject=subject, duplicates=duplicates, units=units)
     else:
         raise InputFileError(path, f"unknown marker file type {suffix!r} (expected .c3d or .trc)")
+    if not markers.valid.any():
+        raise InputFileError(
+            path, "no marker data (invalid, NaN or (0, 0, 0) samples only): every marker is "
+            "missing in every frame"
+        )  # fmt: skip
     up, source = resolve_lab_up(lab_up, markers.metadata.declared_up, source=str(path))
     metadata = dataclasses.replace(markers.metadata, lab_up=up, lab_up_source=source)
     return markers.replace(positions_m=to_lab(markers.positions_m, up), metadata=metadata)

@@ -33,6 +33,8 @@ class TrajectoryMetadata:
     lab_up: the file's up axis the positions were rotated from into the lab frame (Z up;
         markers.lab_frame); lab_up_source: "setting", "file" or "default" as read; "data" or
         "subject" once `scale` / `ik` settled it from the markers (markers.up_axis).
+    non_finite_samples: samples the file wrote as numbers that are not finite (nan, inf,
+        out of range), read as missing.
     """
 
     subject: str = ""
@@ -44,6 +46,7 @@ class TrajectoryMetadata:
     declared_up: str = ""
     lab_up: str = "Z"
     lab_up_source: str = "default"
+    non_finite_samples: int = 0
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -73,10 +74,22 @@ def _read_lines(path: Path) -> list[str]:
 def _header(path: Path, lines: list[str]) -> dict[str, str]:
     keys, values = _fields(lines[1]), _fields(lines[2])
     header = {k: v for k, v in zip(keys, values, strict=False) if k}
-    for key in ("DataRate", "Units"):
-        if not header.get(key):
-            raise InputFileError(path, f"TRC header has no {key} value (line 2-3)")
+    if not header.get("DataRate"):
+        raise InputFileError(path, "TRC header has no DataRate value (line 2-3)")
     return header
+
+
+def _scale(path: Path, stored: str, units: str | None) -> float:
+    """Metres per unit: the header's Units, else `units` (--units); InputFileError when
+    neither says or they disagree."""
+    if not stored:
+        if units is None:
+            raise InputFileError(path, "TRC header has no Units value (line 2-3; give --units)")
+        return metres_per_unit(path, units, where="--units")
+    scale = metres_per_unit(path, stored, where="TRC Units")
+    if units is not None and metres_per_unit(path, units, where="--units") != scale:
+        raise InputFileError(path, f"--units {units} contradicts the file's Units {stored!r}")
+    return scale
 
 
 def _labels(path: Path, lines: list[str]) -> list[str]:
@@ -104,12 +117,25 @@ def _number(path: Path, text: str, line_no: int) -> float:
         raise InputFileError(path, f"line {line_no}: {text!r} is not a number") from None
 
 
-def _data(path: Path, lines: list[str], n_markers: int) -> tuple[np.ndarray, int]:
-    """(rows, 2 + 3 * markers) values and the first Frame# (1 when none)."""
+@dataclass(frozen=True)
+class _Table:
+    """The data rows: values (rows, 2 + 3 * markers), NaN for empty fields; `written`
+    (rows, 3 * markers) False where a coordinate field is empty; the file line of each row;
+    the first Frame# (1 when none)."""
+
+    values: np.ndarray
+    written: np.ndarray
+    line_numbers: np.ndarray
+    first_frame: int
+
+
+def _data(path: Path, lines: list[str], n_markers: int) -> _Table:
+    """The data rows of a TRC (InputFileError naming the line of a malformed one)."""
     width = 2 + 3 * n_markers
     # Filled row by row: a list of Python floats would cost ~4x the array on long trials.
     table = np.empty((len(lines) - 5, width))
     line_numbers = np.empty(len(lines) - 5, dtype=np.int64)
+    empty_fields: dict[int, np.ndarray] = {}  # rows with empty fields: which
     n_rows = 0
     for line_no, line in enumerate(lines[5:], start=6):
         if not line.strip():
@@ -125,14 +151,36 @@ def _data(path: Path, lines: list[str], n_markers: int) -> tuple[np.ndarray, int
             table[n_rows] = fields[:width]
         except ValueError:  # empty fields (missing samples), or a bad value to name
             table[n_rows] = [_number(path, f.strip(), line_no) for f in fields[:width]]
+            empty_fields[n_rows] = np.array([not f.strip() for f in fields[2:width]])
         line_numbers[n_rows] = line_no
         n_rows += 1
     if not n_rows:
         raise InputFileError(path, "TRC has no data rows")
-    table = table[:n_rows]
-    _check_frames_increase(path, table[:, 0], line_numbers[:n_rows])
+    table, line_numbers = table[:n_rows], line_numbers[:n_rows]
+    _check_frames_increase(path, table[:, 0], line_numbers)
+    written = np.ones((n_rows, width - 2), dtype=bool)
+    for row, empty in empty_fields.items():
+        written[row] = ~empty
     first = table[0, 0]
-    return table, int(first) if np.isfinite(first) else 1
+    return _Table(table, written, line_numbers, int(first) if np.isfinite(first) else 1)
+
+
+def _non_finite(path: Path, table: _Table, labels, columns) -> int:
+    """Samples of the kept markers written as numbers that are not finite (nan, inf, or out
+    of range such as 1e400): read as missing, counted, and warned about once."""
+    coords = table.values[:, 2:]
+    bad = (table.written & ~np.isfinite(coords)).reshape(len(coords), -1, 3).any(axis=2)
+    bad = bad[:, list(columns)]
+    if not bad.any():
+        return 0
+    row, col = (int(i[0]) for i in np.nonzero(bad))
+    warnings.warn(
+        f"{path}: {int(bad.sum())} samples hold numbers that are not finite (nan, inf or out "
+        f"of range, e.g. 1e400), the first on line {table.line_numbers[row]} "
+        f"({labels[columns[col]]}): read as missing",
+        stacklevel=3,
+    )
+    return int(bad.sum())
 
 
 def _check_frames_increase(path: Path, frames: np.ndarray, line_numbers: np.ndarray) -> None:
@@ -167,12 +215,19 @@ def _check_counts(path: Path, header: dict[str, str], n_rows: int, n_markers: in
 
 
 def read_trc(
-    path: str | Path, *, subject: str | None = None, duplicates: str = RAISE
+    path: str | Path,
+    *,
+    subject: str | None = None,
+    duplicates: str = RAISE,
+    units: str | None = None,
 ) -> MarkerTrajectories:
-    """Read an OpenSim TRC file into metres; empty fields and exact (0, 0, 0) are missing.
+    """Read an OpenSim TRC file into metres; empty fields and exact (0, 0, 0) are missing,
+    and so are numbers that are not finite (counted: metadata.non_finite_samples, a warning).
 
     subject: keep the markers prefixed `subject:`; None accepts a file with a single subject.
     duplicates: "error" (default) or "first" (keep the first, warn).
+    units: the length unit of a file whose Units field is empty; one that says otherwise
+        is refused.
     """
     path = Path(path)
     lines = _read_lines(path)
@@ -180,14 +235,16 @@ def read_trc(
     raw_labels = _labels(path, lines)
     if not raw_labels:
         raise InputFileError(path, "no marker columns in the TRC file")
-    scale = metres_per_unit(path, header["Units"], where="TRC Units")
+    scale = _scale(path, header.get("Units", ""), units)
     rate = _number(path, header["DataRate"], 3)
-    if not rate > 0:
+    if not (rate > 0 and math.isfinite(rate)):
         raise InputFileError(path, f"TRC DataRate must be positive, got {header['DataRate']}")
-    table, first_frame = _data(path, lines, len(raw_labels))
+    data = _data(path, lines, len(raw_labels))
+    table, first_frame = data.values, data.first_frame
     _check_counts(path, header, len(table), len(raw_labels))
     start_time, sample_times = _times(path, table[:, 1], rate)
     selection = select_markers(path, raw_labels, subject=subject, duplicates=duplicates)
+    non_finite = _non_finite(path, data, raw_labels, selection.columns)
     xyz = table[:, 2:].reshape(len(table), len(raw_labels), 3)[:, list(selection.columns)]
     xyz = xyz * scale
     xyz[np.all(xyz == 0.0, axis=2)] = np.nan
@@ -195,9 +252,10 @@ def read_trc(
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),
-        original_units=header["Units"],
+        original_units=header.get("Units") or f"{units} (--units)",
         dropped_points=selection.dropped,
         dropped_reasons=selection.dropped_reasons,
+        non_finite_samples=non_finite,
     )
     return MarkerTrajectories(
         labels=selection.labels,

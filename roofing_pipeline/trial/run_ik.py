@@ -107,11 +107,13 @@ def run_ik(
     progress: bool = True,
     cache_dir: Path | None = None,
     lab_up: str | None = None,
+    units: str | None = None,
 ) -> dict:
     """Solve a trial and write ik.h5, ik.mot, marker_errors.sto and ik_report.json to out_dir.
 
     lab_up: the trial file's up axis ("Z", "Y"; None: the file's declaration, else what its
         markers tell, else the subject's static's; markers.up_axis, checked in every case).
+    units: the length unit of a trial file that does not say ("mm", "cm", "m"; --units).
 
     Returns the report (also written as ik_report.json). The folder appears only when all
     outputs are complete.
@@ -121,7 +123,7 @@ def run_ik(
     with _early_pool(trial_path, options.ik) as pool:
         return _run_ik(
             trial_path, subject_dir, out_dir, options,
-            progress=progress, cache_dir=cache_dir, pool=pool, lab_up=lab_up,
+            progress=progress, cache_dir=cache_dir, pool=pool, lab_up=lab_up, units=units,
         )  # fmt: skip
 
 
@@ -134,9 +136,10 @@ def _early_pool(trial_path: Path, settings: IKSettings):
     return ChunkPool(settings.workers)
 
 
-def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, pool, lab_up):
+def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, pool, lab_up,
+            units):  # fmt: skip
     subject = load_subject(subject_dir)
-    raw = read_markers(trial_path, lab_up=lab_up)
+    raw = read_markers(trial_path, lab_up=lab_up, units=units)
     # the trial's own up axis, checked by its markers against the setting, the file's
     # declaration or else the subject's static (markers.up_axis)
     evidence = up_evidence(raw.positions_m, read_up=raw.metadata.lab_up)
