@@ -89,7 +89,8 @@ def test_printed_defaults_load_back_as_the_defaults(tmp_path, capsys):
     path.write_text(capsys.readouterr().out)
     assert load_settings(path) == PipelineSettings()
     path.write_text("[settings.ik]\nmax_iteration = 3\n")
-    with pytest.raises(ConfigError, match=r"unknown key settings.ik.max_iteration"):
+    unknown = r"unknown key 'max_iteration' in \[settings.ik\]; did you mean 'max_iterations'\?$"
+    with pytest.raises(ConfigError, match=unknown):
         load_settings(path)
 
 
@@ -98,7 +99,7 @@ def test_ik_config_file_sets_the_options(tmp_path, monkeypatch):
 
     seen = {}
 
-    def fake_run_ik(trial, subject, out, options, progress, lab_up):
+    def fake_run_ik(trial, subject, out, options, progress, lab_up, units):
         seen["options"], seen["lab_up"] = options, lab_up
         return {
             "frames": 1,

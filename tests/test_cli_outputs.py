@@ -162,11 +162,12 @@ def test_workers_must_be_a_whole_number_of_at_least_one(tmp_path, capsys, worker
 @pytest.mark.parametrize(
     ("line", "named"),
     [
-        ("workers = 0", "settings.ik.workers must be a whole number >= 1, got 0"),
-        ("workers = -3", "settings.ik.workers must be a whole number >= 1, got -3"),
-        ('workers = "two"', "settings.ik.workers must be int like its default 2, got 'two'"),
-        ("chunk_frames = 2.5", "settings.ik.chunk_frames must be int"),
-        ("model_fill = 1", "settings.ik.model_fill must be bool"),
+        ("workers = 0", "[settings.ik] workers must be a whole number >= 1, got 0"),
+        ("workers = -3", "[settings.ik] workers must be a whole number >= 1, got -3"),
+        ('workers = "two"', "[settings.ik] workers must be a whole number >= 1, got 'two'"),
+        ("chunk_frames = 2.5", "[settings.ik] chunk_frames must be a whole number"),
+        ("model_fill = 1", "[settings.ik] model_fill must be true or false, got 1"),
+        ("high_error_m = nan", "[settings.ik] high_error_m must be a number > 0, got nan"),
     ],
 )
 def test_settings_files_are_checked_like_flags(tmp_path, trial_c3d, capsys, line, named):

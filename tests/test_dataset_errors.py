@@ -12,7 +12,6 @@ import pytest
 from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.synthetic import ring_rig
 from roofing_pipeline.config.export import ExportSettings
-from roofing_pipeline.config.session import PipelineSettings
 from roofing_pipeline.dataset.export import export_session_dataset
 from roofing_pipeline.dataset.synthetic import TrialSpec, synthetic_session
 from roofing_pipeline.errors import CalibrationError, ConfigError, InputFileError, VideoError
@@ -116,11 +115,10 @@ def test_unknown_trials_missing_ik_and_bad_ik_files(tmp_path):
 def test_bad_settings_and_trials_without_calibration(tmp_path):
     session, _, dirs = _session(tmp_path)
     out = tmp_path / "out.h5"
-    bad = dataclasses.replace(
-        session, settings=PipelineSettings(export=dataclasses.replace(SETTINGS, frame_step=0))
-    )
-    with pytest.raises(ConfigError, match=r"settings\.export\.frame_step must be >= 1, got 0"):
-        export_session_dataset(bad, dirs, out, progress=False)
+    # Settings are checked where they are made (rules.py): no export ever sees a bad one.
+    match = r"settings\.export\.frame_step must be a whole number >= 1, got 0"
+    with pytest.raises(ConfigError, match=match):
+        dataclasses.replace(SETTINGS, frame_step=0)
     subject = session.subjects[0]
     trial = dataclasses.replace(subject.trials[0], calibration=None)
     no_cal = dataclasses.replace(session, subjects=(dataclasses.replace(subject, trials=(trial,)),))

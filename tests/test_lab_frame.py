@@ -91,7 +91,7 @@ def test_session_lab_up_is_inherited_and_overridden(synthetic_session, tmp_path)
     assert [t.lab_up for t in session.subjects[0].trials] == ["Y", "Y"]
     assert [t.lab_up for t in session.subjects[1].trials] == ["Z", "Y"]
     path.write_text(text.replace('lab_up = "y"', 'lab_up = "up"'))
-    with pytest.raises(ConfigError, match=r"session\.lab_up must be one of Z, Y, got 'up'"):
+    with pytest.raises(ConfigError, match=r"\[session\] lab_up must be 'Z' or 'Y' .*, got 'up'"):
         load_session(path)
 
 

@@ -54,7 +54,8 @@ def _module(path: Path) -> str:
 
 def test_every_package_module_is_in_a_layer():
     tops = {p.name.removesuffix(".py") for p in PACKAGE.iterdir() if not p.name.startswith("_")}
-    flat = {"atomic", "errors", "provenance", "resources", "rotations", "toml_compat"}
+    flat = {"atomic", "errors", "names", "provenance", "resources", "rotations", "rules"}
+    flat |= {"toml_compat"}
     assert tops - {"__pycache__"} == set(LAYERS) | flat | {"worker_warnings"}
 
 

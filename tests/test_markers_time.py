@@ -98,7 +98,7 @@ def test_a_range_off_the_clock_is_an_error_unless_clipped_as_opensim_does():
     t = 2.0 + np.arange(120) / RATE_HZ
     with pytest.raises(MarkerError, match=r"late\.trc: time range 0.5-1.5 s is outside the trial"):
         frames_in_range(t, (0.5, 1.5), source="late.trc")
-    with pytest.raises(MarkerError, match="not an increasing range"):
+    with pytest.raises(MarkerError, match="is reversed: the start must come before the end"):
         frames_in_range(t, (3.0, 2.5))
     with pytest.raises(MarkerError, match="holds no frame"):
         frames_in_range(t, (2.505, 2.51), rule=within_rows)

@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
+
+from roofing_pipeline.errors import ConfigError
 
 
 def _number(text: str) -> float:
     try:
-        return float(text)
+        value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
+
+
+def finite(text: str) -> float:
+    """A finite number (nan, inf and 1e400 refused)."""
+    return _number(text)
 
 
 def positive(text: str) -> float:
@@ -28,15 +40,33 @@ def non_negative(text: str) -> float:
     return value
 
 
-def positive_int(text: str) -> int:
-    """A whole number >= 1 (counts such as --workers)."""
+def _whole(text: str, least: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be 1 or more, got {text}")
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be {least} or more, got {text}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """A whole number >= 1 (counts such as --workers)."""
+    return _whole(text, 1)
+
+
+def non_negative_int(text: str) -> int:
+    """A whole number >= 0 (counts such as --refine-factors)."""
+    return _whole(text, 0)
+
+
+def with_flag(settings, flag: str, **changes):
+    """`settings` (a settings dataclass) with `changes` from a flag, checked by the
+    dataclass's own rules; ConfigError naming the flag."""
+    try:
+        return dataclasses.replace(settings, **changes)
+    except ConfigError as exc:
+        raise ConfigError(f"{flag}: {exc}") from None
 
 
 def add_lab_up(p: argparse.ArgumentParser) -> None:
@@ -68,8 +98,20 @@ def add_time_range(p: argparse.ArgumentParser, *, what: str, default: str) -> No
     what is taken without it."""
     p.add_argument(
         "--time-range",
-        type=float,
+        type=finite,
         nargs=2,
         metavar=("A", "B"),
         help=f"{what} ({CLOCK}); default: {default}",
     )
+
+
+def time_range(args: argparse.Namespace) -> tuple[float, float] | None:
+    """--time-range A B as a tuple; ConfigError when reversed (B before A)."""
+    if args.time_range is None:
+        return None
+    a, b = args.time_range
+    if a > b:
+        raise ConfigError(
+            f"--time-range {a:g} {b:g} is reversed: the start must come before the end"
+        )
+    return (a, b)

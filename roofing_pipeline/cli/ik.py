@@ -12,6 +12,8 @@ from roofing_pipeline.cli.arguments import (
     non_negative,
     positive,
     positive_int,
+    time_range,
+    with_flag,
 )
 
 
@@ -54,35 +56,33 @@ def register(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+def options_of(args: argparse.Namespace):
+    """IKOptions of --config (its tables) and the flags given, which override it; each
+    setting checked by its dataclass, errors naming the file or the flag."""
+    from roofing_pipeline.config.session import PipelineSettings, load_settings
+    from roofing_pipeline.trial.run_ik import IKOptions
+
+    settings = PipelineSettings() if args.config is None else load_settings(args.config)
+    clean, ik, origins = settings.clean, settings.ik, dict(settings.origins)
+    if args.workers is not None:
+        ik = with_flag(ik, "--workers", workers=args.workers)
+    if args.max_gap_s is not None:
+        clean = with_flag(clean, "--max-gap-s", max_gap_s=args.max_gap_s)
+        origins["clean.max_gap_s"] = "--max-gap-s"
+    if args.no_lowpass or args.lowpass_hz is not None:
+        lowpass = None if args.no_lowpass else args.lowpass_hz
+        clean = with_flag(clean, "--lowpass-hz", lowpass_hz=lowpass)
+        origins["clean.lowpass_hz"] = "--no-lowpass" if args.no_lowpass else "--lowpass-hz"
+    return IKOptions(clean=clean, ik=ik, time_range_s=time_range(args), origins=origins)
+
+
 def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.atomic import prepare_output
 
     prepare_output(args.output, folder=True)  # a bad output path fails before the work
-    import dataclasses
+    from roofing_pipeline.trial.run_ik import run_ik
 
-    from roofing_pipeline.trial.run_ik import IKOptions, run_ik
-
-    options = IKOptions()
-    if args.config is not None:
-        from roofing_pipeline.config.session import load_settings
-
-        settings = load_settings(args.config)
-        options = IKOptions(clean=settings.clean, ik=settings.ik)
-    if args.time_range is not None:
-        options = dataclasses.replace(options, time_range_s=tuple(args.time_range))
-    if args.workers is not None:
-        options = dataclasses.replace(
-            options, ik=dataclasses.replace(options.ik, workers=args.workers)
-        )
-    if args.max_gap_s is not None:
-        options = dataclasses.replace(
-            options, clean=dataclasses.replace(options.clean, max_gap_s=args.max_gap_s)
-        )
-    if args.no_lowpass or args.lowpass_hz is not None:
-        lowpass = None if args.no_lowpass else args.lowpass_hz
-        options = dataclasses.replace(
-            options, clean=dataclasses.replace(options.clean, lowpass_hz=lowpass)
-        )
+    options = options_of(args)
     report = run_ik(
         args.trial,
         args.subject,

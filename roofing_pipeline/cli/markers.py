@@ -7,7 +7,13 @@ import textwrap
 from collections import defaultdict
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, add_units, non_negative, positive
+from roofing_pipeline.cli.arguments import (
+    add_lab_up,
+    add_units,
+    non_negative,
+    positive,
+    with_flag,
+)
 from roofing_pipeline.markers.labels import DUPLICATE_POLICIES, RAISE
 
 _WIDTH = 96
@@ -168,8 +174,12 @@ def run_clean(args: argparse.Namespace) -> int:
     clusters, source = _clusters(args)
     markers = _read(args, args.input)
     lowpass = None if args.no_lowpass else (args.lowpass_hz or CleanSettings().lowpass_hz)
-    settings = CleanSettings(max_gap_s=args.max_gap_s, lowpass_hz=lowpass)
-    result = clean_markers(markers, settings=settings, clusters=clusters, clusters_source=source)
+    settings = with_flag(CleanSettings(), "--max-gap-s", max_gap_s=args.max_gap_s)
+    settings = with_flag(settings, "--lowpass-hz", lowpass_hz=lowpass)
+    origins = {"clean.lowpass_hz": "--lowpass-hz"} if args.lowpass_hz is not None else {}
+    result = clean_markers(
+        markers, settings=settings, clusters=clusters, clusters_source=source, origins=origins
+    )
     data = report_dict(result.report, result.markers, output=str(output))
     # Both written to temporaries, then renamed in as one commit (a kill between the
     # renames is finished by the next run): never markers without their report.

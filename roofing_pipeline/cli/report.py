@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from roofing_pipeline.cli.arguments import finite, positive, positive_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -20,10 +22,13 @@ def register(subparsers) -> None:
     p.add_argument(
         "--video", action="append", default=[], metavar="CAMERA=FILE", help="video per camera"
     )
-    p.add_argument("--sync-offset-s", type=float, default=0.0, help="video frame 0 time (s)")
-    p.add_argument("--rate-ratio", type=float, default=1.0, help="mocap samples per video frame")
+    p.add_argument("--sync-offset-s", type=finite, default=0.0, help="video frame 0 time (s)")
+    p.add_argument("--rate-ratio", type=positive, default=1.0, help="mocap samples per video frame")
     p.add_argument(
-        "--workers", type=int, default=2, help="processes rendering a run's pages (default 2)"
+        "--workers",
+        type=positive_int,
+        default=2,
+        help="processes rendering a run's pages (default 2)",
     )
     p.add_argument("--scheduler", metavar="ADDRESS", help="render a run's pages on Dask")
     p.set_defaults(run=run)

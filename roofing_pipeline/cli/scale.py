@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from roofing_pipeline.cli.arguments import add_lab_up, add_time_range, add_units
+from roofing_pipeline.cli.arguments import (
+    add_lab_up,
+    add_time_range,
+    add_units,
+    non_negative_int,
+    positive,
+    time_range,
+)
 
 
 def register(subparsers) -> None:
@@ -18,7 +26,7 @@ def register(subparsers) -> None:
         metavar="NAME|PATH",
         help="e.g. hamner2010 (default: the model's own marker set, for imported models)",
     )
-    p.add_argument("--mass", type=float, metavar="KG", help="subject mass (kg)")
+    p.add_argument("--mass", type=positive, metavar="KG", help="subject mass (kg)")
     add_time_range(
         p,
         what="static frames A to B, for both the factors and the placement",
@@ -35,7 +43,7 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--refine-factors",
-        type=int,
+        type=non_negative_int,
         default=0,
         metavar="N",
         help="fixed-point refinements of pairs spanning two segments (default 0, as OpenSim)",
@@ -64,9 +72,12 @@ def _manual(pairs: list[str]) -> dict[str, float]:
     for item in pairs:
         segment, _, value = item.partition("=")
         try:
-            out[segment.strip()] = float(value)
+            factor = float(value)
         except ValueError:
             raise ConfigError(f"--factor {item!r}: expected SEGMENT=NUMBER") from None
+        if not (math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"--factor {item!r}: the factor must be a positive number")
+        out[segment.strip()] = factor
     return out
 
 
@@ -74,7 +85,6 @@ def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.atomic import prepare_output
 
     prepare_output(args.output, folder=True)  # a bad output path fails before the work
-    from roofing_pipeline.errors import ConfigError
     from roofing_pipeline.markers.io import read_markers
     from roofing_pipeline.model.build import build_human_model
     from roofing_pipeline.model.definition import DEFAULT_MODEL, load_model_definition
@@ -84,31 +94,22 @@ def run(args: argparse.Namespace) -> int:
     from roofing_pipeline.subject.records import MODEL_FILES, ScaleOptions
     from roofing_pipeline.subject.scale import scale_subject
 
-    if args.mass is not None and not args.mass > 0:
-        raise ConfigError(f"--mass must be positive, got {args.mass}")
+    window, manual = time_range(args), _manual(args.factor)
+    from roofing_pipeline.config.session import PipelineSettings, load_settings
+
+    # The file gives the base; the flags that were given override it. Checked first.
+    settings = PipelineSettings() if args.config is None else load_settings(args.config)
     generic = build_human_model(load_model_definition(args.model or DEFAULT_MODEL))
     markerset = markerset_for(args.markerset, generic)
     static = read_markers(args.static, subject=args.subject, lab_up=args.lab_up, units=args.units)
     options = ScaleOptions(
         mass_kg=args.mass,
-        time_range_s=tuple(args.time_range) if args.time_range else None,
-        pooled=not args.separate_sides,
-        manual_factors=_manual(args.factor),
-        refine_iterations=args.refine_factors,
+        time_range_s=window,
+        pooled=settings.scale.pooled and not args.separate_sides,
+        manual_factors=manual,
+        refine_iterations=args.refine_factors or settings.scale.refine_iterations,
+        ik=settings.ik,
     )
-    if args.config is not None:
-        import dataclasses
-
-        from roofing_pipeline.config.session import load_settings
-
-        # The file gives the base; the flags that were given override it.
-        settings = load_settings(args.config)
-        options = dataclasses.replace(
-            options,
-            pooled=settings.scale.pooled and not args.separate_sides,
-            refine_iterations=args.refine_factors or settings.scale.refine_iterations,
-            ik=settings.ik,
-        )
     subject = scale_subject(static, markerset, options, generic=generic, subject_dir=args.output)
     report = scale_report(
         subject, static_file=str(args.static), static_sha256=sha256_file(args.static)

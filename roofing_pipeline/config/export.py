@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from roofing_pipeline.rules import check_fields, flag, number, whole
 
 
 @dataclass(frozen=True)
@@ -20,14 +22,17 @@ class ExportSettings:
         keypoint); other views get an all-zero box.
     """
 
-    bbox_margin_px: float = 100.0
-    crops: bool = True
-    crop_size_px: int = 256
-    jpeg: bool = True
-    jpeg_quality: int = 90
-    black_threshold: float = 10.0
-    frame_step: int = 1
-    min_keypoints_in_image: int = 14
+    bbox_margin_px: float = field(default=100.0, metadata=number(at_least=0))
+    crops: bool = field(default=True, metadata=flag())
+    crop_size_px: int = field(default=256, metadata=whole(at_least=8))
+    jpeg: bool = field(default=True, metadata=flag())
+    jpeg_quality: int = field(default=90, metadata=whole(at_least=0, at_most=100))
+    black_threshold: float = field(default=10.0, metadata=number(at_least=0, at_most=255))
+    frame_step: int = field(default=1, metadata=whole(at_least=1))
+    min_keypoints_in_image: int = field(default=14, metadata=whole(at_least=1, at_most=14))
+
+    def __post_init__(self) -> None:
+        check_fields(self, "settings.export")
 
 
 @dataclass(frozen=True)

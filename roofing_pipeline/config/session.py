@@ -1,8 +1,9 @@
 """The session file (TOML): subjects, trials, cameras, split, and pipeline settings.
 
-Loaded once into frozen dataclasses. Settings tables ([settings.clean], [settings.ik],
-[settings.scale], [settings.export]) override the defaults of the dataclasses that own them
-(CleanSettings, IKSettings, ScaleSettings, ExportSettings); an unknown key is an error.
+Loaded once into frozen dataclasses, after the whole document passed its schema
+(config.schema: every table, key, type and range; docs/session_file.md). Settings tables
+([settings.clean], [settings.ik], [settings.scale], [settings.export]) override the defaults
+of the dataclasses that own them (CleanSettings, IKSettings, ScaleSettings, ExportSettings).
 Paths are relative to the session file.
 """
 
@@ -10,33 +11,43 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from roofing_pipeline import toml_compat as tomllib
 from roofing_pipeline.config.export import ExportSettings
+from roofing_pipeline.config.schema import check_document, check_settings_tables
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings
-from roofing_pipeline.markers.lab_frame import lab_up_setting
 from roofing_pipeline.model.definition import DEFAULT_MODEL
+from roofing_pipeline.rules import check_fields, flag, rule_of, whole
 
 
 @dataclass(frozen=True)
 class ScaleSettings:
     """Scaling choices shared by every subject of a session (see subject.scale.ScaleOptions)."""
 
-    pooled: bool = True
-    refine_iterations: int = 0
+    pooled: bool = field(default=True, metadata=flag())
+    refine_iterations: int = field(default=0, metadata=whole(at_least=0))
+
+    def __post_init__(self) -> None:
+        check_fields(self, "settings.scale")
 
 
 @dataclass(frozen=True)
 class PipelineSettings:
+    """The settings of every step; origins: where each setting that is not a default came
+    from ({"clean.lowpass_hz": "session.toml [settings.clean]"}), for the errors that judge
+    a value against a trial (a cut-off above its Nyquist frequency)."""
+
     clean: CleanSettings = field(default_factory=CleanSettings)
     ik: IKSettings = field(default_factory=IKSettings)
     scale: ScaleSettings = field(default_factory=ScaleSettings)
     export: ExportSettings = field(default_factory=ExportSettings)
+    origins: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,7 @@ class TrialConfig:
     sync_offset_s: float = 0.0
     rate_ratio: float = 1.0
     lab_up: str | None = None
+    units: str | None = None
 
 
 @dataclass(frozen=True)
@@ -64,7 +76,8 @@ class SubjectConfig:
     """A subject: static trial, mass, task trials; time_range_s: the static window (s, on the
     static's own clock: a TRC's Time column); lab_up: the static file's up axis (the
     subject's `lab_up`, else [session]'s; None: the file's declaration, else what its
-    markers tell, markers.up_axis)."""
+    markers tell, markers.up_axis); units: the length unit of marker files that do not say
+    (a C3D without POINT:UNITS; `units` of the trial, else the subject, else [session])."""
 
     name: str
     static: Path
@@ -72,6 +85,7 @@ class SubjectConfig:
     trials: tuple[TrialConfig, ...]
     time_range_s: tuple[float, float] | None = None
     lab_up: str | None = None
+    units: str | None = None
 
 
 @dataclass(frozen=True)
@@ -91,39 +105,6 @@ class SessionConfig:
         raise ConfigError(f"{self.path}: no subject named {name!r}")
 
 
-def _override(cls, table: dict[str, Any], where: str, path: Path):
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise ConfigError(f"{path}: unknown key {where}.{unknown[0]} (known: {', '.join(known)})")
-    defaults = cls()
-    for key, value in table.items():
-        default = getattr(defaults, key)
-        if not _same_kind(value, default):
-            raise ConfigError(
-                f"{path}: {where}.{key} must be {type(default).__name__} like its default "
-                f"{default!r}, got {value!r}"
-            )
-    try:
-        return cls(**table)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
-
-
-def _same_kind(value: Any, default: Any) -> bool:
-    """A TOML value fits a setting whose default is `default` (None: anything; an int
-    stands for a float, never a bool for a number)."""
-    if default is None:
-        return True
-    if isinstance(default, bool) or isinstance(value, bool):
-        return isinstance(value, bool) and isinstance(default, bool)
-    if isinstance(default, float):
-        return isinstance(value, int | float)
-    if isinstance(default, tuple):
-        return isinstance(value, list | tuple)
-    return isinstance(value, type(default))
-
-
 SETTINGS_OWNERS = {
     "clean": CleanSettings,
     "ik": IKSettings,
@@ -133,13 +114,14 @@ SETTINGS_OWNERS = {
 
 
 def _settings(raw: dict[str, Any], path: Path) -> PipelineSettings:
-    owners = SETTINGS_OWNERS
-    unknown = sorted(set(raw) - set(owners))
-    if unknown:
-        raise ConfigError(f"{path}: unknown settings table [settings.{unknown[0]}]")
-    return PipelineSettings(
-        **{k: _override(cls, raw.get(k, {}), f"settings.{k}", path) for k, cls in owners.items()}
-    )
+    """The settings of a document whose [settings.*] tables passed the schema."""
+    tables = {k: cls(**raw.get(k, {})) for k, cls in SETTINGS_OWNERS.items()}
+    origins = {
+        f"{table}.{key}": f"{path} [settings.{table}]"
+        for table, values in raw.items()
+        for key in values
+    }
+    return PipelineSettings(**tables, origins=origins)
 
 
 def _model(value: Any, path: Path) -> str:
@@ -167,12 +149,6 @@ def _relative_to_session(value: str, path: Path, *, folders: bool) -> str:
     return value
 
 
-def _need(table: dict, key: str, where: str, path: Path):
-    if key not in table:
-        raise ConfigError(f"{path}: {where} is missing the field {key!r}")
-    return table[key]
-
-
 def _file(base: Path, value: str, where: str, path: Path) -> Path:
     resolved = (base / value).resolve()
     if not resolved.exists():
@@ -180,49 +156,51 @@ def _file(base: Path, value: str, where: str, path: Path) -> Path:
     return resolved
 
 
-def _lab_up(raw: dict, where: str, path: Path, inherited: str | None) -> str | None:
-    if "lab_up" not in raw:
+def _inherited(raw: dict, key: str, inherited: str | None) -> str | None:
+    """`lab_up` / `units` of a table, else the one it inherits (lab_up in capitals)."""
+    if key not in raw:
         return inherited
-    return lab_up_setting(raw["lab_up"], where=f"{path}: {where}.lab_up")
+    return raw[key].strip().upper() if key == "lab_up" else raw[key]
 
 
-def _trial(raw: dict, where: str, base: Path, path: Path, lab_up: str | None) -> TrialConfig:
+def _trial(raw: dict, where: str, base: Path, path: Path, outer: dict) -> TrialConfig:
     calibration = raw.get("calibration")
     return TrialConfig(
-        name=str(_need(raw, "name", where, path)),
-        c3d=_file(base, _need(raw, "c3d", where, path), f"{where}.c3d", path),
-        calibration=_file(base, calibration, f"{where}.calibration", path) if calibration else None,
+        name=raw["name"],
+        c3d=_file(base, raw["c3d"], f"{where} c3d", path),
+        calibration=_file(base, calibration, f"{where} calibration", path) if calibration else None,
         videos={
-            cam: _file(base, v, f"{where}.videos.{cam}", path)
+            cam: _file(base, v, f"{where} videos.{cam}", path)
             for cam, v in raw.get("videos", {}).items()
         },
         sync_offset_s=float(raw.get("sync_offset_s", 0.0)),
         rate_ratio=float(raw.get("rate_ratio", 1.0)),
-        lab_up=_lab_up(raw, where, path, lab_up),
+        lab_up=_inherited(raw, "lab_up", outer["lab_up"]),
+        units=_inherited(raw, "units", outer["units"]),
     )
 
 
-def _subject(
-    raw: dict, index: int, base: Path, path: Path, session_up: str | None
-) -> SubjectConfig:
-    where = f"subjects[{index}]"
-    name = str(_need(raw, "name", where, path))
-    lab_up = _lab_up(raw, f"subject {name}", path, session_up)
+def _subject(raw: dict, base: Path, path: Path, session: dict) -> SubjectConfig:
+    name = raw["name"]
+    where = f"[[subjects]] {name!r}"
+    own = {key: _inherited(raw, key, session[key]) for key in ("lab_up", "units")}
     trials = tuple(
-        _trial(t, f"subject {name} trials[{k}]", base, path, lab_up)
-        for k, t in enumerate(raw.get("trials", []))
+        _trial(t, f"[[subjects.trials]] {name!r}/{t['name']!r}", base, path, own)
+        for t in raw.get("trials", [])
     )
-    mass = raw.get("mass_kg")
-    if mass is not None and not float(mass) > 0:
-        raise ConfigError(f"{path}: subject {name} mass_kg must be positive, got {mass}")
-    window = raw.get("time_range_s")
+    names = [t.name for t in trials]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigError(f"{path}: {where} has two trials named {twice[0]!r}")
+    mass, window = raw.get("mass_kg"), raw.get("time_range_s")
     return SubjectConfig(
         name=name,
-        static=_file(base, _need(raw, "static", where, path), f"subject {name} static", path),
+        static=_file(base, raw["static"], f"{where} static", path),
         mass_kg=None if mass is None else float(mass),
         trials=trials,
-        time_range_s=tuple(window) if window else None,
-        lab_up=lab_up,
+        time_range_s=(float(window[0]), float(window[1])) if window else None,
+        lab_up=own["lab_up"],
+        units=own["units"],
     )
 
 
@@ -233,9 +211,11 @@ def load_settings(path: str | Path) -> PipelineSettings:
     if not path.is_file():
         raise ConfigError(f"{path}: settings file not found")
     raw = tomllib.read_toml(path, ConfigError)
-    unknown = sorted(set(raw) - {"settings"})
-    if unknown:
-        raise ConfigError(f"{path}: unknown table [{unknown[0]}] (expected [settings.*])")
+    for table in raw:
+        if table != "settings":
+            raise ConfigError(f"{path}: unknown table [{table}] (a settings file holds "
+                              "[settings.clean|ik|scale|export] tables)")  # fmt: skip
+    check_settings_tables(raw.get("settings", {}), path, SETTINGS_OWNERS)
     return _settings(raw.get("settings", {}), path)
 
 
@@ -250,11 +230,11 @@ def defaults_toml() -> str:
         lines += ["", *[f"# {line}".rstrip() for line in doc.splitlines()]]
         lines.append(f"[settings.{table}]")
         for f in dataclasses.fields(cls):
-            value = getattr(cls(), f.name)
+            value, rule = getattr(cls(), f.name), rule_of(f).describe()
             if value is None:
-                lines.append(f"# {f.name} = (unset by default)")
+                lines.append(f"# {f.name} = (unset by default; {rule})")
             else:
-                lines.append(f"{f.name} = {_toml_value(value)}")
+                lines.append(f"{f.name} = {_toml_value(value)}  # {rule}")
     return "\n".join(lines) + "\n"
 
 
@@ -267,16 +247,16 @@ def _toml_value(value) -> str:
 
 
 def load_session(path: str | Path) -> SessionConfig:
-    """Read and check a session file (every referenced file must exist)."""
+    """Read and check a session file: its schema (config.schema), then that every file it
+    names exists, names are not repeated, and the split names its subjects."""
     path = Path(path).resolve()
     if not path.is_file():
         raise ConfigError(f"{path}: session file not found")
     raw = tomllib.read_toml(path, ConfigError)
+    check_document(raw, path, SETTINGS_OWNERS)
     session = raw.get("session", {})
-    session_up = _lab_up(session, "session", path, None)
-    subjects = tuple(
-        _subject(s, i, path.parent, path, session_up) for i, s in enumerate(raw.get("subjects", []))
-    )
+    inherited = {key: _inherited(session, key, None) for key in ("lab_up", "units")}
+    subjects = tuple(_subject(s, path.parent, path, inherited) for s in raw.get("subjects", []))
     if not subjects:
         raise ConfigError(f"{path}: no [[subjects]]")
     names = [s.name for s in subjects]
@@ -286,7 +266,7 @@ def load_session(path: str | Path) -> SessionConfig:
     for part, members in split.items():
         for m in members:
             if m not in names:
-                raise ConfigError(f"{path}: split.{part} names unknown subject {m!r}")
+                raise ConfigError(f"{path}: [split] {part} names unknown subject {m!r}")
     return SessionConfig(
         name=str(session.get("name", path.stem)),
         path=path,

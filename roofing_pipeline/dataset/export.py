@@ -33,22 +33,7 @@ from roofing_pipeline.dataset.shards import DatasetCommon, ShardJob, export_shar
 from roofing_pipeline.dataset.summary import ExportSummary
 from roofing_pipeline.dataset.trial_export import TrialJob
 from roofing_pipeline.errors import ConfigError, InputFileError
-
-
-def check_settings(settings: ExportSettings, *, where: str) -> None:
-    """ConfigError naming the first export setting out of range."""
-    checks = (
-        ("bbox_margin_px", settings.bbox_margin_px >= 0, ">= 0"),
-        ("crop_size_px", settings.crop_size_px >= 8, ">= 8"),
-        ("jpeg_quality", 0 <= settings.jpeg_quality <= 100, "in [0, 100]"),
-        ("black_threshold", 0 <= settings.black_threshold <= 255, "in [0, 255]"),
-        ("frame_step", settings.frame_step >= 1, ">= 1"),
-        ("min_keypoints_in_image", 1 <= settings.min_keypoints_in_image <= 14, "in [1, 14]"),
-    )
-    for name, ok, expected in checks:
-        if not ok:
-            value = getattr(settings, name)
-            raise ConfigError(f"{where}: settings.export.{name} must be {expected}, got {value}")
+from roofing_pipeline.names import inside
 
 
 def trial_jobs(
@@ -124,8 +109,7 @@ def plan_export(
 
     shard_path: (subject, trial) -> where that trial's shard is (to be) written.
     """
-    settings = session.settings.export
-    check_settings(settings, where=str(session.path))
+    settings = session.settings.export  # checked by its own rules when it was made
     jobs = trial_jobs(session, trial_dirs)
     if not jobs and not append:
         raise ConfigError(f"{session.path}: no trial to export")
@@ -216,7 +200,7 @@ def export_session_dataset(
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f".{out_path.stem}.shards.", dir=out_path.parent) as d:
         plan = plan_export(session, trial_dirs, out_path, append=append,
-                           shard_path=lambda key: Path(d) / f"{key[0]}__{key[1]}.h5")  # fmt: skip
+                           shard_path=lambda key: inside(d, f"{key[0]}__{key[1]}.h5"))  # fmt: skip
         trials = tuple(export_shard(job, progress=progress) for job in plan.jobs)
         merge_export(plan, out_path, split=session.split, attrs=attrs)
     return ExportSummary(

@@ -47,6 +47,7 @@ from roofing_pipeline.dataset.kinematicnet_views import (
 )
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.errors import ConfigError, InputFileError
+from roofing_pipeline.names import inside
 from roofing_pipeline.provenance import sha256_file
 
 CAMERA_DTYPE = np.dtype(
@@ -215,8 +216,8 @@ def _image_paths(h5: h5py.File, images: Path, subjects: list[str]):
     a_names, c_names = _names(h5, "trial_names"), _names(h5, "camera_names")
     rec = h5["recordings"]
     for s, a in zip(rec["subject_idx"][()], rec["trial_idx"][()], strict=True):
-        for c in c_names:
-            (images / subjects[s] / a_names[a] / c).mkdir(parents=True, exist_ok=True)
+        for c in c_names:  # names from a file: never a folder outside `images`
+            inside(images, subjects[s], a_names[a], c).mkdir(parents=True, exist_ok=True)
 
     def path(subject: int, trial: int, camera: int, frame: int) -> Path:
         return images / subjects[subject] / a_names[trial] / c_names[camera] / f"{frame}.jpg"

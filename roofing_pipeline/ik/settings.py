@@ -2,16 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from roofing_pipeline.errors import ConfigError
-
-# counts that must be at least 1, and at least 0
-_AT_LEAST_ONE = (
-    "max_iterations", "first_frame_iterations", "min_root_markers", "chunk_frames",
-    "retry_every", "workers", "model_fill_min_segment_markers", "restart_patience",
-)  # fmt: skip
-_AT_LEAST_ZERO = ("cold_restarts", "min_parallel_frames")
+from roofing_pipeline.rules import check_fields, flag, number, whole
 
 
 @dataclass(frozen=True)
@@ -57,36 +50,26 @@ class IKSettings:
         such a frame needs besides the missing one.
     """
 
-    max_iterations: int = 25
-    first_frame_iterations: int = 300
-    step_tolerance: float = 1e-6
-    cost_tolerance: float = 1e-6
-    filled_weight_factor: float = 0.5
-    regularization_m2_per_rad2: float = 1e-7
-    coupling_m2_per_rad2: float = 1e-2
-    jump_deg: float = 45.0
-    error_jump_factor: float = 4.0
-    high_error_m: float = 0.04
-    min_root_markers: int = 2
-    chunk_frames: int = 250
-    cold_restarts: int = 12
-    restart_patience: int = 4
-    retry_every: int = 10
-    restart_error_factor: float = 3.0
-    workers: int = 2
-    min_parallel_frames: int = 5000
-    model_fill: bool = True
-    model_fill_min_segment_markers: int = 2
+    max_iterations: int = field(default=25, metadata=whole(at_least=1))
+    first_frame_iterations: int = field(default=300, metadata=whole(at_least=1))
+    step_tolerance: float = field(default=1e-6, metadata=number(above=0))
+    cost_tolerance: float = field(default=1e-6, metadata=number(above=0))
+    filled_weight_factor: float = field(default=0.5, metadata=number(at_least=0, at_most=1))
+    regularization_m2_per_rad2: float = field(default=1e-7, metadata=number(at_least=0))
+    coupling_m2_per_rad2: float = field(default=1e-2, metadata=number(at_least=0))
+    jump_deg: float = field(default=45.0, metadata=number(above=0))
+    error_jump_factor: float = field(default=4.0, metadata=number(above=0))
+    high_error_m: float = field(default=0.04, metadata=number(above=0))
+    min_root_markers: int = field(default=2, metadata=whole(at_least=1))
+    chunk_frames: int = field(default=250, metadata=whole(at_least=1))
+    cold_restarts: int = field(default=12, metadata=whole(at_least=0))
+    restart_patience: int = field(default=4, metadata=whole(at_least=1))
+    retry_every: int = field(default=10, metadata=whole(at_least=1))
+    restart_error_factor: float = field(default=3.0, metadata=number(above=0))
+    workers: int = field(default=2, metadata=whole(at_least=1))
+    min_parallel_frames: int = field(default=5000, metadata=whole(at_least=0))
+    model_fill: bool = field(default=True, metadata=flag())
+    model_fill_min_segment_markers: int = field(default=2, metadata=whole(at_least=1))
 
     def __post_init__(self) -> None:
-        for name, least in [(n, 1) for n in _AT_LEAST_ONE] + [(n, 0) for n in _AT_LEAST_ZERO]:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                raise ConfigError(
-                    f"settings.ik.{name} must be a whole number >= {least}, got {value!r}"
-                )
-        if not 0.0 <= self.filled_weight_factor <= 1.0:
-            raise ConfigError(
-                f"settings.ik.filled_weight_factor must be in [0, 1], "
-                f"got {self.filled_weight_factor!r}"
-            )
+        check_fields(self, "settings.ik")

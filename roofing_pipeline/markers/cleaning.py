@@ -10,15 +10,17 @@ import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.checks import DataWarning, check_markers
 from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
 from roofing_pipeline.markers.filtering import lowpass, short_runs
 from roofing_pipeline.markers.gaps import MODEL, NONE, RIGID_BODY, SPLINE, GapFill, fill_gaps
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
+from roofing_pipeline.rules import check_fields, number, whole
 
 REPORT_SUFFIX = ".clean.json"
 REPORT_FORMAT = "roofing-pipeline markers clean report"
@@ -43,14 +45,19 @@ class CleanSettings:
         not applied to trials sampled below 80 Hz (the clean report says so).
     """
 
-    max_gap_s: float = 0.2
-    min_support: int = 3
-    max_disagreement_m: float = 0.05
-    lowpass_hz: float | None = DEFAULT_LOWPASS_HZ
-    filter_order: int = 4
-    max_jump_m: float = 0.2
-    max_speed_m_s: float = 20.0
-    min_presence: float = 0.1
+    max_gap_s: float = field(default=0.2, metadata=number(at_least=0))
+    min_support: int = field(default=3, metadata=whole(at_least=2))
+    max_disagreement_m: float = field(default=0.05, metadata=number(above=0))
+    lowpass_hz: float | None = field(
+        default=DEFAULT_LOWPASS_HZ, metadata=number(above=0, optional=True)
+    )
+    filter_order: int = field(default=4, metadata=whole(at_least=1))
+    max_jump_m: float = field(default=0.2, metadata=number(above=0))
+    max_speed_m_s: float = field(default=20.0, metadata=number(above=0))
+    min_presence: float = field(default=0.1, metadata=number(at_least=0, at_most=1))
+
+    def __post_init__(self) -> None:
+        check_fields(self, "settings.clean")
 
 
 @dataclass(frozen=True)
@@ -90,13 +97,18 @@ def clean_markers(
     settings: CleanSettings | None = None,
     clusters: Mapping[str, Sequence[str]] | None = None,
     clusters_source: str = "",
+    origins: Mapping[str, str] | None = None,
 ) -> CleanResult:
     """Fill gaps, low-pass when asked, then run the data checks on the result.
 
     clusters: rigid clusters for long gaps; None uses PLUG_IN_GAIT_CLUSTERS.
     clusters_source: label of the clusters for the report.
+    origins: where the settings came from ({"clean.lowpass_hz": "--lowpass-hz"}), named
+        when a cut-off is not below the trial's Nyquist frequency (a MarkerError naming the
+        trial's file, checked before any work).
     """
     settings = settings or CleanSettings()
+    _check_lowpass(settings, markers, origins or {})
     if clusters is None:
         clusters, clusters_source = PLUG_IN_GAIT_CLUSTERS, "built-in Plug-in Gait"
     filled = fill_gaps(
@@ -131,6 +143,21 @@ def clean_markers(
         missing_after=int((~out.valid).sum()),
     )
     return CleanResult(out, report)
+
+
+def _check_lowpass(settings: CleanSettings, markers: MarkerTrajectories, origins) -> None:
+    cutoff, nyquist = settings.lowpass_hz, markers.rate_hz / 2.0
+    if cutoff is None or cutoff < nyquist:
+        return
+    default = cutoff == DEFAULT_LOWPASS_HZ and "clean.lowpass_hz" not in origins
+    if default and markers.rate_hz < DEFAULT_MIN_RATE_RATIO * DEFAULT_LOWPASS_HZ:
+        return  # the default is not applied below 80 Hz
+    origin = origins.get("clean.lowpass_hz", "the default")
+    raise MarkerError(
+        f"{markers.metadata.source_file or 'trajectories'}: settings.clean.lowpass_hz "
+        f"{cutoff:g} Hz (from {origin}) must be below the Nyquist frequency {nyquist:g} Hz "
+        f"of its {markers.rate_hz:g} Hz samples"
+    )
 
 
 def report_path_for(output: str | Path) -> Path:

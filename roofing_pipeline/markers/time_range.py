@@ -74,7 +74,7 @@ def frames_in_range(
     """[start, stop) of the frames `rule` picks for range_s = (start, end) (s, on the
     trial's clock `time_s`, increasing). clip: narrow a range past the trial's ends to them,
     as OpenSim's tools do; otherwise an end more than half a sample period outside the trial
-    is an error. MarkerError naming `source` for a reversed or empty range."""
+    is an error. MarkerError naming `source` for a reversed, infinite or empty range."""
     a, b = (float(v) for v in range_s)
     where = f"{source}: " if source else ""
     times = np.asarray(time_s, dtype=float)
@@ -82,8 +82,12 @@ def frames_in_range(
         raise MarkerError(f"{where}no frames to pick from")
     half = 0.5 * float(np.median(np.diff(times))) if len(times) > 1 else 0.0
     t0, t1 = float(times[0]), float(times[-1])
-    if not (np.isfinite(a) and np.isfinite(b)) or a > b:
-        raise MarkerError(f"{where}time range {a:g}-{b:g} s is not an increasing range")
+    if not (np.isfinite(a) and np.isfinite(b)):
+        raise MarkerError(f"{where}time range {a:g}-{b:g} s is not a range of finite times")
+    if a > b:
+        raise MarkerError(
+            f"{where}time range {a:g}-{b:g} s is reversed: the start must come before the end"
+        )
     if clip:
         a, b = min(max(a, t0), t1), min(max(b, t0), t1)
     elif a < t0 - half - TIME_TOLERANCE_S or b > t1 + half + TIME_TOLERANCE_S:

@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from roofing_pipeline.atomic import remove_stale_temporaries
 from roofing_pipeline.config.session import SessionConfig
+from roofing_pipeline.names import inside
 from roofing_pipeline.session.steps import IKJob, ScaleJob, StepResult, run_ik_job, run_scale_job
 from roofing_pipeline.worker_warnings import recording_warnings, reraise
 
@@ -45,11 +46,13 @@ class RunSummary:
 
 
 def subject_folder(out_dir: Path, subject: str) -> Path:
-    return out_dir / "subjects" / subject
+    """out_dir/subjects/<subject>, refused (OutputError) outside out_dir."""
+    return inside(out_dir, "subjects", subject)
 
 
 def trial_folder(out_dir: Path, subject: str, trial: str) -> Path:
-    return out_dir / "trials" / subject / trial
+    """out_dir/trials/<subject>/<trial>, refused (OutputError) outside out_dir."""
+    return inside(out_dir, "trials", subject, trial)
 
 
 def scale_jobs(session: SessionConfig, out_dir: Path) -> list[ScaleJob]:
@@ -67,6 +70,7 @@ def scale_jobs(session: SessionConfig, out_dir: Path) -> list[ScaleJob]:
             folder=subject_folder(out_dir, sub.name),
             ik_settings=dataclasses.asdict(s.ik),
             lab_up=sub.lab_up,
+            units=sub.units,
         )
         for sub in session.subjects
     ]
@@ -86,6 +90,8 @@ def ik_jobs(session: SessionConfig, out_dir: Path, scaled: dict[str, str], *, ik
             clean_settings=dataclasses.asdict(s.clean),
             ik_settings=ik,
             lab_up=trial.lab_up,
+            units=trial.units,
+            origins=dict(s.origins),
         )
         for sub in session.subjects
         for trial in sub.trials

@@ -64,6 +64,7 @@ class ScaleJob:
     folder: Path
     ik_settings: dict
     lab_up: str | None = None
+    units: str | None = None
 
     def input_hash(self) -> str:
         from roofing_pipeline.model.definition import load_model_definition
@@ -78,6 +79,8 @@ class ScaleJob:
         # same contents reuses its subjects. The output folder is where, not what.
         by_content = ("folder", "static", "markerset", "model")
         fields = {k: v for k, v in dataclasses.asdict(self).items() if k not in by_content}
+        if self.units is None:  # as before the field was added: the same steps are reused
+            del fields["units"]
         return content_hash("scale", fields, self.static, markerset_file, *model_files)
 
 
@@ -92,6 +95,8 @@ class IKJob:
     clean_settings: dict
     ik_settings: dict
     lab_up: str | None = None
+    units: str | None = None
+    origins: dict = dataclasses.field(default_factory=dict)  # errors name them; not hashed
 
     def input_hash(self) -> str:
         fields = {
@@ -100,6 +105,8 @@ class IKJob:
             "clean": self.clean_settings,
             "ik": {k: v for k, v in self.ik_settings.items() if k != "workers"},
         }
+        if self.units is not None:
+            fields["units"] = self.units
         return content_hash("ik", fields, self.c3d)
 
 
@@ -136,7 +143,7 @@ def run_scale_job(job: ScaleJob) -> StepResult:
         ik=IKSettings(**job.ik_settings),
     )
     subject = scale_subject(
-        read_markers(job.static, lab_up=job.lab_up),
+        read_markers(job.static, lab_up=job.lab_up, units=job.units),
         markerset,
         options,
         generic=generic,
@@ -163,10 +170,15 @@ def run_ik_job(job: IKJob, progress: bool = False) -> StepResult:
     from roofing_pipeline.trial.run_ik import IKOptions, run_ik
 
     t0 = time.perf_counter()
-    options = IKOptions(clean=CleanSettings(**job.clean_settings), ik=IKSettings(**job.ik_settings))
-    report = run_ik(
-        job.c3d, job.subject_folder, job.folder, options, progress=progress, lab_up=job.lab_up
+    options = IKOptions(
+        clean=CleanSettings(**job.clean_settings),
+        ik=IKSettings(**job.ik_settings),
+        origins=job.origins,
     )
+    report = run_ik(
+        job.c3d, job.subject_folder, job.folder, options,
+        progress=progress, lab_up=job.lab_up, units=job.units,
+    )  # fmt: skip
     seconds = time.perf_counter() - t0
     _write_step(job.folder, job_hash, seconds)
     return StepResult("ik", key, job.folder, job_hash, seconds, False, report)

@@ -7,6 +7,7 @@ import dataclasses
 import itertools
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,11 +77,14 @@ class IKOptions:
 
     time_range_s: (start, end) in s on the trial's clock (None: the IK setup's range on its
         own trial, else the whole trial; trial.window).
+    origins: where settings that are not defaults came from ({"clean.lowpass_hz":
+        "--lowpass-hz"}), named by errors that judge a value against the trial.
     """
 
     clean: CleanSettings = dataclasses.field(default_factory=CleanSettings)
     ik: IKSettings = dataclasses.field(default_factory=IKSettings)
     time_range_s: tuple[float, float] | None = None
+    origins: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
 
 def _h5_writer(h5, subject: SubjectFolder, problem, hinge, attrs: dict) -> ik_io.IKH5Writer:
@@ -146,7 +150,11 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     raw = settle_up(raw, evidence, prior=subject.static_up(), what="trial")
     ms = subject.markerset
     cleaned = clean_markers(
-        raw, settings=options.clean, clusters=ms.clusters, clusters_source=f"marker set {ms.name}"
+        raw,
+        settings=options.clean,
+        clusters=ms.clusters,
+        clusters_source=f"marker set {ms.name}",
+        origins=options.origins,
     )
     window = choose_solve_window(
         raw,
