@@ -364,7 +364,7 @@ def test_killed_export_h5_leaves_the_old_file_or_a_complete_new_one(
         return "new"
 
     cmd = _cli("export-h5", toml, "-o", target, "--work-dir", work, "--workers", "1")
-    cmd.append("--no-progress")
+    cmd += ["--no-progress", "--overwrite"]  # the dataset there is replaced, or kept whole
     prepare()
     writing_s = _reference_run(cmd, out)
     assert check() == "new"

@@ -131,3 +131,34 @@ def test_ik_mot_columns_are_the_ik_h5_coordinates_by_unit(synthetic_run):
             time_s, coordinates = h5["time_s"][()], h5["coordinates"][()]
         assert len(names) == 6 + 36 and coordinates.shape == (150, 42)
         check_mot_against_coordinates(trial.folder / "ik.mot", names, time_s, coordinates)
+
+
+def _session_without_videos(folder: Path) -> Path:
+    """A session file (its files empty: nothing is read) whose trial has no videos."""
+    for name in ("static.c3d", "t1.c3d"):
+        (folder / name).write_bytes(b"")
+    path = folder / "no_videos.toml"
+    path.write_text(
+        '[[subjects]]\nname = "S1"\nstatic = "static.c3d"\n'
+        '[[subjects.trials]]\nname = "t1"\nc3d = "t1.c3d"\n'
+    )
+    return path
+
+
+def test_export_h5_refuses_an_existing_file_and_a_session_without_videos(tmp_path, capsys):
+    existing = tmp_path / "notes.txt"
+    existing.write_text("hours of work\n")
+    session = _session_without_videos(tmp_path)
+    assert main(["export-h5", str(session), "-o", str(existing)]) == 2
+    err = capsys.readouterr().err
+    assert "notes.txt: exists: give --overwrite to replace it, or --append to add trials" in err
+    assert existing.read_text() == "hours of work\n"
+    target = tmp_path / "ds.h5"
+    assert main(["export-h5", str(session), "-o", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert f"{session}: no trial has videos" in err and err.count("\n") == 1
+    # Said before any work, and nothing claimed: no dataset, no work folder.
+    assert not target.exists() and not (tmp_path / "ds_work").exists()
+    assert main(["export-h5", str(session), "-o", str(existing), "--overwrite"]) == 2
+    assert "no trial has videos" in capsys.readouterr().err
+    assert existing.read_text() == "hours of work\n"

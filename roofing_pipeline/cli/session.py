@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from roofing_pipeline.atomic import prepare_output
-from roofing_pipeline.cli.arguments import positive_int
+from roofing_pipeline.cli.arguments import positive, positive_int
+from roofing_pipeline.errors import ConfigError, OutputError
 
 
 def register(subparsers) -> None:
@@ -18,12 +19,18 @@ def register(subparsers) -> None:
     p.set_defaults(run=run_run)
 
     p = subparsers.add_parser(
-        "export-h5", help="training-set HDF5 of a session (runs scale and IK where stale)"
+        "export-h5",
+        help="training-set HDF5 of a session (runs scale and IK where stale); an existing "
+        "file is replaced only with --overwrite",
     )
     p.add_argument("session", type=Path, help="session file (TOML)")
     p.add_argument("-o", "--output", type=Path, required=True, help="dataset .h5 to write")
     p.add_argument("--work-dir", type=Path, help="where subjects/ and trials/ go (default beside)")
-    p.add_argument("--append", action="store_true", help="add trials to an existing dataset")
+    existing = p.add_mutually_exclusive_group()
+    existing.add_argument("--append", action="store_true", help="add trials to an existing dataset")
+    existing.add_argument(
+        "--overwrite", action="store_true", help="replace the file at -o if there is one"
+    )
     _add_common(p)
     p.set_defaults(run=run_export)
 
@@ -34,7 +41,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--subjects", type=positive_int, default=2, help="synthetic subjects (default 2)"
     )
-    p.add_argument("--duration-s", type=float, default=4.0, help="task trial length (s)")
+    p.add_argument("--duration-s", type=positive, default=4.0, help="task trial length (s)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the generator")
     _add_common(p)
     p.set_defaults(run=run_demo)
@@ -99,7 +106,17 @@ def run_export(args: argparse.Namespace) -> int:
     from roofing_pipeline.session.runner import run_session, summary_table
 
     prepare_output(args.output, folder=False)  # a bad output path fails before the work
+    if args.output.exists() and not (args.append or args.overwrite):
+        raise OutputError(
+            args.output,
+            "exists: give --overwrite to replace it, or --append to add trials to it",
+        )
     session = load_session(args.session)
+    if not any(t.videos for sub in session.subjects for t in sub.trials):
+        raise ConfigError(
+            f"{session.path}: no trial has videos (a [[subjects.trials]] `videos` table): "
+            "export-h5 would write no training set"
+        )
     work = args.work_dir or args.output.with_name(args.output.stem + "_work")
     prepare_output(work, folder=True)
     summary = run_session(
@@ -112,6 +129,8 @@ def run_export(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     print(summary_table(summary))
+    if summary.dataset is None or not Path(summary.dataset).is_file():  # never said, not done
+        raise OutputError(args.output, "no training set was written")
     print(f"dataset: {args.output}")
     return 0
 
