@@ -122,9 +122,11 @@ def _corrupt(path: Path, pos: int, problem: str):
 
 def _record(blob: bytes, pos: int, n_chars: int, end: int, path: Path):
     """(group id, name, offset position, type or 0, dims, end) of the record at pos."""
+    after = pos + 2 + n_chars
+    if after + 3 > end:
+        _corrupt(path, pos, f"a record of a {n_chars}-character name runs past the section")
     group_id = _byte(blob, pos + 1, signed=True)
     name = blob[pos + 2 : pos + 2 + n_chars].decode("latin-1")
-    after = pos + 2 + n_chars
     if after + (3 if group_id < 0 else 4) > end:
         _corrupt(path, pos, f"{name!r} runs past the section's end (byte {end})")
     if group_id < 0:
@@ -163,7 +165,8 @@ def _description_end(blob: bytes, at: int, end: int, pos: int, path: Path) -> in
 def check_for_ezc3d(section: ParameterSection, blob: bytes, header: C3dHeader, *, path: Path):
     """InputFileError for parameters that crash ezc3d or make it allocate more than the data
     section holds: an empty scalar it reads as [0], analog channels without any ANALOG:SCALE
-    or ANALOG:OFFSET value, no points, or a frame of more values than the data holds."""
+    or ANALOG:OFFSET value, no points (in the header and POINT:USED), or a frame of more
+    values than the data holds."""
 
     def values(group: str, name: str) -> np.ndarray | None:
         record = section.find(group, name)
@@ -173,11 +176,11 @@ def check_for_ezc3d(section: ParameterSection, blob: bytes, header: C3dHeader, *
         found = values(group, name)
         if found is not None and found.size == 0:
             raise InputFileError(path, f"{group}:{name} holds no value (ezc3d reads its first)")
-    points = int(_first(values("POINT", "USED"), 0))
-    channels = int(_first(values("ANALOG", "USED"), 0))
+    points = _count(values("POINT", "USED"), "POINT:USED", path)
+    channels = _count(values("ANALOG", "USED"), "ANALOG:USED", path)
     if points < 0 or channels < 0:
         raise InputFileError(path, f"negative POINT:USED {points} or ANALOG:USED {channels}")
-    if points == 0:
+    if points == 0 and header.n_points == 0:
         raise InputFileError(path, "no marker points in the file (POINT:USED is 0)")
     subframes = _subframes(header, values, channels)
     if channels and subframes:
@@ -195,6 +198,13 @@ def check_for_ezc3d(section: ParameterSection, blob: bytes, header: C3dHeader, *
             f"a frame of {points} points and {channels} analog channels x {subframes} "
             f"samples ({per_frame} values) is more than the file's data holds",
         )
+
+
+def _count(found: np.ndarray | None, what: str, path: Path) -> int:
+    value = _first(found, 0)
+    if not np.isfinite(value):
+        raise InputFileError(path, f"{what} is {value} (a count)")
+    return int(value)
 
 
 def _first(found: np.ndarray | None, default: float) -> float:

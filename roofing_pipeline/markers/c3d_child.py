@@ -119,6 +119,7 @@ def _child(request: dict, out: int) -> None:
     for fd in (0, 1, 2):  # ezc3d prints to std::cout; the server's pipes are not ours
         os.dup2(devnull, fd)
     memory = _address_space() + request["memory_bytes"]
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a crash leaves no core file behind
     resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
     resource.setrlimit(resource.RLIMIT_CPU, (request["cpu_s"], request["cpu_s"] + 1))
     try:

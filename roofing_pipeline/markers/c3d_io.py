@@ -13,7 +13,6 @@ the data size, c3d_bytes).
 from __future__ import annotations
 
 import os
-import struct
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,16 +23,15 @@ from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.errors import InputFileError, MarkerError
 from roofing_pipeline.markers.c3d_bytes import (
     BLOCK,
-    INTEL,
     C3dHeader,
     FrameLayout,
     decode_points,
     fits,
     read_c3d_header,
-    swap_byte_order,
 )
-from roofing_pipeline.markers.c3d_checks import char_values, check_for_ezc3d, walk_parameters
-from roofing_pipeline.markers.c3d_sandbox import Ezc3dRead, read_limits, run_ezc3d
+from roofing_pipeline.markers.c3d_open import param_list as _param
+from roofing_pipeline.markers.c3d_open import parameter_layout, read_checked
+from roofing_pipeline.markers.c3d_sandbox import Ezc3dRead
 from roofing_pipeline.markers.lab_frame import declared_up
 from roofing_pipeline.markers.labels import MODEL_OUTPUT_GROUPS, RAISE, select_markers
 from roofing_pipeline.markers.trajectories import (
@@ -45,71 +43,6 @@ from roofing_pipeline.markers.units import metres_per_unit
 
 _BLOCK = BLOCK
 _SATURATED_FRAME = 65535  # header frame fields are 16-bit; longer files rely on parameters
-
-
-def _head(path: Path, header: C3dHeader) -> bytes:
-    """The header and parameter section (up to the data) of a checked C3D file."""
-    try:
-        with path.open("rb") as f:
-            first = f.read(BLOCK)
-            f.seek(0)
-            size = max((first[0] - 1 + 256) * BLOCK, (header.data_start_block - 1) * BLOCK)
-            return f.read(size)
-    except OSError as exc:
-        raise InputFileError(path, f"cannot read: {exc.strerror or exc}") from exc
-
-
-def _read_ezc3d(path: Path, header: C3dHeader) -> tuple[Ezc3dRead, bytes | None]:
-    """ezc3d's reading (bounded, c3d_sandbox) and the little-endian bytes it read when they
-    are in memory: a big-endian file is byte-swapped first (ezc3d reads Intel/DEC only)."""
-    blob = path.read_bytes() if header.endian == ">" else _head(path, header)
-    section = walk_parameters(blob, header, path=path)
-    check_for_ezc3d(section, blob, header, path=path)
-    limits = read_limits(header.size_bytes)
-    if header.endian == ">":
-        try:
-            blob = swap_byte_order(blob, source_endian=">", processor=INTEL)
-        except (struct.error, ValueError, IndexError) as exc:
-            raise InputFileError(path, f"corrupt big-endian (MIPS) C3D: {exc}") from exc
-        read = run_ezc3d(path, data=blob, lenient=section.slack, limits=limits)
-    else:
-        read = run_ezc3d(path, lenient=section.slack, limits=limits)
-        blob = None
-    if section.slack:
-        # ezc3d's lenient mode follows the offsets; what it read is checked against the bytes.
-        blob = blob if blob is not None else path.read_bytes()
-        _check_lenient_read(path, header, section, read, blob)
-    return read, blob
-
-
-def _check_lenient_read(path, header, section, read: Ezc3dRead, blob: bytes) -> None:
-    """InputFileError unless ezc3d's lenient reading has the labels and (Intel-order data,
-    frames laid out as the header says) the points of the raw bytes."""
-    point = read.parameters.get("POINT", {})
-    record = section.find("POINT", "LABELS")
-    if record is not None:
-        raw = char_values(blob, record)[: len(_param(point, "LABELS"))]
-        if [str(x).strip() for x in _param(point, "LABELS")] != raw:
-            raise InputFileError(path, "read leniently, its POINT:LABELS disagree with its bytes")
-    layout = FrameLayout(header.n_points, header.analog_words)
-    if blob[(blob[0] - 1) * BLOCK + 3] != INTEL or layout != _parameter_layout(read.parameters):
-        return  # DEC floats, or points decoded from the bytes anyway (_point_data)
-    n_frames = np.shape(read.points)[2]
-    xyz, residuals = decode_points(blob, endian="<", layout=layout, n_frames=n_frames,
-                                   data_offset=(header.data_start_block - 1) * BLOCK,
-                                   scale=header.scale)  # fmt: skip
-    mine, theirs = xyz[:3], np.asarray(read.points, dtype=float)[:3]
-    both = (residuals >= 0) & np.isfinite(theirs).all(axis=0)
-    if not np.allclose(mine[:, both[0]], theirs[:, both[0]], rtol=1e-7, atol=1e-6):
-        raise InputFileError(path, "read leniently, its points disagree with its bytes")
-
-
-def _param(group: dict, name: str) -> list:
-    """A parameter's value as a list, [] when absent."""
-    if name not in group:
-        return []
-    value = group[name]
-    return list(np.ravel(value)) if isinstance(value, np.ndarray) else list(value)
 
 
 def _merged(group: dict, name: str) -> list[str]:
@@ -164,24 +97,12 @@ def _check_points(path: Path, shape: tuple, n_labels: int, expected: int | None)
         )
 
 
-def _parameter_layout(params) -> FrameLayout:
-    point, analog = params.get("POINT", {}), params.get("ANALOG", {})
-    used = _param(point, "USED")
-    channels = _param(analog, "USED")
-    point_rate, analog_rate = _param(point, "RATE"), _param(analog, "RATE")
-    per_frame = 1
-    if point_rate and analog_rate and float(point_rate[0]) > 0:
-        per_frame = round(float(analog_rate[0]) / float(point_rate[0]))
-    n_channels = int(channels[0]) if channels else 0
-    return FrameLayout(int(used[0]) if used else 0, n_channels * per_frame)
-
-
 def _point_data(path: Path, header: C3dHeader, read: Ezc3dRead, blob: bytes | None):
     """(points, residuals) as ezc3d arrays: ezc3d's own when the header and parameters agree
     on the frame layout, else decoded with the one layout that fits the data size."""
     params, points, residuals = read.parameters, read.points, read.residuals
     from_header = FrameLayout(header.n_points, header.analog_words)
-    from_params = _parameter_layout(params)
+    from_params = parameter_layout(params)
     if from_header == from_params:
         return points, residuals
     n_frames = _expected_frames(header, params) or np.shape(points)[2]
@@ -296,7 +217,7 @@ def open_c3d_points(path: str | Path) -> C3dPoints:
     than its header says."""
     path = Path(path)
     header = read_c3d_header(path)
-    read, blob = _read_ezc3d(path, header)
+    read, blob = read_checked(path, header)
     params = read.parameters
     coordinates, residuals = _point_data(path, header, read, blob)
     shape = np.shape(coordinates)
