@@ -300,3 +300,12 @@ def test_docs_session_file_md_holds_the_schema():
     text = (REPO / "docs" / "session_file.md").read_text()
     rows = [line for line in text.splitlines() if line.startswith("| `")]
     assert rows == doc_rows(SETTINGS_OWNERS)
+
+
+def test_the_example_of_docs_session_file_md_passes_the_schema():
+    from roofing_pipeline import toml_compat
+    from roofing_pipeline.config.schema import check_document
+
+    text = (REPO / "docs" / "session_file.md").read_text()
+    example = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    check_document(toml_compat.loads(example), Path("session.toml"), SETTINGS_OWNERS)
