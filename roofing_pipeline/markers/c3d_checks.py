@@ -74,7 +74,7 @@ def section_extent(header: C3dHeader, blob: bytes) -> tuple[int, int]:
 
 def walk_parameters(blob: bytes, header: C3dHeader, *, path: Path) -> ParameterSection:
     """The records of the parameter section in the order ezc3d reads them; InputFileError
-    naming the record (its byte offset, group id and name) that would make ezc3d read past
+    naming the record (its byte offset and name) that would make ezc3d read past
     the section, allocate what the file cannot hold, or read out of bounds.
 
     blob: the file's bytes, at least the header and the parameter section.

@@ -32,12 +32,12 @@ from roofing_pipeline.errors import InputFileError
 
 CHILD = Path(__file__).with_name("c3d_child.py")
 MIB = 1 << 20
-# The bound, from measurements of the child (scripts/bench_bad_c3d.py prints them): a read
-# grows its address space by up to about 16x the file's size (ezc3d keeps every value as an
-# object, then the arrays and their pickle), beyond the helper's ~100 MiB.
+# The bound, from measurements of the child: a read grows by up to about 13x the file's size
+# (ezc3d keeps every value as an object, then the arrays and their pickle; 637 MiB resident
+# for 48 MB of points, 49 MiB for the 2.7 MB pycgm static), beyond the helper's ~100 MiB.
 BASE_MEMORY_BYTES = 256 * MIB
 MEMORY_PER_FILE_BYTE = 24
-# ezc3d reads about 40 MB/s on this machine: 10x slower than that is still a bound.
+# ezc3d reads about 20 MB/s here (48 MB of points in 2.3 s): 5x slower is still within.
 BASE_CPU_S = 5
 CPU_S_PER_MB = 0.25
 # The child's CPU budget is its own; the wall clock also waits for the machine.
