@@ -198,6 +198,10 @@ def test_every_value_of_a_wrong_type_once_is_refused_naming_its_key(valid, capsy
          "[[subjects]] 'S1' time_range_s is reversed: [1.5, 0.5]"),
         (lambda d: d["subjects"][0]["trials"].append(dict(d["subjects"][0]["trials"][0])),
          "[[subjects]] 'S1' has two trials named 't1'"),
+        (lambda d: d["session"].update(model="humann36"),
+         "[session] no model named 'humann36' (known: human36, pose2sim)"),
+        (lambda d: d["session"].update(markerset="plug_in_gate"),
+         "[session] no markersets entry named 'plug_in_gate'"),
     ],
 )  # fmt: skip
 def test_the_issue_s_typos_and_values_are_refused_in_one_line(valid, capsys, tmp_path, edit,

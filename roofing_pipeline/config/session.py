@@ -19,7 +19,7 @@ from typing import Any
 from roofing_pipeline import toml_compat as tomllib
 from roofing_pipeline.config.export import ExportSettings
 from roofing_pipeline.config.schema import check_document, check_settings_tables
-from roofing_pipeline.errors import ConfigError
+from roofing_pipeline.errors import ConfigError, RoofingError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings
 from roofing_pipeline.model.definition import DEFAULT_MODEL
@@ -124,20 +124,14 @@ def _settings(raw: dict[str, Any], path: Path) -> PipelineSettings:
     return PipelineSettings(**tables, origins=origins)
 
 
-def _model(value: Any, path: Path) -> str:
+def _model(value: str, path: Path) -> str:
     """A model name, or a model folder / definition file relative to the session file."""
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"{path}: session.model must be a model name or folder")
     return _relative_to_session(value, path, folders=True)
 
 
-def _markerset(value: Any, path: Path) -> str | None:
+def _markerset(value: str | None, path: Path) -> str | None:
     """None (the model's own set), a marker set name, or a file relative to the session."""
-    if value is None:
-        return None
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"{path}: session.markerset must be a marker set name or file")
-    return _relative_to_session(value, path, folders=False)
+    return None if value is None else _relative_to_session(value, path, folders=False)
 
 
 def _relative_to_session(value: str, path: Path, *, folders: bool) -> str:
@@ -147,6 +141,18 @@ def _relative_to_session(value: str, path: Path, *, folders: bool) -> str:
     if "/" in value or value.endswith(".toml") or (folders and candidate.is_dir()):
         return str(candidate.resolve())
     return value
+
+
+def _check_model(model: str, markerset: str | None, path: Path) -> None:
+    """ConfigError naming the session file when its model or marker set does not resolve
+    (a misspelt name fails here, not at the first subject's scaling)."""
+    from roofing_pipeline.model.definition import load_model_definition
+    from roofing_pipeline.model.markerset_io import markerset_path
+
+    try:
+        markerset_path(markerset, load_model_definition(model))
+    except RoofingError as exc:
+        raise ConfigError(f"{path}: [session] {exc}") from None
 
 
 def _file(base: Path, value: str, where: str, path: Path) -> Path:
@@ -267,11 +273,14 @@ def load_session(path: str | Path) -> SessionConfig:
         for m in members:
             if m not in names:
                 raise ConfigError(f"{path}: [split] {part} names unknown subject {m!r}")
+    model = _model(session.get("model", DEFAULT_MODEL), path)
+    markerset = _markerset(session.get("markerset"), path)
+    _check_model(model, markerset, path)
     return SessionConfig(
         name=str(session.get("name", path.stem)),
         path=path,
-        model=_model(session.get("model", DEFAULT_MODEL), path),
-        markerset=_markerset(session.get("markerset"), path),
+        model=model,
+        markerset=markerset,
         subjects=subjects,
         split=split,
         settings=_settings(raw.get("settings", {}), path),
