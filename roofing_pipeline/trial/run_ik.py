@@ -7,6 +7,7 @@ import dataclasses
 import itertools
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,11 +77,14 @@ class IKOptions:
 
     time_range_s: (start, end) in s on the trial's clock (None: the IK setup's range on its
         own trial, else the whole trial; trial.window).
+    origins: where settings that are not defaults came from ({"clean.lowpass_hz":
+        "--lowpass-hz"}), named by errors that judge a value against the trial.
     """
 
     clean: CleanSettings = dataclasses.field(default_factory=CleanSettings)
     ik: IKSettings = dataclasses.field(default_factory=IKSettings)
     time_range_s: tuple[float, float] | None = None
+    origins: Mapping[str, str] = dataclasses.field(default_factory=dict)
 
 
 def _h5_writer(h5, subject: SubjectFolder, problem, hinge, attrs: dict) -> ik_io.IKH5Writer:
@@ -107,11 +111,13 @@ def run_ik(
     progress: bool = True,
     cache_dir: Path | None = None,
     lab_up: str | None = None,
+    units: str | None = None,
 ) -> dict:
     """Solve a trial and write ik.h5, ik.mot, marker_errors.sto and ik_report.json to out_dir.
 
     lab_up: the trial file's up axis ("Z", "Y"; None: the file's declaration, else what its
         markers tell, else the subject's static's; markers.up_axis, checked in every case).
+    units: the length unit of a trial file that does not say ("mm", "cm", "m"; --units).
 
     Returns the report (also written as ik_report.json). The folder appears only when all
     outputs are complete.
@@ -121,7 +127,7 @@ def run_ik(
     with _early_pool(trial_path, options.ik) as pool:
         return _run_ik(
             trial_path, subject_dir, out_dir, options,
-            progress=progress, cache_dir=cache_dir, pool=pool, lab_up=lab_up,
+            progress=progress, cache_dir=cache_dir, pool=pool, lab_up=lab_up, units=units,
         )  # fmt: skip
 
 
@@ -134,16 +140,21 @@ def _early_pool(trial_path: Path, settings: IKSettings):
     return ChunkPool(settings.workers)
 
 
-def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, pool, lab_up):
+def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, pool, lab_up,
+            units):  # fmt: skip
     subject = load_subject(subject_dir)
-    raw = read_markers(trial_path, lab_up=lab_up)
+    raw = read_markers(trial_path, lab_up=lab_up, units=units)
     # the trial's own up axis, checked by its markers against the setting, the file's
     # declaration or else the subject's static (markers.up_axis)
     evidence = up_evidence(raw.positions_m, read_up=raw.metadata.lab_up)
     raw = settle_up(raw, evidence, prior=subject.static_up(), what="trial")
     ms = subject.markerset
     cleaned = clean_markers(
-        raw, settings=options.clean, clusters=ms.clusters, clusters_source=f"marker set {ms.name}"
+        raw,
+        settings=options.clean,
+        clusters=ms.clusters,
+        clusters_source=f"marker set {ms.name}",
+        origins=options.origins,
     )
     window = choose_solve_window(
         raw,
