@@ -263,3 +263,29 @@ def test_a_coordinate_flickering_on_its_bound_keeps_one_state():
     expected[20:50, 0] = True
     np.testing.assert_array_equal(out, expected)
     np.testing.assert_array_equal(settled(h, frames=1), h)
+
+
+def test_every_frames_error_bars_in_c_are_numpys(small):
+    """frame_uncertainty's C path (float32) against its NumPy path: interpolation, the
+    Euler rates, hinges, NaN for frames not solved."""
+    human, problem, solution, sqrt_w, filled = small
+    maker, _, trial = _bars(human, problem, solution, sqrt_w, filled)
+    solved = trial.solved.copy()
+    solved[5:8] = False
+    levels = NoiseLevels(np.array([0.002, 0.004]), np.array([0.002, 0.004]), np.array([1, 1]))
+    anchor_frames, anchors = trial.anchors()
+    K = anchors.keypoints.shape[2]
+    frames = np.arange(len(sqrt_w))
+    zxy = np.random.default_rng(2).uniform(-80.0, 80.0, (len(frames), K, 3))
+    zxy[3, 2] = np.nan
+    hinge = np.arange(K) % 3 == 0
+    args = (frames, anchor_frames, anchors, solved, levels, zxy, hinge)
+    fast = frame_uncertainty(*args, library=maker.library())
+    slow = frame_uncertainty(*args)
+    for name in ("keypoints_cov_m2", "keypoints_sd_m", "rotations_zxy_sd_deg",
+                 "rotations_angle_sd_deg", "coordinates_sd"):  # fmt: skip
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert a.dtype == np.float32 and a.shape == b.shape, name
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), name)
+        assert np.isnan(a[5]).all() and np.isfinite(a[10]).all(), name
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * np.nanmax(np.abs(b)), err_msg=name)

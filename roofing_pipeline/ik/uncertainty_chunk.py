@@ -29,8 +29,9 @@ NATIVE_BATCH = 256
 # A coordinate this close to a bound is held by it (the solver clips onto bounds).
 BOUND_TOLERANCE = 1e-10
 # Every NOISE_EVERY-th anchor, and every anchor with filled samples, lends its residuals to
-# the noise estimate (a trial-wide average: a sample of frames tells it; 4 measured).
-NOISE_EVERY = 4
+# the noise estimate (a trial-wide average: a sample of frames tells it; the bench trial's
+# measured noise level with every anchor and with 1 in 8 differ by 0.4 %).
+NOISE_EVERY = 8
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,7 @@ class UncertaintyMaker:
         """result: the chunk's ChunkResult; sqrt_w, filled: (F, M) its solver inputs; start:
         its first frame in the trial (the anchors' frames are the trial's)."""
         held = settled(self._held(result.coordinates), frames=self.stride)
-        lib = self._library()
+        lib = self.library()
         if lib is None:
             frames = choose_anchors(
                 result.coordinates, result.R_lab_root, sqrt_w, filled, held,
@@ -177,8 +178,8 @@ class UncertaintyMaker:
             coords = np.zeros((0, 3, self.jacobians.n_coordinates))
         return ChunkUncertainty(AnchorCovariances(start + frames, kp, rot, coords), noise)
 
-    def _library(self):
-        """The kernel's library (None: the NumPy path)."""
+    def library(self):
+        """The C kernel's library (None: the NumPy path)."""
         if self.shape is None:
             return None
         from roofing_pipeline.ik.uncertainty_native import kernel_library

@@ -36,10 +36,12 @@ DATASETS = {
 
 
 def write_uncertainty(
-    h5: h5py.File, trial: TrialUncertainty, *, hinge: np.ndarray, floor_m: float, attrs: dict
-) -> NoiseLevels:
+    h5: h5py.File, trial: TrialUncertainty, *, hinge: np.ndarray, floor_m: float, attrs: dict,
+    library=None,
+) -> NoiseLevels:  # fmt: skip
     """The uncertainty/ datasets of an ik.h5 whose rotations/zxy_deg are written; returns
-    the trial's noise levels. attrs: more group attributes (the low-pass, the anchors)."""
+    the trial's noise levels. attrs: more group attributes (the low-pass, the anchors);
+    library: the C kernel's (UncertaintyMaker.library), None: NumPy."""
     levels = estimate_noise(trial.noise, floor_m=floor_m)
     anchor_frames, anchors = trial.anchors()
     zxy = h5["rotations/zxy_deg"]
@@ -59,7 +61,7 @@ def write_uncertainty(
         frames = np.arange(start, min(F, start + BLOCK_FRAMES))
         bars = frame_uncertainty(
             frames, anchor_frames, anchors, trial.solved, levels, zxy[frames[0] : frames[-1] + 1],
-            hinge,
+            hinge, library=library,
         )  # fmt: skip
         for name, ds in datasets.items():
             ds[frames[0] : frames[-1] + 1] = getattr(bars, name).astype(np.float32)

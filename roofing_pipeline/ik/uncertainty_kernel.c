@@ -71,33 +71,44 @@ typedef struct {
     ll *iwork;
 } inputs;
 
+/* Each block's (3 rows') columns, once per call: bstart (blocks + 1) into bcols, and per
+   nonzero e its column's place in its block's list, at (e). mark: nx ints, all -1. */
+static void block_supports(const ll *layout, ll rows, ll blocks, ll *bstart, ll *bcols,
+                           ll *place, ll *mark) {
+    const ll *rowptr = layout, *col = rowptr + rows + 1;
+    ll n = 0;
+    for (ll b = 0; b < blocks; b++) {
+        bstart[b] = n;
+        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++) {
+            if (mark[col[e]] < bstart[b]) mark[col[e]] = n, bcols[n++] = col[e];
+            place[e] = mark[col[e]] - bstart[b];
+        }
+    }
+    bstart[blocks] = n;
+    for (ll i = 0; i < n; i++) mark[bcols[i]] = -1;
+}
+
 /* The 3 x 3 blocks (rows 3b .. 3b + 2) of a sparse output Jacobian times Cov times its
-   transpose, for `blocks` blocks; Cov full symmetric (nx x nx, the entries any output reads
-   filled); out: blocks x 9 row-major. mark: nx ints of scratch, all -1. */
+   transpose, for `blocks` blocks (their supports: block_supports); Cov symmetric, nx x nx,
+   the entries the blocks read filled; out: blocks x 9 row-major. */
 static void output_blocks(const ll *layout, ll rows, const double *v, const double *cov,
-                          ll nx, ll blocks, double *out, ll *mark) {
+                          ll nx, ll blocks, const ll *bstart, const ll *bcols, const ll *place,
+                          double *out) {
     const ll *rowptr = layout, *col = rowptr + rows + 1, *pos = col + rowptr[rows];
     for (ll b = 0; b < blocks; b++) {
-        ll support[64], ns = 0; /* the block's columns: u_a = J_a Cov is read only there */
-        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++)
-            if (mark[col[e]] != b) mark[col[e]] = b, support[ns++] = col[e];
-        double u[3][64];
+        const ll *support = bcols + bstart[b];
+        ll ns = bstart[b + 1] - bstart[b];
+        double u[3][64], J3[3][64]; /* u_a = J_a Cov on the block's columns; its rows there */
         for (int a = 0; a < 3; a++) {
             ll r = 3 * b + a;
-            for (ll s = 0; s < ns; s++) u[a][s] = 0.0;
+            for (ll s = 0; s < ns; s++) u[a][s] = J3[a][s] = 0.0;
             for (ll e = rowptr[r]; e < rowptr[r + 1]; e++) {
                 double j = v[pos[e]];
+                J3[a][place[e]] = j;
                 if (j == 0.0) continue;
                 const double *row = cov + col[e] * nx;
                 for (ll s = 0; s < ns; s++) u[a][s] += j * row[support[s]];
             }
-        }
-        double J3[3][64]; /* the block's rows on its support */
-        for (int c = 0; c < 3; c++) {
-            for (ll s = 0; s < ns; s++) J3[c][s] = 0.0;
-            for (ll e = rowptr[3 * b + c]; e < rowptr[3 * b + c + 1]; e++)
-                for (ll s = 0; s < ns; s++)
-                    if (support[s] == col[e]) J3[c][s] = v[pos[e]];
         }
         for (int a = 0; a < 3; a++)
             for (int c = 0; c < 3; c++) {
@@ -106,8 +117,6 @@ static void output_blocks(const ll *layout, ll rows, const double *v, const doub
                 out[9 * b + 3 * a + c] = t;
             }
     }
-    for (ll b = 0; b < blocks; b++) /* mark back to -1 for the next call */
-        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++) mark[col[e]] = -1;
 }
 
 /* diag(Jc Cov Jc^T): the coordinates' variances. */
@@ -148,8 +157,12 @@ static int anchor(const inputs *in, ll a) {
     double *H = in->work, *Mg = H + nn, *Uf = Mg + G * nn, *X = Uf + nn, *W = X + nn;
     double *S = W + nn, *ST = S + nn, *cov = ST + nn, *val = cov + G * nn;
     ll *free_list = in->iwork;
-    int any[G] = {0, 0, 0};
-    memset(H, 0, (size_t)((1 + G) * nn) * sizeof(double));
+    int any[G] = {0, 0, 0}, used[G] = {1, 0, 1};
+    for (ll m = 0; m < M; m++) used[1] |= filled[m] && sqrt_w[m] != 0.0;
+    /* only the components this anchor has rows of are summed (and so zeroed) */
+    memset(H, 0, (size_t)(2 * nn) * sizeof(double));
+    if (used[1]) memset(Mg + nn, 0, (size_t)nn * sizeof(double));
+    memset(Mg + 2 * nn, 0, (size_t)nn * sizeof(double));
     /* H and the M_g, lower triangles (columns ascend within a row) */
     for (ll k = 0; k < R; k++) {
         double d;
@@ -182,7 +195,8 @@ static int anchor(const inputs *in, ll a) {
     for (ll i = 0; i < nx; i++)
         for (ll j = 0; j < i; j++) {
             H[j * nx + i] = H[i * nx + j];
-            for (int g = 0; g < G; g++) Mg[g * nn + j * nx + i] = Mg[g * nn + i * nx + j];
+            for (int g = 0; g < G; g++)
+                if (used[g]) Mg[g * nn + j * nx + i] = Mg[g * nn + i * nx + j];
         }
     /* the free unknowns in elimination order; H over them, factored and inverted */
     ll nf = 0;
@@ -206,8 +220,7 @@ static int anchor(const inputs *in, ll a) {
     double *kp = in->kp + a * G * in->K * 9, *rot = in->rot + a * G * in->P * 9;
     double *coords = in->coords + a * G * in->C;
     for (int g = 0; g < G; g++) {
-        double *Cg = cov + g * nn;
-        memset(Cg, 0, (size_t)nn * sizeof(double));
+        double *Cg = cov + g * nn; /* written on the pairs only: the outputs read no other */
         if (any[g]) {
             const double *Mk = Mg + g * nn;
             memset(S, 0, (size_t)nn * sizeof(double));
@@ -226,27 +239,28 @@ static int anchor(const inputs *in, ll a) {
                 for (ll j = 0; j < nx; j++) ST[j * nx + i] = S[i * nx + j];
             for (ll e = 0; e < in->nN; e++) {
                 ll p = in->pairs[2 * e], q = in->pairs[2 * e + 1];
-                if (!free_[p] || !free_[q]) continue;
                 const double *Sp = ST + p * nx, *Wq = W + q * nx;
                 double s = 0.0;
-                for (ll k = 0; k < nx; k++) s += Sp[k] * Wq[k];
+                if (free_[p] && free_[q])
+                    for (ll k = 0; k < nx; k++) s += Sp[k] * Wq[k];
                 Cg[p * nx + q] = s;
                 Cg[q * nx + p] = s;
             }
         }
-        /* a held coordinate's own conditional variance: M_jj / H_jj^2 */
-        for (ll j = 0; j < nx; j++)
-            if (!free_[j]) Cg[j * nx + j] = Mg[g * nn + j * nx + j] / (H[j * nx + j] * H[j * nx + j]);
         if (!any[g]) { /* no row of this component (no filled marker): all zero */
             memset(kp + g * in->K * 9, 0, (size_t)(in->K * 9) * sizeof(double));
             memset(rot + g * in->P * 9, 0, (size_t)(in->P * 9) * sizeof(double));
             memset(coords + g * in->C, 0, (size_t)in->C * sizeof(double));
             continue;
         }
-        output_blocks(in->K_layout, 3 * in->K, in->Kv + a * in->nK, Cg, nx, in->K,
-                      kp + g * in->K * 9, free_list + nx);
-        output_blocks(in->P_layout, 3 * in->P, in->Pv + a * in->nP, Cg, nx, in->P,
-                      rot + g * in->P * 9, free_list + nx);
+        /* a held coordinate's own conditional variance: M_jj / H_jj^2 */
+        for (ll j = 0; j < nx; j++)
+            if (!free_[j]) Cg[j * nx + j] = Mg[g * nn + j * nx + j] / (H[j * nx + j] * H[j * nx + j]);
+        const ll *Kb = in->iwork + 2 * nx, *Pb = Kb + in->K + 1 + 2 * in->nK;
+        output_blocks(in->K_layout, 3 * in->K, in->Kv + a * in->nK, Cg, nx, in->K, Kb,
+                      Kb + in->K + 1, Kb + in->K + 1 + in->nK, kp + g * in->K * 9);
+        output_blocks(in->P_layout, 3 * in->P, in->Pv + a * in->nP, Cg, nx, in->P, Pb,
+                      Pb + in->P + 1, Pb + in->P + 1 + in->nP, rot + g * in->P * 9);
         output_diagonal(in->C_layout, in->C, in->Cv + a * in->nC, Cg, nx, coords + g * in->C);
     }
     if (!in->noise[a]) return 0;
@@ -293,7 +307,12 @@ int unc_covariances(const ll *ints, void *const *ptr) {
     in.kp = ptr[16], in.rot = ptr[17], in.coords = ptr[18], in.sums = ptr[19];
     in.work = ptr[20], in.iwork = ptr[21];
     if (in.nx > 64) return -1;
-    for (ll i = 0; i < in.nx; i++) in.iwork[in.nx + i] = -1; /* output_blocks' marks */
+    /* iwork: the free list (nx), marks (nx), then the keypoints' and rotations' block
+       supports (blocks + 1 + 2 nnz each) */
+    ll *mark = in.iwork + in.nx, *Kb = in.iwork + 2 * in.nx, *Pb = Kb + in.K + 1 + 2 * in.nK;
+    for (ll i = 0; i < in.nx; i++) mark[i] = -1;
+    block_supports(in.K_layout, 3 * in.K, in.K, Kb, Kb + in.K + 1, Kb + in.K + 1 + in.nK, mark);
+    block_supports(in.P_layout, 3 * in.P, in.P, Pb, Pb + in.P + 1, Pb + in.P + 1 + in.nP, mark);
     int failed = 0;
     for (ll a = 0; a < in.A; a++) {
         if (anchor(&in, a)) {
@@ -344,4 +363,52 @@ ll unc_anchors(const ll *ints, const double *x, const double *R, const unsigned 
         }
     }
     return count;
+}
+
+/* sqrt of a variance: 0 for a rounding-negative one, NaN for NaN (as NumPy's clip, sqrt). */
+static double root(double v) { return v > 0.0 ? sqrt(v) : (v == v ? 0.0 : NAN); }
+
+/* Every frame's error bars from the anchors (ik.uncertainty_trial.frame_uncertainty, rule
+   for rule): ints [F, K, C, D = 18 K + C]; combined (A, D) the anchors' outputs weighted by
+   the noise variances (keypoints' 3 x 3, rotations' 3 x 3, coordinates'); i0, i1 (F) the
+   anchors before and after (i0 < 0: not solved, NaN), t (F) the second's weight; zxy (F, K, 3)
+   the stored angles (deg, NaN taken as 0); hinge (K). Outputs, float32: cov (F, K, 9),
+   sd (F, K, 3), zxy_sd (F, K, 3) deg, angle_sd (F, K) deg, coords_sd (F, C). */
+void unc_frames(const ll *ints, const double *combined, const ll *i0, const ll *i1,
+                const double *t, const double *zxy, const unsigned char *hinge, float *cov,
+                float *sd, float *zxy_sd, float *angle_sd, float *coords_sd) {
+    ll F = ints[0], K = ints[1], C = ints[2], D = ints[3];
+    const double deg = 180.0 / M_PI, rad = M_PI / 180.0;
+    double v[18 * 64 + 256];
+    for (ll f = 0; f < F; f++) {
+        if (i0[f] < 0) {
+            for (ll d = 0; d < D; d++) v[d] = NAN;
+        } else {
+            const double *a = combined + i0[f] * D, *b = combined + i1[f] * D;
+            for (ll d = 0; d < D; d++) v[d] = a[d] + t[f] * (b[d] - a[d]);
+        }
+        for (ll k = 0; k < K; k++) {
+            const double *P = v + 9 * k, *Q = v + 9 * K + 9 * k;
+            for (int i = 0; i < 9; i++) cov[(f * K + k) * 9 + i] = (float)P[i];
+            for (int i = 0; i < 3; i++) sd[(f * K + k) * 3 + i] = (float)root(P[4 * i]);
+            angle_sd[f * K + k] = (float)(deg * root(Q[0] + Q[4] + Q[8]));
+            const double *angles = zxy + (f * K + k) * 3;
+            double z = angles[0] == angles[0] ? angles[0] * rad : 0.0;
+            double x = angles[1] == angles[1] ? angles[1] * rad : 0.0;
+            double ca = cos(z), sa = sin(z), cb = cos(x), sb = sin(x);
+            /* E^-1's rows, (z, x, y) of the rotation increment: _euler_rates_inverse */
+            double E[3][3] = {{sb * sa / cb, -sb * ca / cb, 1.0},
+                              {ca, sa, 0.0},
+                              {-sa / cb, ca / cb, 0.0}};
+            for (int i = 0; i < 3; i++) {
+                double s = 0.0;
+                for (int j = 0; j < 3; j++)
+                    for (int m = 0; m < 3; m++) s += E[i][j] * E[i][m] * Q[3 * j + m];
+                double out = deg * root(s);
+                if (hinge[k] && i > 0) out = out == out ? 0.0 : NAN;
+                zxy_sd[(f * K + k) * 3 + i] = (float)out;
+            }
+        }
+        for (ll c = 0; c < C; c++) coords_sd[f * C + c] = (float)root(v[18 * K + c]);
+    }
 }

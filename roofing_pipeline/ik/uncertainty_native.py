@@ -40,6 +40,8 @@ def kernel_library(cache_dir: Path) -> ctypes.CDLL:
         lib.unc_covariances.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.unc_anchors.restype = ctypes.c_longlong
         lib.unc_anchors.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_double, ctypes.c_void_p]
+        lib.unc_frames.restype = None
+        lib.unc_frames.argtypes = [ctypes.c_void_p] * 12
         _LIBRARIES[cache_dir] = lib
     return _LIBRARIES[cache_dir]
 
@@ -145,7 +147,8 @@ def native_covariances(
         c_(sqrt_w, dtype=float), c_(prior_var, dtype=float), c_(errors_m, dtype=float),
         c_(filled, dtype=np.uint8), c_(free, dtype=np.uint8), c_(noise, dtype=np.uint8),
         kp, rot, coords, sums, np.zeros((6 + 2 * G) * nx * nx + nx),
-        np.zeros(2 * nx, dtype=np.int64),
+        np.zeros(2 * nx + K + 1 + 2 * shape.keypoints.nnz + P + 1 + 2 * shape.rotations.nnz,
+                 dtype=np.int64),
     ]  # fmt: skip
     ints = np.array(
         [
@@ -184,3 +187,29 @@ def native_anchors(lib, coordinates, R_lab_root, solved, changed, *, stride, anc
     out = np.empty(F, np.int64)
     count = lib.unc_anchors(_ptr(ints), _ptr(x), _ptr(R), _ptr(flags), float(anchor_rad), _ptr(out))
     return out[:count].astype(int)
+
+
+def native_frames_fit(K: int, C: int) -> bool:
+    """Whether unc_frames' buffer holds a frame of K keypoints and C coordinates."""
+    return K <= 64 and 18 * K + C <= 18 * 64 + 256
+
+
+def native_frames(lib, combined, i0, i1, t, zxy_deg, hinge):
+    """frame_uncertainty's per-frame part in C: (keypoints_cov_m2, keypoints_sd_m,
+    rotations_zxy_sd_deg, rotations_angle_sd_deg, coordinates_sd), float32, from the
+    anchors' weighted outputs combined (A, 18 K + C) and the interpolation (i0, i1, t)."""
+    F, K = len(i0), len(hinge)
+    C = combined.shape[1] - 18 * K
+    combined = np.ascontiguousarray(combined, dtype=float)
+    i0 = np.ascontiguousarray(i0, dtype=np.int64)
+    i1 = np.ascontiguousarray(i1, dtype=np.int64)
+    t = np.ascontiguousarray(t, dtype=float)
+    zxy = np.ascontiguousarray(zxy_deg, dtype=float)
+    hinge = np.ascontiguousarray(hinge, dtype=np.uint8)
+    outs = [np.empty((F, K, 3, 3), np.float32), np.empty((F, K, 3), np.float32),
+            np.empty((F, K, 3), np.float32), np.empty((F, K), np.float32),
+            np.empty((F, C), np.float32)]  # fmt: skip
+    ints = np.array([F, K, C, combined.shape[1]], np.int64)
+    arrays = [ints, combined, i0, i1, t, zxy, hinge, *outs]
+    lib.unc_frames(*[_ptr(a) for a in arrays])
+    return tuple(outs)

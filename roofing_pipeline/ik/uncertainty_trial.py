@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.ik.uncertainty import NOISE_CLASSES, AnchorCovariances, NoiseSums
+from roofing_pipeline.ik.uncertainty_native import native_frames, native_frames_fit
 
 
 @dataclass(frozen=True)
@@ -140,16 +141,20 @@ def frame_uncertainty(
     levels: NoiseLevels,
     zxy_deg: np.ndarray,
     hinge: np.ndarray,
+    *,
+    library=None,
 ) -> FrameUncertainty:
     """The error bars of `frames` (global indices, (F,)): the anchors' components weighted by
     the noise variances (1 for the prior), interpolated linearly; zxy_deg: (F, K, 3) the
-    frames' stored angles; hinge: (K,) bool."""
+    frames' stored angles; hinge: (K,) bool; library: the C kernel's (uncertainty_native:
+    float32 results, the same to rounding), None: NumPy (float64)."""
     F, K = len(frames), len(hinge)
     C = anchors.coordinates.shape[2] if anchors is not None else 0
     scale = np.concatenate([levels.sd_m**2, [1.0]])
     names = ("keypoints", "rotations", "coordinates")
     if anchors is None or not len(anchor_frames):
-        values = np.full((F, 2 * K * 9 + C), np.nan)
+        combined = np.full((1, 2 * K * 9 + C), np.nan)
+        i0, i1, t = np.full(F, -1), np.zeros(F, int), np.zeros(F)
     else:
         i0, i1, t = _interpolation(frames, anchor_frames, solved)
         # the three outputs side by side, one row per anchor, interpolated at once
@@ -157,15 +162,17 @@ def frame_uncertainty(
             np.tensordot(getattr(anchors, n), scale, axes=([1], [0])).reshape(
                 len(anchor_frames), -1) for n in names
         ], axis=1)  # fmt: skip
-        start = combined[np.maximum(i0, 0)]
-        values = start + t[:, None] * (combined[i1] - start)
-        values[i0 < 0] = np.nan
+    if library is not None and native_frames_fit(K, C):
+        return FrameUncertainty(*native_frames(library, combined, i0, i1, t, zxy_deg, hinge))
+    start = combined[np.maximum(i0, 0)]
+    values = start + t[:, None] * (combined[i1] - start)
+    values[i0 < 0] = np.nan
     kp = values[:, : K * 9].reshape(F, K, 3, 3)
     rot = values[:, K * 9 : 2 * K * 9].reshape(F, K, 3, 3)
     coords = values[:, 2 * K * 9 :]
     kp_sd = np.sqrt(np.clip(np.diagonal(kp, axis1=-2, axis2=-1), 0.0, None))
     E_inv = _euler_rates_inverse(np.deg2rad(np.nan_to_num(zxy_deg.astype(float))))
-    # the diagonal of E^-1 rot E^-T only: sum_jl E_ij rot_jl E_il
+    # the diagonal of E^-1 rot E^-T only: sum_jm E_ij rot_jm E_im
     zxy_var = np.zeros(E_inv.shape[:-1])
     for j in range(3):  # nine whole-array products: faster than a stacked matmul of 3 x 3s
         for m in range(3):

@@ -265,6 +265,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 levels = write_uncertainty(
                     h5, uncertainty, hinge=hinge, floor_m=options.ik.noise_floor_m,
                     attrs=_uncertainty_attrs(options, applied_hz, markers.rate_hz),
+                    library=bars.library(),
                 )  # fmt: skip
                 attrs["uncertainty_noise_levels"] = levels.as_dict()
             seconds, cpu_s = time.perf_counter() - t0, time.process_time() - cpu_start_s
