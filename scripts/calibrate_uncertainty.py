@@ -114,7 +114,8 @@ def solve(model: dict, markers: np.ndarray, label: str, *, lowpass: bool, config
     out = folder / f"ours_{label}_{'lp' if lowpass else 'raw'}"
     if out.exists():
         shutil.rmtree(out)
-    args = ["ik", str(lab), "--subject", str(model["subject"]), "-o", str(out), "--no-progress"]
+    args = ["ik", str(lab), "--subject", str(model["subject"]), "-o", str(out), "--no-progress",
+            "--uncertainty"]  # fmt: skip
     if not lowpass:
         args.append("--no-lowpass")
     if config:
@@ -271,7 +272,8 @@ def real_trials(work: Path) -> None:
         out = work / ("real_" + label.split(",")[0].replace(" ", "_"))
         if out.exists():
             shutil.rmtree(out)
-        _cli("ik", str(trial), "--subject", str(subj), "-o", str(out), "--no-progress")
+        _cli("ik", str(trial), "--subject", str(subj), "-o", str(out), "--no-progress",
+             "--uncertainty")  # fmt: skip
         with h5py.File(out / "ik.h5") as h5:
             g = h5["uncertainty"]
             sd = np.linalg.norm(g["keypoints_sd_m"][:], axis=2) * 1000

@@ -158,7 +158,8 @@ def test_ik_h5_uncertainty_fields(tmp_path, real_data):
                     "--markerset", "plug_in_gait", "-o", str(subject)], check=True,
                    capture_output=True)  # fmt: skip
     subprocess.run([cli, "ik", str(pycgm / "Movement_trial.c3d"), "--subject", str(subject),
-                    "-o", str(out), "--no-progress"], check=True, capture_output=True)  # fmt: skip
+                    "-o", str(out), "--no-progress", "--uncertainty"], check=True,
+                   capture_output=True)  # fmt: skip
     with h5py.File(out / "ik.h5") as h5:
         F, K, C = h5["keypoints_lab_m"].shape[0], h5["keypoints_lab_m"].shape[1], h5[
             "coordinates"].shape[1]  # fmt: skip

@@ -50,6 +50,12 @@ def register(subparsers) -> None:
         action="store_true",
         help="do not low-pass the markers (as OpenSim's IK tool, which filters nothing)",
     )
+    p.add_argument(
+        "--uncertainty",
+        action="store_true",
+        help="write every frame's error bars to ik.h5 uncertainty/ (settings.ik.uncertainty; "
+        "off by default: about a fifth more time)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_lab_up(p)
     add_units(p)
@@ -66,6 +72,8 @@ def options_of(args: argparse.Namespace):
     clean, ik, origins = settings.clean, settings.ik, dict(settings.origins)
     if args.workers is not None:
         ik = with_flag(ik, "--workers", workers=args.workers)
+    if args.uncertainty:
+        ik = with_flag(ik, "--uncertainty", uncertainty=True)
     if args.max_gap_s is not None:
         clean = with_flag(clean, "--max-gap-s", max_gap_s=args.max_gap_s)
         origins["clean.max_gap_s"] = "--max-gap-s"

@@ -48,7 +48,8 @@ class IKSettings:
         puts them, in frames whose segment is measured by other markers (trial.model_fill).
     model_fill_min_segment_markers: present weighted markers of the marker's segment that
         such a frame needs besides the missing one.
-    uncertainty: write every frame's error bars (ik.h5 uncertainty/, ik.uncertainty).
+    uncertainty: write every frame's error bars (ik.h5 uncertainty/, ik.uncertainty); off
+        by default: they cost about a fifth of the IK time (README, Measured figures).
     noise_floor_m: the least marker noise (m per axis) the error bars assume, whatever the
         residuals say: a calibrated optical system reconstructs markers to 0.1-0.3 mm, and
         a fit with more freedom than its markers (or noise-free synthetic markers) leaves
@@ -79,7 +80,7 @@ class IKSettings:
     min_parallel_frames: int = field(default=5000, metadata=whole(at_least=0))
     model_fill: bool = field(default=True, metadata=flag())
     model_fill_min_segment_markers: int = field(default=2, metadata=whole(at_least=1))
-    uncertainty: bool = field(default=True, metadata=flag())
+    uncertainty: bool = field(default=False, metadata=flag())
     noise_floor_m: float = field(default=0.0002, metadata=number(at_least=0))
     uncertainty_stride: int = field(default=24, metadata=whole(at_least=1))
     uncertainty_anchor_deg: float = field(default=30.0, metadata=number(at_least=0))
