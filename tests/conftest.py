@@ -44,7 +44,11 @@ def synthetic_session(tmp_path_factory):
     from roofing_pipeline.session.synth import generate_session
 
     folder = tmp_path_factory.mktemp("shared_synthetic") / "session"
-    return generate_session(folder, n_subjects=2, trials_per_subject=2, duration_s=1.5, seed=3)
+    made = generate_session(folder, n_subjects=2, trials_per_subject=2, duration_s=1.5, seed=3)
+    # with error bars, which the export and the KinematicNet conversion carry on
+    with made.session_toml.open("a", encoding="utf-8") as toml:
+        toml.write("\n[settings.ik]\nuncertainty = true\n")
+    return made
 
 
 @pytest.fixture(scope="session")

@@ -31,6 +31,8 @@ def write_session_subset(
         *(f"{k} = [{', '.join(_s(n) for n in v if n in names)}]" for k, v in session.split.items()),
         "[settings.scale]",
         f"refine_iterations = {session.settings.scale.refine_iterations}",
+        "[settings.ik]",
+        f"uncertainty = {str(session.settings.ik.uncertainty).lower()}",
     ]
     for s in subjects:
         lines += ["[[subjects]]", f"name = {_s(s.name)}", f"static = {_s(s.static)}"]

@@ -16,6 +16,7 @@ from session_files import write_session_subset
 
 from roofing_pipeline.cli import main
 from roofing_pipeline.config.session import load_session
+from roofing_pipeline.dataset.inputs import UNCERTAINTY_FIELDS
 from roofing_pipeline.dataset.layout import validate_h5
 from roofing_pipeline.provenance import sha256_file
 
@@ -162,3 +163,16 @@ def test_export_h5_refuses_an_existing_file_and_a_session_without_videos(tmp_pat
     assert main(["export-h5", str(session), "-o", str(existing), "--overwrite"]) == 2
     assert "no trial has videos" in capsys.readouterr().err
     assert existing.read_text() == "hours of work\n"
+
+
+def test_the_samples_carry_their_ik_rows_error_bars(synthetic_run):
+    """samples/uncertainty/* are ik.h5 uncertainty/'s rows at each sample's mocap_idx."""
+    with h5py.File(synthetic_run.dataset, "r") as h5:
+        recordings = json.loads(h5["recordings/provenance_json"][0])
+        rec, mocap = h5["samples/recording_idx"][()], h5["samples/mocap_idx"][()]
+        ours = {n: h5[f"samples/uncertainty/{n}"][()] for n in UNCERTAINTY_FIELDS}
+    with h5py.File(recordings["ik_h5"], "r") as ik:
+        for name, value in ours.items():
+            expected = ik[f"uncertainty/{name}"][()][mocap[rec == 0]]
+            np.testing.assert_array_equal(value[rec == 0], expected, name)
+    assert np.isfinite(ours["keypoints_cov_m2"]).all()

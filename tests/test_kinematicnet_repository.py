@@ -55,6 +55,28 @@ def test_the_repositorys_constructor_loads_it_and_trains_on_our_split(export):
     assert written["held_out"] == ["S08"] and written["repository_train_subjects"] == TRAIN
 
 
+def test_uncertainty_npy_holds_the_tables_error_bars_row_for_row(export, synthetic_run):
+    """uncertainty.npy beside annotations.npy: the dataset's samples/uncertainty/ in mm,
+    one row per table row; seed rotations (ankles, wrists identity) have sd 0."""
+    import h5py
+
+    from roofing_pipeline.dataset.kinematicnet_labels import SEED_IDENTITY_KEYPOINTS
+
+    out, summary, labels = export
+    bars = np.load(out / "uncertainty.npy")
+    assert len(bars) == len(labels["table"]) and summary.samples_dropped == 0
+    with h5py.File(synthetic_run.dataset) as h5:
+        sd_m = h5["samples/uncertainty/keypoints_sd_m"][()]
+        cov_m2 = h5["samples/uncertainty/keypoints_cov_m2"][()]
+    assert np.isfinite(sd_m).all() and (sd_m > 0).all()  # every sample a solved frame
+    np.testing.assert_allclose(bars["keypoints_sd_mm"], sd_m * 1000, rtol=1e-6)
+    np.testing.assert_allclose(bars["keypoints_cov_mm2"], cov_m2 * 1e6, rtol=1e-6)
+    seed = [labels["keypoint_names"].index(n) for n in SEED_IDENTITY_KEYPOINTS]
+    assert (bars["rotations_zxy_sd_deg"][:, seed] == 0).all()
+    others = np.delete(bars["rotations_zxy_sd_deg"], seed, axis=1)
+    assert np.isfinite(others).all() and others[..., 0].min() > 0
+
+
 def test_the_check_agrees_and_says_ok(export):
     out, _, labels = export
     check = check_kinematicnet(out)

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from roofing_pipeline.cameras.rig import Camera
-from roofing_pipeline.dataset.inputs import IKTrial
+from roofing_pipeline.dataset.inputs import UNCERTAINTY_FIELDS, IKTrial
 from roofing_pipeline.dataset.samples import ViewBoxes, crop_intrinsics, crop_view, encode_jpeg
 
 
@@ -81,6 +81,7 @@ class SampleBatch:
             "samples/rotations/zxy_deg": ik.rotation_zxy_deg[m],
             "samples/rotations/quat_wxyz": ik.rotation_quat_wxyz[m],
             "samples/rotations/6d": ik.rotation_6d[m],
+            **_uncertainty_columns(ik, m),
             "samples/flags": ik.flags[m],
             "samples/marker_rms_m": ik.marker_rms_m[m],
             "samples/marker_max_m": ik.marker_max_m[m],
@@ -92,3 +93,18 @@ class SampleBatch:
             columns["samples/K_crop_px"] = np.stack(self.K_crop)
             columns[f"crops/{self.mode}"] = self._crop_column()
         return columns
+
+
+def _uncertainty_columns(ik: IKTrial, m: np.ndarray) -> dict[str, np.ndarray]:
+    """samples/uncertainty/* at mocap rows m: ik.h5's error bars, NaN where it has none."""
+    out = {}
+    K = ik.keypoints_lab_m.shape[1]
+    shapes = {"keypoints_cov_m2": (K, 3, 3), "keypoints_sd_m": (K, 3),
+              "rotations_zxy_sd_deg": (K, 3), "rotations_angle_sd_deg": (K,)}  # fmt: skip
+    for name in UNCERTAINTY_FIELDS:
+        if ik.uncertainty is None:
+            value = np.full((len(m), *shapes[name]), np.nan, np.float32)
+        else:
+            value = ik.uncertainty[name][m]
+        out[f"samples/uncertainty/{name}"] = value
+    return out

@@ -39,6 +39,13 @@ _IK_DATASETS = (
 )
 
 _PER_KEYPOINT = _IK_DATASETS[1:6]  # (F, K, ...): keypoints and their rotations
+# ik.h5 uncertainty/'s per-keypoint error bars, copied per sample (samples/uncertainty/)
+UNCERTAINTY_FIELDS = (
+    "keypoints_cov_m2",
+    "keypoints_sd_m",
+    "rotations_zxy_sd_deg",
+    "rotations_angle_sd_deg",
+)
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,8 @@ class IKTrial:
         every frame); hinge is False there.
     R_lab_file: (3, 3) rotation the trial's marker file was read with (v_lab = R_lab_file
         v_file; identity for a Z-up lab): the calibration of a Y-up lab needs it too.
+    uncertainty: ik.h5 uncertainty/'s per-keypoint error bars by name (UNCERTAINTY_FIELDS,
+        (F, K, ...), NaN in the slots of missing keypoints); None: the ik.h5 has none.
     """
 
     path: Path
@@ -71,6 +80,7 @@ class IKTrial:
     input_sha256: str
     R_lab_file: np.ndarray = field(default_factory=lambda: np.eye(3))
     keypoints_present: np.ndarray = field(default_factory=lambda: np.ones(14, bool))
+    uncertainty: dict[str, np.ndarray] | None = None
 
     @property
     def n_samples(self) -> int:
@@ -143,7 +153,17 @@ def read_ik_h5(path: str | Path) -> IKTrial:
             R_lab_file=np.array(
                 json.loads(h5.attrs.get("R_lab_file", "[[1,0,0],[0,1,0],[0,0,1]]"))
             ),
+            uncertainty=_uncertainty(h5, slots),
         )
+
+
+def _uncertainty(h5: h5py.File, slots: np.ndarray) -> dict[str, np.ndarray] | None:
+    """ik.h5 uncertainty/'s per-keypoint fields in KEYPOINT_ORDER slots (None: no group, an
+    ik run with uncertainty = false)."""
+    group = h5.get("uncertainty")
+    if group is None or any(n not in group for n in UNCERTAINTY_FIELDS):
+        return None
+    return {n: _in_slots(group[n][()], slots, fill=np.nan) for n in UNCERTAINTY_FIELDS}
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """Convert a dataset HDF5 into what the KinematicNet training repository loads, unedited.
 
 OUT_DIR/annotations.npy (kinematicnet_annotations: the dict its dataset class reads, mm and
-degrees), OUT_DIR/subject_map.json (the names written: kinematicnet_subjects) and
+degrees), OUT_DIR/uncertainty.npy (the table's error bars, row for row, which the reader does
+not read: kinematicnet_uncertainty), OUT_DIR/subject_map.json (the names written:
+kinematicnet_subjects) and
 OUT_DIR/images/<subject>/<action>/<camera>/<frame_idx>.jpg, one per visible view
 (kinematicnet_images):
 - frames="full": the full video frames (read again from the videos named in the file's
@@ -37,6 +39,8 @@ from roofing_pipeline.dataset.kinematicnet_annotations import (
 )
 from roofing_pipeline.dataset.kinematicnet_images import names_of, write_crops, write_full
 from roofing_pipeline.dataset.kinematicnet_subjects import SubjectPlan, plan_subjects
+from roofing_pipeline.dataset.kinematicnet_uncertainty import FILE as UNCERTAINTY_FILE
+from roofing_pipeline.dataset.kinematicnet_uncertainty import uncertainty_table
 from roofing_pipeline.dataset.kinematicnet_views import (
     image_distortion_px,
     max_distortion_coefficient,
@@ -47,7 +51,7 @@ from roofing_pipeline.errors import ConfigError, InputFileError
 
 FRAME_MODES = ("full", "crops")
 SUBJECT_MAP_FILE = "subject_map.json"
-_OUTPUTS = {"annotations.npy", "images", SUBJECT_MAP_FILE}
+_OUTPUTS = {"annotations.npy", "images", SUBJECT_MAP_FILE, UNCERTAINTY_FILE}
 
 
 @dataclass(frozen=True)
@@ -178,6 +182,9 @@ def to_kinematicnet(
         with atomic_dir(out_dir) as tmp:
             np.save(tmp / "annotations.npy", np.array(labels, dtype=object), allow_pickle=True)
             (tmp / SUBJECT_MAP_FILE).write_text(_subject_map_json(plan, labels) + "\n")
+            bars = uncertainty_table(h5, views.visible.any(axis=1), rotations=rotations)
+            if bars is not None:  # the table's rows, for a loss that weighs by them
+                np.save(tmp / UNCERTAINTY_FILE, bars)
             subjects = labels["subject_names"]
             if frames == "full":
                 n_images = write_full(
