@@ -18,12 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
+from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.markers.time_range import enclosing_rows, within_rows
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.model.apply_scale import scale_marker_offsets
+from roofing_pipeline.model.definition import ModelDefinition
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
-from roofing_pipeline.model.osim_scaling import measure_body_factors, scale_osim_tree
+from roofing_pipeline.model.osim_scaling import (
+    BodyFactors,
+    measure_body_factors,
+    scale_osim_tree,
+)
 from roofing_pipeline.model.osim_tree import build_osim_model
 from roofing_pipeline.osim.document import MarkerRecord, document_from_tree, parse_document
 from roofing_pipeline.osim.marker_xml import with_markers
@@ -40,6 +46,26 @@ def write_markers(tree: ET.ElementTree, version: int, markerset: MarkerSet) -> E
         for m in markerset.markers
     )
     return with_markers(tree, version, records)
+
+
+def with_manual_factors(
+    factors: BodyFactors, manual: dict[str, float], definition: ModelDefinition
+) -> BodyFactors:
+    """The factors with `scale --factor SEGMENT=S` applied: every body of the segment (a key
+    of model.toml [segments], or a body) scaled by S on its three axes, source "manual"."""
+    if not manual:
+        return factors
+    scaled, sources = dict(factors.factors), dict(factors.sources)
+    for segment, value in manual.items():
+        bodies = definition.segments.get(segment, (segment,) if segment in scaled else ())
+        if not bodies:
+            raise ConfigError(
+                f"--factor {segment}={value}: model {definition.name} has no segment or body "
+                f"{segment!r}"
+            )
+        for body in bodies:
+            scaled[body], sources[body] = (float(value),) * 3, ("manual",) * 3
+    return dataclasses.replace(factors, factors=scaled, sources=sources)
 
 
 def _text(tree: ET.ElementTree) -> str:
@@ -80,6 +106,7 @@ def scale_osim_subject(
         manual=manual,
         scaling_order=tuple(scale.get("scaling_order", ("measurements",))),
     )
+    factors = with_manual_factors(factors, options.manual_factors, definition)
     mass = options.mass_kg if options.mass_kg is not None else scale.get("mass_kg")
     options = dataclasses.replace(options, mass_kg=mass)
     scaled_tree = scale_osim_tree(
