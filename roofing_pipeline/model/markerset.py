@@ -21,6 +21,15 @@ if TYPE_CHECKING:
 
 MIN_CLUSTER_SIZE = 3
 AXES = "XYZ"
+# Marker classes, as OpenSim's best practice judges markers (docs/markersets.md, Marker
+# classes): a bony landmark, a technical marker (cluster, wand, soft tissue, head band), a
+# marker the model cannot follow (an acromion on a trunk without a shoulder girdle).
+MARKER_KINDS = ("landmark", "technical", "unfollowed")
+# Without a `kind`, the class follows the set's IK weights as OpenSim's setups encode trust
+# (Gait2354: pelvis, heel and toe 10; clusters and sternum 1; acromia 0.5; head 0.1): at least
+# this share of the set's largest weight is a landmark, at least KIND_TECHNICAL_SHARE technical.
+KIND_LANDMARK_SHARE = 0.5
+KIND_TECHNICAL_SHARE = 0.1
 
 
 @dataclass(frozen=True)
@@ -31,6 +40,8 @@ class MarkerDef:
     placement_weight: weight in the static fit of marker placement; None = `weight`.
     anatomical: True for a landmark kept where it is by marker placement; False for a
         technical (cluster) marker that marker placement moves onto the measured data.
+    kind: one of MARKER_KINDS, how the trial verdict judges it; None = from the weights
+        (marker_kinds). note: why, shown in the report (e.g. what the model cannot follow).
     """
 
     name: str
@@ -39,6 +50,8 @@ class MarkerDef:
     weight: float
     anatomical: bool
     placement_weight: float | None = None
+    kind: str | None = None
+    note: str = ""
 
     @property
     def static_weight(self) -> float:
@@ -148,6 +161,26 @@ class MarkerSet:
         return _replace(self, markers=markers, measurements=tuple(measurements), clusters=clusters)
 
 
+def marker_kinds(markerset: MarkerSet) -> dict[str, str]:
+    """Each IK-weighted marker's class (MARKER_KINDS): its own `kind`, else from the weights as
+    OpenSim's setups encode trust: anatomical or >= KIND_LANDMARK_SHARE of the set's largest
+    IK weight a landmark, >= KIND_TECHNICAL_SHARE technical, below that unfollowed."""
+    top = max((m.weight for m in markerset.markers), default=0.0)
+    kinds = {}
+    for m in markerset.markers:
+        if m.weight <= 0.0:
+            continue
+        if m.kind is not None:
+            kinds[m.name] = m.kind
+        elif m.anatomical or m.weight >= KIND_LANDMARK_SHARE * top:
+            kinds[m.name] = "landmark"
+        elif m.weight >= KIND_TECHNICAL_SHARE * top:
+            kinds[m.name] = "technical"
+        else:
+            kinds[m.name] = "unfollowed"
+    return kinds
+
+
 def _replace(ms: MarkerSet, **changes) -> MarkerSet:
     """dataclasses.replace with the dict fields copied, so the new set shares no dict."""
     changes = {"clusters": dict(ms.clusters), "fallbacks": dict(ms.fallbacks), **changes}
@@ -168,6 +201,11 @@ def _check_content(ms: MarkerSet) -> None:
             raise MarkerSetError(f"{where}: marker {m.name!r}: offset_m must be 3 finite numbers")
         if not (math.isfinite(m.weight) and m.weight >= 0.0):
             raise MarkerSetError(f"{where}: marker {m.name!r}: weight must be finite and >= 0")
+        if m.kind is not None and m.kind not in MARKER_KINDS:
+            raise MarkerSetError(
+                f"{where}: marker {m.name!r}: kind {m.kind!r} is not one of "
+                f"{', '.join(MARKER_KINDS)}"
+            )
         if not (math.isfinite(m.static_weight) and m.static_weight >= 0.0):
             raise MarkerSetError(
                 f"{where}: marker {m.name!r}: placement_weight must be finite and >= 0"

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _MARKER_KEYS = frozenset({"name", "body", "offset_m", "weight", "anatomical"})
-_OPTIONAL_MARKER_KEYS = frozenset({"placement_weight"})
+_OPTIONAL_MARKER_KEYS = frozenset({"placement_weight", "kind", "note"})
 _MEASUREMENT_KEYS = frozenset({"name", "segments", "pairs"})
 _OPTIONAL_MEASUREMENT_KEYS = frozenset({"axes"})
 _TOP_KEYS = frozenset(
@@ -68,6 +68,8 @@ def to_toml(
         ]
         if m.placement_weight is not None:
             out.append(f"placement_weight = {_float(m.placement_weight)}")
+        out += [f"kind = {_str(m.kind)}"] if m.kind is not None else []
+        out += [f"note = {_str(m.note)}"] if m.note else []
         out += [""]
     out += [_MEASUREMENTS_NOTE] if markerset.measurements else []
     for meas in markerset.measurements:
@@ -197,6 +199,8 @@ def _marker(entry: Any, path: Path, index: int) -> MarkerDef:
             if "placement_weight" in entry
             else None
         ),
+        kind=_string(entry["kind"], path, f"{label}: kind") if "kind" in entry else None,
+        note=_string(entry["note"], path, f"{label}: note") if "note" in entry else "",
     )
 
 
