@@ -80,6 +80,16 @@ class TrialData:
         peak = np.where(present, self.errors_m, -np.inf).max(axis=1, initial=-np.inf)
         return np.where(present.any(axis=1), peak, np.nan)
 
+    @property
+    def marker_info(self) -> dict[str, dict]:
+        """Per marker: {kind, weight, fixed, static_error_m, note} as the IK recorded them
+        (ik_report.json `markers`, trial.marker_record); a trial solved before they were
+        recorded: every marker a landmark, no static residual known."""
+        recorded = self.report.get("markers") or {}
+        default = {"kind": "landmark", "weight": None, "fixed": False, "static_error_m": None,
+                   "note": ""}  # fmt: skip
+        return {n: {**default, **(recorded.get(n) or {})} for n in self.marker_names}
+
     def per_marker_rms_m(self) -> dict[str, float]:
         """RMS of each marker over the frames it is present (m); markers never present left out."""
         present = np.isfinite(self.errors_m)

@@ -48,6 +48,7 @@ from roofing_pipeline.markers.peek import frame_count_hint
 from roofing_pipeline.markers.up_axis import settle_up, up_evidence
 from roofing_pipeline.provenance import sha256_file, versions
 from roofing_pipeline.subject.folder import SubjectFolder, load_subject
+from roofing_pipeline.trial.marker_record import marker_record
 from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
 from roofing_pipeline.trial.stats import ErrorStats
 from roofing_pipeline.trial.window import choose_solve_window, cut_to_window
@@ -254,6 +255,8 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
         report.update(_busy(seconds, [cpu_s, *(pool.worker_cpu_s if pool else [])]))
         report["model_filled_samples"] = fill.samples
+        # classes and static residuals of the markers, for the verdict (report.verdict)
+        report["markers"] = marker_record(subject, problem.marker_names)
         (tmp / REPORT).write_text(json.dumps(report, indent=2) + "\n")
         clean_report = dataclasses.replace(
             cleaned.report,
