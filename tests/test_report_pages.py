@@ -97,15 +97,19 @@ def test_synthetic_trial_draws_truth_and_ik_on_the_same_axes(run):
 def test_clean_synthetic_trial_meets_the_marker_guidelines(run):
     verdict = _verdict(run, run.trial_dir.name)
     checks = {c["name"]: c for c in verdict["checks"]}
-    assert checks["marker_rms_mean"]["passed"] and checks["marker_max"]["passed"]
-    assert not set(SWAPPED) & set(verdict["markers"])
+    assert all(checks[n]["passed"] for n in ("landmark_rms", "marker_rms", "gross_errors"))
+    assert checks["marker_swaps"]["passed"] and not set(SWAPPED) & set(verdict["markers"])
 
 
 def test_swapped_markers_fail_and_are_named_with_their_frames(run):
     verdict = _verdict(run, "swapped")
-    assert verdict["verdict"] == "fail" and "marker_max" in verdict["failed_checks"]
-    assert set(verdict["markers"]) == set(SWAPPED)
-    peak = next(c for c in verdict["checks"] if c["name"] == "marker_max")
+    assert verdict["verdict"] == "fail" and "marker_swaps" in verdict["failed_checks"]
+    assert set(verdict["markers"][:2]) == set(SWAPPED)
+    swaps = next(c for c in verdict["checks"] if c["name"] == "marker_swaps")
+    assert set(swaps["markers"]) == set(SWAPPED)
+    for r in swaps["ranges"]:  # found where each sits at the other's model marker
+        assert r["frames"] >= 3 and r["note"].startswith("swapped with ")
+    peak = next(c for c in verdict["checks"] if c["name"] == "gross_errors")
     assert set(peak["markers"]) == set(SWAPPED)
     start, stop = SWAP_FRAMES
     for name in SWAPPED:
@@ -115,7 +119,7 @@ def test_swapped_markers_fail_and_are_named_with_their_frames(run):
         assert abs(ranges[0]["last_index"] - (stop - 1)) <= 1
         assert ranges[0]["peak_m"] > 0.1
     page = (run.index.parent / "trials" / "S1" / "swapped" / "report.html").read_text()
-    assert f"<b>{', '.join(peak['markers'])}</b>" in page
+    assert f"<b>{', '.join(verdict['markers'])}</b>" in page and "Markers by class" in page
 
 
 def test_index_links_every_trial_with_its_verdict(run):
@@ -241,7 +245,7 @@ def test_viewer_draws_and_steps_in_chromium(run, chromium, tmp_path, trial):
     assert viewer["changed_pixels"] > 200, viewer
     if trial == "synthetic":
         assert viewer["video_width"] == 256  # the chosen camera's thumbnail is shown
-    else:  # HIGH_ERROR frames in the swap: the middle tick's frame, not the slider's
+    else:  # gross-error frames in the swap: the middle tick's frame, not the slider's
         start, stop = SWAP_FRAMES
         assert start <= viewer["click_expected"] < stop and viewer["click_expected"] != middle
         assert viewer["click_current"] == viewer["click_expected"]
@@ -275,7 +279,7 @@ def test_viewer_data_holds_markers_and_flags(run):
     assert np.all(errors[start + 1 : stop - 1] > 0.04) and np.all(errors[: start - 2] < 0.04)
     flagged = flagged_samples(trial, Thresholds())
     assert {f["sample"] for f in flagged} >= set(range(start + 2, stop - 2))
-    assert all("HIGH_ERROR" in f["flags"] for f in flagged if start + 2 <= f["sample"] < stop - 2)
+    assert all("gross error" in f["flags"] for f in flagged if start + 2 <= f["sample"] < stop - 2)
 
 
 def test_video_views_see_the_lab_frame_of_a_y_up_trial(run, monkeypatch):

@@ -55,12 +55,12 @@ def make_trial(errors_m: np.ndarray, *, flags=None, clean=None, present=None, fi
 
 
 def swap_errors(F=200, M=6, swap=(50, 150), pair=(1, 4), seed=1):
-    """Small errors everywhere; in the swap frames the pair is 30 cm off, neighbours 6 cm."""
+    """Small errors everywhere; in the swap frames the pair is 30 cm off, a neighbour 12 cm."""
     rng = np.random.default_rng(seed)
     e = np.abs(rng.normal(0.004, 0.002, size=(F, M)))
     a, b = swap
     e[a:b, list(pair)] = 0.30 + rng.normal(0, 0.01, size=(b - a, 2))
-    e[a:b, 2] = 0.06  # pulled along by the fit, above 4 cm but well below the pair
+    e[a:b, 2] = 0.12  # pulled along by the fit: a gross error, but well below the pair's
     return e
 
 
@@ -96,15 +96,18 @@ def test_swap_names_the_two_markers_and_their_frames():
     trial = make_trial(swap_errors())
     verdict = evaluate(trial)
     assert not verdict.passed
-    peak = next(c for c in verdict.checks if c.name == "marker_max")
-    assert set(peak.markers) == {"m1", "m4"}
+    by_name = {c.name: c for c in verdict.checks}
+    peak = by_name["gross_errors"]
+    assert set(peak.markers) == {"m1", "m4"} and peak.value == pytest.approx(0.5)
     assert {(r.marker, r.start, r.stop) for r in peak.ranges} == {("m1", 50, 150), ("m4", 50, 150)}
     assert peak.also == ("m2",)
-    rms = next(c for c in verdict.checks if c.name == "marker_rms_mean")
-    assert set(rms.markers) == {"m1", "m4"}
-    assert set(verdict.markers) == {"m1", "m4"}
-    ranges = verdict_dict(verdict)["checks"][1]["ranges"]
+    rms = by_name["marker_rms"]  # the neighbour's own RMS is high too, after the pair's
+    assert set(rms.markers[:2]) == {"m1", "m4"} and rms.markers[2:] == ("m2",)
+    assert set(verdict.markers[:2]) == {"m1", "m4"}
+    data = verdict_dict(verdict)
+    ranges = next(c for c in data["checks"] if c["name"] == "gross_errors")["ranges"]
     assert {(r["first_frame"], r["last_frame"]) for r in ranges} == {(51, 150)}
+    assert [m["marker"] for m in data["markers_by_class"][:2]] in (["m1", "m4"], ["m4", "m1"])
 
 
 def test_unfilled_gaps_and_flagged_frames():
@@ -138,8 +141,8 @@ def test_unfilled_gaps_and_flagged_frames():
 def test_no_solved_frame_fails():
     verdict = evaluate(make_trial(np.full((10, 3), np.nan)))
     by_name = {c.name: c for c in verdict.checks}
-    assert by_name["marker_max"].value is None and not by_name["marker_max"].passed
-    assert not by_name["marker_rms_mean"].passed
+    assert by_name["landmark_rms"].value is None and not by_name["landmark_rms"].passed
+    assert not verdict.passed and verdict.judged == ()
 
 
 def test_gap_codes_follow_the_clean_report_methods():
@@ -225,9 +228,9 @@ def test_marker_figures_render():
     t = Thresholds()
     image = fig_markers.marker_error_figure(trial, t)
     labels = image.series["marker error per frame"]
-    assert "2 cm RMS guideline" in labels and "4 cm max guideline" in labels
+    assert "2.5 cm landmark RMS limit" in labels and "10 cm gross error" in labels
     guides = [s["y0"] for s in image.spec["layout"]["shapes"] if s["type"] == "line"]
-    assert guides == pytest.approx([20.0, 40.0])  # mm
+    assert guides == pytest.approx([25.0, 100.0])  # mm
     peak = image.spec["data"][1]["y"]
     assert max(peak) == pytest.approx(trial.frame_max_m.max() * 1000, abs=0.005)  # 0.01 mm
     bars = fig_markers.marker_bar_figure(

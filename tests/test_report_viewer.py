@@ -31,7 +31,8 @@ def marker_trial(F=40, M=3):
     present[10:12, 0] = False  # a gap, filled by cleaning
     filled = ~present & np.isfinite(errors)
     flags = np.zeros(F, np.uint16)
-    flags[5] = FrameFlag.HIGH_ERROR
+    flags[5] = FrameFlag.NOT_CONVERGED
+    flags[4] = FrameFlag.HIGH_ERROR  # informative only: the class checks judge errors
     flags[6] = FrameFlag.FILLED_MARKERS  # informative only: not marked
     trial = make_trial(errors, flags=flags, present=present, filled=filled)
     return dataclasses.replace(trial, measured_lab_m=measured, model_markers_lab_m=model)
@@ -54,9 +55,9 @@ def test_payload_units_marks_and_flags():
     assert markers["errors_tenth_mm"][5][1] == round(0.05 * 1e4)
     assert markers["errors_tenth_mm"][7][2] is None and markers["measured_mm"][7][6:] == [None] * 3
     assert markers["filled"][10] == "100" and markers["filled"][12] == "000"
-    assert payload["guides_mm"] == [20.0, 40.0]
+    assert payload["guides_mm"] == [25.0, 100.0]
     assert [f["sample"] for f in payload["flagged"]] == [5]
-    assert payload["flagged"][0]["flags"] == "HIGH_ERROR"
+    assert payload["flagged"][0]["flags"] == "NOT_CONVERGED"
     assert len(payload["bones"]) == 1 and payload["bone_sides"] == ["l"]  # pelvis-l_hip only
     json.dumps(payload, allow_nan=False)
 

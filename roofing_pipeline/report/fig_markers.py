@@ -40,10 +40,11 @@ def _first_time(trial) -> float:
 
 
 def trial_guides(t: Thresholds) -> Guides:
-    """The guideline lines of trial errors: (value in m, label)."""
+    """The guideline lines of trial errors: (value in m, label): the verdict's landmark RMS
+    limit and its gross-error line."""
     return (
-        (t.rms_mean_m, f"{t.rms_mean_m * 100:g} cm RMS guideline"),
-        (t.max_error_m, f"{t.max_error_m * 100:g} cm max guideline"),
+        (t.landmark_rms_m, f"{t.landmark_rms_m * 100:g} cm landmark RMS limit"),
+        (t.gross_error_m, f"{t.gross_error_m * 100:g} cm gross error"),
     )
 
 

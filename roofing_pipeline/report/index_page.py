@@ -29,9 +29,10 @@ def _row(r: TrialRow) -> tuple:
     link = Markup(f'<a href="{esc(r.href)}">{esc(r.trial)}</a>')
     failed = "; ".join(c.name for c in v.failed) or "-"
     flagged = _check(v, "flagged_frames").value or 0.0
+    gross = _check(v, "gross_errors").value or 0.0
     return (
         r.subject, link, Markup(badge(v.passed)),
-        mm(_check(v, "marker_rms_mean").value), mm(_check(v, "marker_max").value),
+        mm(_check(v, "landmark_rms").value), mm(_check(v, "marker_rms").value), f"{gross:.1%}",
         r.worst_marker or "-", f"{flagged:.1%}",
         int(_check(v, "unfilled_gaps").value or 0), failed, ", ".join(v.markers) or "-",
     )  # fmt: skip
@@ -40,8 +41,9 @@ def _row(r: TrialRow) -> tuple:
 def index_html(run_dir: Path, rows: list[TrialRow], session) -> str:
     """The HTML of the run's index page; session: the SessionConfig used, or None."""
     passed = sum(r.verdict.passed for r in rows)
-    headers = ("subject", "trial", "verdict", "RMS mean (mm)", "max (mm)", "worst marker",
-               "flagged frames", "unfilled gaps", "failed checks", "markers named")  # fmt: skip
+    headers = ("subject", "trial", "verdict", "landmark RMS (mm)", "worst marker RMS (mm)",
+               "gross-error frames", "largest error at", "flagged frames", "unfilled gaps",
+               "failed checks", "markers named")  # fmt: skip
     source = f"session file: {session.path}" if session is not None else "no session file found"
     body = (
         f"<h1>Run report: {esc(run_dir.resolve().name)}</h1>"

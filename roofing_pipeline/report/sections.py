@@ -112,8 +112,29 @@ def verdict_section(verdict: Verdict, verdict_file: str) -> str:
             text = f"{c.name}: also above the limit, pulled along by the fit: {', '.join(c.also)}"
             parts.append(paragraph(text, css="note"))
     note = f"Frame numbers as stored in the marker file; all ranges in {verdict_file}."
-    parts.append(paragraph(note, css="note"))
+    parts += [paragraph(note, css="note"), _judged_table(verdict)]
     return section("Verdict", "".join(parts), element_id="verdict")
+
+
+def _judged_table(verdict: Verdict) -> str:
+    """Every marker by class: its RMS, what the model reached on the static, the limit, and
+    why a marker is not judged (the model cannot follow it)."""
+    if not verdict.judged:
+        return ""
+    rows = [
+        (j.name, j.kind, mm(j.rms_m), mm(j.static_m), mm(j.beyond_static_m),
+         "not judged" if j.limit_m is None else mm(j.limit_m),
+         Markup(badge(j.passed)) if j.passed is not None else "-", j.note)
+        for j in verdict.judged
+    ]  # fmt: skip
+    headers = ("marker", "class", "RMS (mm)", "static fit after placement (mm)",
+               "RMS beyond the static (mm)", "limit (mm)", "result", "note")  # fmt: skip
+    text = (
+        "Markers by class, as OpenSim's best practice judges them: bony landmarks and technical "
+        "markers (clusters, wands, soft tissue, head band) by their RMS beyond what the model "
+        "reached on the static; markers the model cannot follow are shown, not judged."
+    )
+    return "<h3>Markers by class</h3>" + paragraph(text, css="note") + table(headers, rows)
 
 
 def gaps_section(trial: TrialData, gap_map: FigureImage | None) -> str:

@@ -1,9 +1,11 @@
-"""The verdict of a trial: marker errors, unfilled gaps and flagged frames against thresholds.
+"""The verdict of a trial: its markers judged by class, swaps, gaps and flagged frames.
 
-A failing check names what is responsible: the markers and the frame ranges. For the
-maximum error, the markers responsible in a frame are those above the limit that carry at
-least `culprit_fraction` of that frame's largest error: a marker swap or a mislabelled marker
-shows its own large error, while its neighbours, pulled along by the fit, stay well below it.
+As OpenSim's best practice judges a solved trial (docs/report.md, Verdict): bony landmarks
+tightly, technical markers (clusters, wands, soft tissue) loosely, markers the model cannot
+follow (the set's `unfollowed`: an acromion on a trunk without a shoulder girdle) not at all
+but shown with the reason; each marker against what the model reached on the static (the
+subject's static fit after placement), and the static fit itself as OpenSim judges a scaling.
+A failing check names what is responsible: the markers and the frame ranges.
 """
 
 from __future__ import annotations
@@ -13,58 +15,76 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roofing_pipeline.report.ranges import FrameRange, marker_ranges, runs
+from roofing_pipeline.report.marker_checks import (
+    Check,
+    MarkerJudgement,
+    gross_error_check,
+    judge_markers,
+    landmark_rms_check,
+    marker_rms_check,
+    ranked_markers,
+    static_fit_check,
+)
+from roofing_pipeline.report.ranges import FrameRange, runs
+from roofing_pipeline.report.swaps import swap_check
 from roofing_pipeline.report.trial_data import TrialData
 
+__all__ = ["Check", "MarkerJudgement", "Thresholds", "Verdict", "evaluate", "verdict_dict"]
+
 VERDICT_FORMAT = "roofing-pipeline trial verdict"
-VERDICT_VERSION = 1
+VERDICT_VERSION = 2
 
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Limits of a passing trial; every default of the verdict lives here.
+    """Limits of a passing trial; every default of the verdict lives here (m, fractions).
 
-    rms_mean_m: mean over frames of the per-frame marker RMS (OpenSim guideline: 2 cm).
-    max_error_m: largest marker error of any frame (OpenSim guideline: 4 cm).
+    OpenSim's guidelines are a marker RMS under 2 cm and maxima under 2-4 cm for IK, and bony
+    landmarks under 1 cm RMS and 2 cm at most for a scaling's static. On real trials with soft
+    tissue and full-body models they hold for none of OpenSim's own examples as a whole set
+    (Gait2354's acromia sit 62-78 mm off in OpenSim), so the IK limits apply by class and were
+    set on real trials with a margin (docs/report.md: the figures behind them):
+
+    landmark_rms_m: mean over frames of the landmarks' per-frame RMS (real trials 7-21 mm;
+        a swap, a wrong static or another subject's trial 33-69 mm).
+    marker_rms_m: each landmark's and technical marker's RMS beyond its static residual
+        (real trials: at most 38 mm; the faults' worst markers 70-306 mm).
+    gross_error_m, max_gross_fraction: a landmark or technical marker this far off is a swap,
+        a mislabel or a marker off its place; at most this fraction of frames may hold one
+        (real trials 0-0.2 %; the faults 28-100 %).
+    swap_min_error_m, swap_ratio, swap_frames: two markers each this far off and nearer the
+        other's model marker than `swap_ratio` of their own error are swapped; a swap of
+        `swap_frames` frames or more fails.
+    static_rms_m, static_max_m: the fixed landmarks' static fit after placement (OpenSim).
     max_unfilled_gaps: gaps of marker-set markers that cleaning left missing.
     max_flagged_fraction: fraction of frames carrying any of `flags`.
-    flags: FrameFlag names that count as flagged (FILLED_MARKERS, RESOLVED are informative).
+    flags: FrameFlag names that count as flagged (HIGH_ERROR, a marker beyond 4 cm, the class
+        checks replace; FILLED_MARKERS and RESOLVED are informative).
     culprit_fraction: share of a frame's largest error a marker needs to be named (0..1).
     merge_frames: ranges of one marker at most this many frames apart are reported as one.
     """
 
-    rms_mean_m: float = 0.02
-    max_error_m: float = 0.04
+    landmark_rms_m: float = 0.025
+    marker_rms_m: float = 0.05
+    gross_error_m: float = 0.10
+    max_gross_fraction: float = 0.02
+    swap_min_error_m: float = 0.03
+    swap_ratio: float = 0.5
+    swap_frames: int = 3
+    static_rms_m: float = 0.01
+    static_max_m: float = 0.02
     max_unfilled_gaps: int = 0
     max_flagged_fraction: float = 0.05
-    flags: tuple[str, ...] = ("NOT_SOLVED", "UNDERDETERMINED", "HIGH_ERROR", "NOT_CONVERGED")
+    flags: tuple[str, ...] = ("NOT_SOLVED", "UNDERDETERMINED", "NOT_CONVERGED")
     culprit_fraction: float = 0.5
     merge_frames: int = 2
 
 
 @dataclass(frozen=True)
-class Check:
-    """One criterion: value against limit (unit "m", "gaps" or "fraction"; value None = no data).
-
-    markers: markers responsible when failing, worst first; ranges: where it happens;
-    also: markers above the limit that were not named (pulled along by the fit).
-    """
-
-    name: str
-    passed: bool
-    value: float | None
-    limit: float
-    unit: str
-    summary: str
-    markers: tuple[str, ...] = ()
-    ranges: tuple[FrameRange, ...] = ()
-    also: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
 class Verdict:
     """The checks of one trial; model_filled_samples: marker samples placed from the solved
-    pose after the IK (markers.clean.json), which the gap check counts as filled."""
+    pose after the IK (markers.clean.json), which the gap check counts as filled; judged:
+    every marker with its class, RMS, static residual and result, worst first."""
 
     subject: str
     trial: str
@@ -74,6 +94,7 @@ class Verdict:
     first_frame: int
     model_filled_samples: int = 0
     start_time_s: float = 0.0  # the first sample's time on the trial's clock (s)
+    judged: tuple[MarkerJudgement, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -87,71 +108,6 @@ class Verdict:
     def markers(self) -> tuple[str, ...]:
         """Markers named by the failing checks, in check order, without repeats."""
         return tuple(dict.fromkeys(m for c in self.failed for m in c.markers))
-
-
-def _mm(value_m: float | None) -> str:
-    return "n/a" if value_m is None else f"{value_m * 1000:.1f} mm"
-
-
-def _ranked(ranges: list[FrameRange]) -> tuple[str, ...]:
-    """Markers of the ranges, most frames first (ties: largest peak first)."""
-    frames: dict[str, int] = {}
-    peaks: dict[str, float] = {}
-    for r in ranges:
-        frames[r.marker] = frames.get(r.marker, 0) + r.frames
-        peaks[r.marker] = max(peaks.get(r.marker, 0.0), np.nan_to_num(r.peak_m))
-    return tuple(sorted(frames, key=lambda m: (-frames[m], -peaks[m])))
-
-
-def rms_check(trial: TrialData, t: Thresholds) -> Check:
-    """Mean per-frame RMS; failing names the markers of largest RMS and the frames above it.
-
-    Named: markers whose RMS over the trial is above the limit and at least culprit_fraction
-    of the worst marker's.
-    """
-    rms = trial.frame_rms_m
-    value = float(np.nanmean(rms)) if np.isfinite(rms).any() else None
-    passed = value is not None and value <= t.rms_mean_m
-    per_marker = trial.per_marker_rms_m()
-    worst = sorted(per_marker, key=per_marker.get, reverse=True)
-    markers: tuple[str, ...] = ()
-    ranges: tuple[FrameRange, ...] = ()
-    also: tuple[str, ...] = ()
-    if not passed and worst:
-        floor = max(t.rms_mean_m, t.culprit_fraction * per_marker[worst[0]])
-        markers = tuple(m for m in worst if per_marker[m] >= floor) or (worst[0],)
-        also = tuple(m for m in worst if t.rms_mean_m < per_marker[m] < floor)
-        high = np.nan_to_num(rms, nan=0.0) > t.rms_mean_m
-        ranges = tuple(
-            FrameRange(a, b, "", float(np.nanmax(rms[a:b])))
-            for a, b in runs(high, merge_frames=t.merge_frames)
-        )
-    summary = f"mean marker RMS {_mm(value)} (limit {_mm(t.rms_mean_m)})"
-    return Check(
-        "marker_rms_mean", passed, value, t.rms_mean_m, "m", summary, markers, ranges, also
-    )
-
-
-def max_check(trial: TrialData, t: Thresholds) -> Check:
-    """Largest marker error; failing names the culprit markers per frame range."""
-    errors = trial.errors_m
-    finite = np.isfinite(errors)
-    value = float(errors[finite].max()) if finite.any() else None
-    passed = value is not None and value <= t.max_error_m
-    e = np.where(finite, errors, 0.0)
-    high = e > t.max_error_m
-    culprit = high & (e >= t.culprit_fraction * e.max(axis=1, initial=0.0)[:, None])
-    ranges = marker_ranges(culprit, errors, trial.marker_names, merge_frames=t.merge_frames)
-    markers = _ranked(ranges)
-    also = tuple(
-        trial.marker_names[k]
-        for k in np.argsort(-high.sum(axis=0), kind="stable")
-        if high[:, k].any() and trial.marker_names[k] not in markers
-    )
-    summary = f"largest marker error {_mm(value)} (limit {_mm(t.max_error_m)})"
-    return Check(
-        "marker_max", passed, value, t.max_error_m, "m", summary, markers, tuple(ranges), also
-    )
 
 
 def unfilled_gap_check(trial: TrialData, t: Thresholds) -> Check:
@@ -172,7 +128,7 @@ def unfilled_gap_check(trial: TrialData, t: Thresholds) -> Check:
     value = len(ranges)
     passed = value <= t.max_unfilled_gaps
     summary = f"{value} gap(s) left unfilled (limit {t.max_unfilled_gaps})"
-    markers = () if passed else _ranked(ranges)
+    markers = () if passed else ranked_markers(ranges)
     return Check(
         "unfilled_gaps", passed, float(value), t.max_unfilled_gaps, "gaps", summary, markers,
         tuple(ranges),
@@ -204,12 +160,23 @@ def flagged_check(trial: TrialData, t: Thresholds) -> Check:
 def evaluate(trial: TrialData, thresholds: Thresholds | None = None) -> Verdict:
     """The verdict of a trial against thresholds (defaults: Thresholds())."""
     t = thresholds or Thresholds()
-    checks = tuple(f(trial, t) for f in (rms_check, max_check, unfilled_gap_check, flagged_check))
+    judged = judge_markers(trial, t.marker_rms_m)
+    # most specific first: the markers named by the first failing checks lead the list
+    checks = (
+        static_fit_check(trial, t),
+        swap_check(trial, t),
+        gross_error_check(trial, t),
+        marker_rms_check(judged, t.marker_rms_m),
+        landmark_rms_check(trial, t.landmark_rms_m, t.culprit_fraction, t.merge_frames),
+        unfilled_gap_check(trial, t),
+        flagged_check(trial, t),
+    )
     model = int(trial.clean.get("gap_summary", {}).get("model_filled_samples", 0))
     start = float(trial.time_s[0]) if len(trial.time_s) else 0.0
     return Verdict(
-        trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model, start
-    )
+        trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model, start,
+        judged,
+    )  # fmt: skip
 
 
 def check_dict(
@@ -253,4 +220,10 @@ def verdict_dict(verdict: Verdict) -> dict:
         "frame_numbering": "index: 0-based sample; frame: as stored (first_frame + index)",
         "thresholds": dataclasses.asdict(verdict.thresholds),
         "checks": [check_dict(c, **kw) for c in verdict.checks],
-    }
+        "markers_by_class": [
+            {"marker": j.name, "kind": j.kind, "rms_m": j.rms_m, "static_error_m": j.static_m,
+             "beyond_static_m": j.beyond_static_m, "limit_m": j.limit_m, "passed": j.passed,
+             "note": j.note}
+            for j in verdict.judged
+        ],
+    }  # fmt: skip

@@ -10,7 +10,7 @@
   var SIDE_NAME = {r: "right", l: "left", "": "trunk"};
   var ERR = [["#2e7d32", "error < " + data.guides_mm[0] + " mm"],
              ["#ef8f00", data.guides_mm[0] + "-" + data.guides_mm[1] + " mm"],
-             ["#c62828", "error > " + data.guides_mm[1] + " mm (above the max guideline)"]];
+             ["#c62828", "error > " + data.guides_mm[1] + " mm (a gross error)"]];
   var n = data.samples.length, current = 0, playing = false;
   var markers = data.markers, video = data.video;
 

@@ -15,6 +15,7 @@ from importlib import resources
 import numpy as np
 
 from roofing_pipeline.report.html import esc
+from roofing_pipeline.report.marker_checks import gross_frames
 from roofing_pipeline.report.reprojection import SKELETON
 from roofing_pipeline.report.trial_data import TrialData
 from roofing_pipeline.report.verdict import Thresholds
@@ -70,13 +71,17 @@ def _flag_names(bits: dict[str, int], value: int) -> str:
 
 
 def flagged_samples(trial: TrialData, thresholds: Thresholds) -> list[dict]:
-    """Every sample carrying one of the verdict's flags: sample index, time (s), names."""
+    """Every sample the verdict blames: carrying one of its flags, or with a landmark or
+    technical marker beyond its gross-error limit ("gross error"): index, time (s), names."""
     wanted = 0
     for name in thresholds.flags:
         wanted |= trial.flag_bits.get(name, 0)
-    hits = np.flatnonzero(trial.flags.astype(np.int64) & wanted)
+    bits = trial.flags.astype(np.int64) & wanted
+    gross = gross_frames(trial, thresholds.gross_error_m)
+    hits = np.flatnonzero((bits != 0) | gross)
     return [{"sample": int(s), "t": round(float(trial.time_s[s]), 4),
-             "flags": _flag_names(trial.flag_bits, int(trial.flags[s]) & wanted)}
+             "flags": ", ".join(filter(None, (_flag_names(trial.flag_bits, int(bits[s])),
+                                              "gross error" if gross[s] else "")))}
             for s in hits]  # fmt: skip
 
 
@@ -106,7 +111,7 @@ def viewer_payload(
         "keypoints_mm": _mm(trial.keypoints_lab_m[s]),
         "bounds_mm": _bounds_mm(trial.keypoints_lab_m[s],
                                 trial.measured_lab_m[s] if has_markers else None),
-        "guides_mm": [thresholds.rms_mean_m * 1000, thresholds.max_error_m * 1000],
+        "guides_mm": [thresholds.landmark_rms_m * 1000, thresholds.gross_error_m * 1000],
         "flagged": flagged_samples(trial, thresholds),
         "frame_rms_mm": [None if v != v else round(v * 1000, 2) for v in trial.frame_rms_m[s]],
         "frame_max_mm": [None if v != v else round(v * 1000, 2) for v in trial.frame_max_m[s]],
