@@ -13,14 +13,18 @@ scaled on its stillest second), with the default model (pose2sim) and its Plug-i
   (what any rigid segment could reach), the mean error direction of the trunk and arm markers
   (the trunk pulled down towards the arms), the shoulder centre the movement's elbows turn
   about against the model's;
+- with --opensim: OpenSim 4.6's IK tool on the same subject model, markers and weights (the
+  solver is not the cause: it gives the same marker RMS);
 - with --verdicts: the verdict of the real trials, OpenSim's Gait2354 walk and planted faults
   (a marker swap, a wrong static, a trial of another subject).
-Usage: .venv/bin/python scripts/pig_breakdown.py [--before OLD.toml] [--verdicts] [--work DIR]
+Usage: .venv/bin/python scripts/pig_breakdown.py [--before OLD.toml] [--verdicts] [--opensim]
+[--work DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -78,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", type=Path, help="another Plug-in Gait set to compare")
     parser.add_argument("--verdicts", action="store_true", help="real trials and faults")
+    parser.add_argument("--opensim", action="store_true", help="OpenSim's IK of the same inputs")
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="pig_breakdown_"))
@@ -104,6 +109,14 @@ def main(argv: list[str] | None = None) -> int:
     for label in sets:
         ev.print_error_directions(runs[f"pycgm {label}"][1], label)
     ev.print_shoulder_centres(PYCGM[1], subject)
+    if args.opensim:
+        print("## OpenSim 4.6's IK tool on the same model, markers and weights (pycgm)\n")
+        for label in sets:
+            subject, trial = runs[f"pycgm {label}"]
+            theirs = ev.opensim_ik_rms(subject, PYCGM[1], work / label / "opensim")
+            ours = json.loads((trial / "ik_report.json").read_text())["marker_rms_mean_m"]
+            print(f"{label}: OpenSim {theirs * 1000:.1f} mm, ours {ours * 1000:.1f} mm")
+        print()
     if args.verdicts:
         import pig_faults
 

@@ -226,3 +226,27 @@ def print_shoulder_centres(trial: Path, subject: Path) -> None:
               f"movement - model: forward {dx:.0f}, up {dy:.0f}, right {dz:.0f} mm "
               f"(fit RMS {np.sqrt(np.mean(fit.fun ** 2)) * 1000:.1f} mm)")  # fmt: skip
     print()
+
+
+def opensim_ik_rms(subject: Path, trial: Path, work: Path) -> float:
+    """Mean per-frame marker RMS (m) of OpenSim 4.6's IK tool on the subject's model.osim and
+    the trial, with the subject's marker set as its task set (a child process: the solver is
+    not the cause when this equals ours)."""
+    import osim_trials as ot
+    from opensim_oracle import call
+
+    work.mkdir(parents=True, exist_ok=True)
+    _, rate, frames = ot.lab_to_ground_trc(trial, work / "trial_ground.trc")
+    mot = work / "opensim_ik.mot"
+    setup = ot.ik_setup_from_markerset(
+        subject / "markerset.toml", mot, model=subject / "model.osim",
+        trc=work / "trial_ground.trc", time_range_s=(0.0, (frames - 1) / rate), accuracy=1e-8,
+    )  # fmt: skip
+    call([{"op": "ik", "setup": str(setup)}])
+    tracked = [m.name for m in markerset(subject).markers if m.weight > 0]
+    model = call([{"op": "mot_markers", "model": str(subject / "model.osim"), "mot": str(mot),
+                   "markers": tracked}])[0]  # fmt: skip
+    measured = _positions(trial, tracked) @ R_MODEL_LAB.T  # ground, as OpenSim's markers
+    errors = np.stack([np.linalg.norm(np.asarray(model[n]) - measured[:, k], axis=1)
+                       for k, n in enumerate(tracked)], axis=1)  # fmt: skip
+    return float(np.nanmean(np.sqrt(np.nanmean(errors**2, axis=1))))
