@@ -45,16 +45,16 @@ class Thresholds:
     (Gait2354's acromia sit 62-78 mm off in OpenSim), so the IK limits apply by class and were
     set on real trials with a margin (docs/report.md: the figures behind them):
 
-    landmark_rms_m: mean over frames of the landmarks' per-frame RMS (real trials 7-21 mm;
-        a swap, a wrong static or another subject's trial 33-69 mm).
+    landmark_rms_m: mean over frames of the landmarks' per-frame RMS (real trials 6-21 mm;
+        a swap, a wrong static or another subject's trial 30-69 mm).
     marker_rms_m: each landmark's and technical marker's RMS beyond its static residual
-        (real trials: at most 38 mm; the faults' worst markers 70-306 mm).
+        (real trials: at most 37 mm; the faults' worst markers 136-306 mm).
     gross_error_m, max_gross_fraction: a landmark or technical marker this far off is a swap,
         a mislabel or a marker off its place; at most this fraction of frames may hold one
-        (real trials 0-0.2 %; the faults 28-100 %).
-    swap_min_error_m, swap_ratio, swap_frames: two markers each this far off and nearer the
-        other's model marker than `swap_ratio` of their own error are swapped; a swap of
-        `swap_frames` frames or more fails.
+        (real trials 0-0.5 %; the faults 32-100 %).
+    swap_min_error_m, swap_ratio, swap_frames: two markers each at least this far off their
+        own model marker and within `swap_ratio` of that of the other's are swapped; a swap of
+        `swap_frames` frames or more fails (real trials: 1 frame at most; the swaps 98-323).
     static_rms_m, static_max_m: the fixed landmarks' static fit after placement (OpenSim).
     max_unfilled_gaps: gaps of marker-set markers that cleaning left missing.
     max_flagged_fraction: fraction of frames carrying any of `flags`.
