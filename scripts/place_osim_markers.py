@@ -62,12 +62,17 @@ RFHD LFHD head 0.085,0.11,0.055 5/1 T:technical head band, front, above the temp
 RBHD LBHD head -0.06,0.12,0.05 5/1 T:technical head band, back
 """
 
-# What the report says of the markers the model cannot follow (right name: both sides).
+# What the report says of the markers the model cannot follow, or follows only in part (right
+# name: both sides).
 PLUG_IN_GAIT_NOTES = {
     "RSHO": "no shoulder girdle: the acromion rides on the rigid torso, while on the subject it "
     "rises and moves 3-8 cm over the thorax with the arm",
     "RBAK": "on the scapula, which the model lacks: it slides over the rigid torso as the arm "
     "moves",
+    "T10": "on the lower thorax: the model's trunk is one body bending at L5-S1 only, so thoracic "
+    "bending moves T10 and STRN against C7 and CLAV (4-15 mm on the shared trials)",
+    "STRN": "on the lower thorax: the model's trunk is one body bending at L5-S1 only, so "
+    "thoracic bending moves T10 and STRN against C7 and CLAV (4-15 mm on the shared trials)",
 }
 
 # The placer's assumed static pose: coordinates no fixed marker tells, held at their neutral
