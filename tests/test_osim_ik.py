@@ -8,8 +8,8 @@ with the same marker weights (the shared IK setup's, its coordinate task left ou
 IK alone (tests/test_osim_scale.py tests scaling).
 Figures measured on this machine (seeds 2, 3), mean over the frames and the 33 angles the
 markers determine (neck and toes have no weighted marker), and over the 14 keypoint joints:
-- 1 mm noise: ours 0.19 deg, 0.44 mm; OpenSim 0.58 deg, 0.88 mm.
-- 2 mm noise + 8 mm soft tissue: ours 1.03 deg, 2.52 mm; OpenSim 1.10 deg, 2.77 mm. Our
+- 1 mm noise: ours 0.19 deg, 0.44 mm; OpenSim 0.52 deg, 0.91 mm.
+- 2 mm noise + 8 mm soft tissue: ours 0.99 deg, 2.50 mm; OpenSim 1.04 deg, 2.76 mm. Our
   objective is below OpenSim's in every frame (OpenSim stops 0-3 % above the minimum, which
   smooths its path); our default 20 Hz low-pass of the markers is what makes ours closer.
 """
@@ -133,7 +133,7 @@ def _errors(solved: dict, label: str) -> dict[str, float]:
 
 def test_one_millimetre_noise_within_half_a_degree_and_two_millimetres(solved):
     e = _errors(solved, "noise1")
-    # measured: ours 0.19 deg, 0.44 mm; OpenSim's IK tool 0.58 deg, 0.88 mm
+    # measured: ours 0.19 deg, 0.44 mm; OpenSim's IK tool 0.52 deg, 0.91 mm
     assert e["ours_deg"] < 0.5, e
     assert e["ours_mm"] < 2.0, e
     assert e["ours_deg"] <= e["opensim_deg"] and e["ours_mm"] <= e["opensim_mm"], e
@@ -141,7 +141,7 @@ def test_one_millimetre_noise_within_half_a_degree_and_two_millimetres(solved):
 
 def test_soft_tissue_at_least_as_close_to_the_truth_as_opensim(solved):
     e = _errors(solved, "tissue")
-    # measured: ours 1.03 deg, 2.52 mm; OpenSim's IK tool 1.10 deg, 2.77 mm
+    # measured: ours 0.99 deg, 2.50 mm; OpenSim's IK tool 1.04 deg, 2.76 mm
     assert e["ours_deg"] <= e["opensim_deg"], e
     assert e["ours_mm"] <= e["opensim_mm"], e
     assert e["ours_deg"] < 1.1 and e["ours_mm"] < 2.7, e

@@ -180,9 +180,9 @@ def test_finite_constraint_weight_solves_as_opensim_does(trial, opensim):
         np.testing.assert_array_equal(ours[beta], ours[knee])
     angles = [n for n in theirs if trial["rotational"][n] and n not in ours["_undetermined"]]
     diff = {n: float(np.rad2deg(np.abs(_wrap(ours[n] - theirs[n]))).max()) for n in angles}
-    # Measured: 0.3 deg at most in pronation, 0.09 deg in humeral rotation (the flat
+    # Measured: 0.34 deg at most in pronation, 0.08 deg in humeral rotation (the flat
     # directions, forearm markers only; OpenSim stops short there, tests/test_osim_scale.py),
-    # 0.013 deg at most elsewhere.
+    # 0.012 deg at most elsewhere.
     flat = ("pro_sup_", "arm_rot_")
     assert max(v for n, v in diff.items() if not n.startswith(flat)) < 0.05, diff
     assert max(diff.values()) < 0.5, diff
