@@ -17,7 +17,8 @@ wrist marker (the wrist's predicted sd in and out of the gap, errors within 2 sd
 the error of interpolating between anchors (against a covariance at every frame); and, on the
 real recordings, the noise levels and the frames with the largest predicted uncertainty.
 Usage: .venv/bin/python scripts/calibrate_uncertainty.py [--frames 1200] [--work DIR]
-[--quick] (OpenSim runs in a child process: scripts/opensim_oracle.py.)
+[--quick] [--real: the real recordings only] (OpenSim runs in a child process:
+scripts/opensim_oracle.py.)
 """
 
 from __future__ import annotations
@@ -267,7 +268,8 @@ def real_trials(work: Path) -> None:
     _cli("scale", str(real / "ktk" / "kinematics_tennis_serve.c3d"), "--markerset",
          "plug_in_gait", "-o", str(ktk))  # fmt: skip
     print("\n### real recordings (pose2sim, Plug-in Gait markers)\n")
-    for label, trial, subj in (("pycgm movement", real / "pycgm" / "Movement_trial.c3d", subject),
+    for label, trial, subj in (("pycgm static", real / "pycgm" / "Static_trial.c3d", subject),
+                               ("pycgm movement", real / "pycgm" / "Movement_trial.c3d", subject),
                                ("ktk serve, RSHO gaps", serve, ktk)):  # fmt: skip
         out = work / ("real_" + label.split(",")[0].replace(" ", "_"))
         if out.exists():
@@ -284,6 +286,10 @@ def real_trials(work: Path) -> None:
             markers = [n.decode() for n in h5["marker_names"][:]]
         worst = np.nanmax(sd, axis=1)
         top = np.argsort(-np.nan_to_num(worst))[:5]
+        p50, p95, p100 = np.nanpercentile(worst, [50, 95, 100])
+        print(f"{label}: {len(worst)} frames; a frame's largest keypoint sd (3D): median "
+              f"{p50:.1f} mm, 95th percentile {p95:.1f} mm, max {p100:.1f} mm; frames above "
+              + ", ".join(f"{x} mm {np.mean(worst > x):.1%}" for x in (10, 20, 30, 50)))
         print(f"{label}: noise measured {1000 * levels['measured']['sd_m']:.1f} mm, filled "
               f"{1000 * levels['filled']['sd_m']:.1f} mm ({levels['filled']['samples']} "
               f"filled samples); keypoint sd (3D) median {np.nanmedian(sd):.1f} mm, per "
@@ -304,10 +310,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=1200)
     parser.add_argument("--work", type=Path)
     parser.add_argument("--quick", action="store_true", help="pose2sim, low-pass on, only")
+    parser.add_argument("--real", action="store_true", help="the real recordings only")
     args = parser.parse_args(argv)
     work = args.work or Path(tempfile.mkdtemp(prefix="calibrate_uncertainty_"))
     work.mkdir(parents=True, exist_ok=True)
-    for which in ("pose2sim",) if args.quick else ("pose2sim", "rajagopal"):
+    models = () if args.real else ("pose2sim",) if args.quick else ("pose2sim", "rajagopal")
+    for which in models:
         model = make_model(work, which, args.frames)
         calibration_tables(model, args.quick)
         if which == "pose2sim":

@@ -243,3 +243,42 @@ def test_html_escapes_text_but_not_markup():
     assert esc('<a href="x">') == "&lt;a href=&quot;x&quot;&gt;"
     html = table(("a", "b"), [("<b>", Markup("<i>ok</i>"))])
     assert "&lt;b&gt;" in html and "<i>ok</i>" in html
+
+
+def test_the_error_bars_row_counts_frames_above_the_limit_and_names_the_keypoint():
+    """uncertain_frames: a frame's largest keypoint sd in 3D against 30 mm; no row for a
+    trial solved without error bars."""
+    F = 100
+    trial = make_trial(np.full((F, 3), 0.005))
+    assert "uncertain_frames" not in {c.name for c in evaluate(trial).checks}
+    sd = np.full((F, 3, 3), 0.01 / np.sqrt(3))  # 10 mm in 3D everywhere
+    sd[40:50, 2] = 0.04 / np.sqrt(3)  # 40 mm on the third keypoint for 10 frames
+    sd[45, 2] = 0.05 / np.sqrt(3)
+    sd[90:] = np.nan  # not solved: not counted
+    trial = dataclasses.replace(trial, keypoints_sd_m=sd)
+    check = {c.name: c for c in evaluate(trial).checks}["uncertain_frames"]
+    assert check.value == pytest.approx(10 / 90) and not check.passed
+    (r,) = check.ranges
+    assert (r.start, r.stop, r.note) == (40, 50, KEYPOINTS[2])
+    assert r.peak_m == pytest.approx(0.05)
+    assert "10 of 90 solved frames" in check.summary and "largest 50.0 mm" in check.summary
+    relaxed = dataclasses.replace(Thresholds(), uncertain_keypoint_sd_m=0.06)
+    assert {c.name: c for c in evaluate(trial, relaxed).checks}["uncertain_frames"].passed
+
+
+def test_the_joint_angle_plot_shades_two_sd_about_each_angle():
+    F = 50
+    trial = make_trial(np.full((F, 3), 0.005))
+    sd = np.full((F, 3, 3), 1.5)
+    trial = dataclasses.replace(trial, zxy_sd_deg=sd)
+    spec = fig_trajectories.keypoint_angle_figure(trial).spec
+    bands = [t for t in spec["data"] if t.get("fill") == "tonexty"]
+    lines = [t for t in spec["data"] if t.get("name") == "IK"]
+    assert len(bands) == len(lines) == 7  # 3 + 1 (hinge) + 3 panels
+    i = spec["data"].index(bands[0])
+    lower, upper, line = spec["data"][i - 1], bands[0], spec["data"][i + 1]
+    np.testing.assert_allclose(np.array(upper["y"]) - np.array(lower["y"]), 6.0, atol=0.02)
+    np.testing.assert_allclose(np.array(upper["y"]) - np.array(line["y"]), 3.0, atol=0.02)
+    assert upper["name"] == "IK \u00b1 2 sd" and upper["showlegend"]
+    assert not any(t.get("fill") for t in fig_trajectories.keypoint_angle_figure(
+        make_trial(np.full((F, 3), 0.005))).spec["data"])  # fmt: skip

@@ -21,11 +21,14 @@ ZXY_AXES = ("Z", "X", "Y")  # order of rotations/zxy_deg
 
 @dataclass(frozen=True)
 class Series:
-    """One line: label ("IK", "truth", "reference"), time (s) and values (display units)."""
+    """One line: label ("IK", "truth", "reference"), time (s) and values (display units);
+    sd: its standard deviation per sample (display units; None: no error bars), drawn as a
+    band of +- BAND_SD sd (interactive.band)."""
 
     label: str
     time_s: np.ndarray
     values: np.ndarray
+    sd: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,8 @@ def keypoint_angle_panels(trial: TrialData, truth: TruthData | None = None) -> l
         row = []
         for a in (0,) if trial.hinge[k] else (0, 1, 2):
             dof = "flexion (Z)" if trial.hinge[k] else ZXY_AXES[a]
-            series = [Series("IK", trial.time_s, trial.zxy_deg[:, k, a])]
+            sd = None if trial.zxy_sd_deg is None else trial.zxy_sd_deg[:, k, a]
+            series = [Series("IK", trial.time_s, trial.zxy_deg[:, k, a], sd)]
             if name in truth_zxy:
                 series.append(Series("truth", truth.time_s, truth_zxy[name][:, a]))
             row.append(Panel(f"{name} {dof}", "angle (deg)", tuple(series)))

@@ -62,6 +62,31 @@ def line(
     return trace
 
 
+# Error bands: +- 2 sd, where about 95 % of the truth falls (calibrated: README).
+BAND_SD = 2.0
+BAND_COLOUR = "rgba(31, 119, 180, 0.2)"  # the IK line's colour, faint
+
+
+def band(label: str, time_s, values, sd, *, step: int, digits: int, axes: str,
+         legend: bool) -> list[dict]:  # fmt: skip
+    """Two traces drawing values +- BAND_SD sd as a filled band under a series' line: the
+    lower edge, then the upper one filled down to it (no hover: the line has the values)."""
+    lower, upper = (np.asarray(values) + k * BAND_SD * np.asarray(sd) for k in (-1, 1))
+    name = f"{label} \u00b1 {BAND_SD:g} sd"
+    traces = []
+    for edge, fill in ((lower, "none"), (upper, "tonexty")):
+        trace = {
+            "type": "scatter", "mode": "lines", "name": name, "legendgroup": name,
+            "showlegend": legend and fill != "none", "x": _values(time_s, step, 3),
+            "y": _values(edge, step, digits), "line": {"width": 0}, "fill": fill,
+            "fillcolor": BAND_COLOUR, "hoverinfo": "skip",
+        }  # fmt: skip
+        if axes:
+            trace["xaxis"], trace["yaxis"] = f"x{axes}", f"y{axes}"
+        traces.append(trace)
+    return traces
+
+
 def _y_range(panel, ylabel: str) -> list[float] | None:
     """Keep a constant (or numerically zero) series from filling the axes with noise."""
     values = np.concatenate([s.values[np.isfinite(s.values)] for s in panel.series])
@@ -117,6 +142,10 @@ def trajectory_plot(rows: Sequence[Sequence], *, alt: str) -> InteractiveFigure:
             annotations.append(axes.pop("annotation"))
             layout.update(axes)
             for s in panel.series:
+                if s.sd is not None:  # the band first, under its line
+                    traces += band(s.label, s.time_s, s.values, s.sd, step=step,
+                                   digits=DIGITS.get(panel.ylabel, 2),
+                                   axes="" if k == 1 else str(k), legend=k == 1)  # fmt: skip
                 traces.append(
                     line(
                         s.label,

@@ -29,6 +29,8 @@ class TrialData:
         before the units attribute: by name, *_tx/ty/tz in m). report, clean: the JSON reports.
     measured_lab_m, model_markers_lab_m: (F, M, 3) IK targets (cleaned markers) and model
         markers in the lab frame (m); None in an ik.h5 written before they were stored.
+    zxy_sd_deg: (F, K, 3) sd of zxy_deg; keypoints_sd_m: (F, K, 3) sd of keypoints_lab_m per
+        lab axis: ik.h5 uncertainty/ (None: the trial was solved without error bars).
     """
 
     folder: Path
@@ -55,6 +57,8 @@ class TrialData:
     clean: dict
     measured_lab_m: np.ndarray | None = None
     model_markers_lab_m: np.ndarray | None = None
+    zxy_sd_deg: np.ndarray | None = None
+    keypoints_sd_m: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -150,6 +154,8 @@ def _read_h5(path: Path) -> dict:
                 "coordinate_units": _units(h5["coordinates"]),
                 "measured_lab_m": _optional(h5, "markers/measured_lab_m"),
                 "model_markers_lab_m": _optional(h5, "markers/model_lab_m"),
+                "zxy_sd_deg": _optional(h5, "uncertainty/rotations_zxy_sd_deg"),
+                "keypoints_sd_m": _optional(h5, "uncertainty/keypoints_sd_m"),
             }
     except (OSError, KeyError) as exc:
         raise InputFileError(path, f"not a readable ik.h5 ({exc})") from None

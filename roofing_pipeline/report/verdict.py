@@ -28,6 +28,7 @@ from roofing_pipeline.report.marker_checks import (
 from roofing_pipeline.report.ranges import FrameRange, runs
 from roofing_pipeline.report.swaps import swap_check
 from roofing_pipeline.report.trial_data import TrialData
+from roofing_pipeline.report.uncertainty_check import uncertainty_check
 
 __all__ = ["Check", "MarkerJudgement", "Thresholds", "Verdict", "evaluate", "verdict_dict"]
 
@@ -62,6 +63,11 @@ class Thresholds:
         checks replace; FILLED_MARKERS and RESOLVED are informative).
     culprit_fraction: share of a frame's largest error a marker needs to be named (0..1).
     merge_frames: ranges of one marker at most this many frames apart are reported as one.
+    uncertain_keypoint_sd_m, max_uncertain_fraction: at most this fraction of the solved
+        frames may have a keypoint whose sd (3D: sqrt of its covariance's trace, ik.h5
+        uncertainty/) exceeds this (real trials, pycgm static, movement, ktk serve: a frame's
+        largest 6.6, 17.9 and 23.3 mm median, 32.8 mm at most; 0, 0 and 1.6 % of frames above
+        30 mm). Only for trials solved with error bars (ik --uncertainty).
     """
 
     landmark_rms_m: float = 0.025
@@ -78,6 +84,8 @@ class Thresholds:
     flags: tuple[str, ...] = ("NOT_SOLVED", "UNDERDETERMINED", "NOT_CONVERGED")
     culprit_fraction: float = 0.5
     merge_frames: int = 2
+    uncertain_keypoint_sd_m: float = 0.03
+    max_uncertain_fraction: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -171,6 +179,8 @@ def evaluate(trial: TrialData, thresholds: Thresholds | None = None) -> Verdict:
         unfilled_gap_check(trial, t),
         flagged_check(trial, t),
     )
+    uncertain = uncertainty_check(trial, t)  # with error bars only
+    checks += (uncertain,) if uncertain is not None else ()
     model = int(trial.clean.get("gap_summary", {}).get("model_filled_samples", 0))
     start = float(trial.time_s[0]) if len(trial.time_s) else 0.0
     return Verdict(
