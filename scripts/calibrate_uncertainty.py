@@ -287,9 +287,11 @@ def real_trials(work: Path) -> None:
         worst = np.nanmax(sd, axis=1)
         top = np.argsort(-np.nan_to_num(worst))[:5]
         p50, p95, p100 = np.nanpercentile(worst, [50, 95, 100])
-        print(f"{label}: {len(worst)} frames; a frame's largest keypoint sd (3D): median "
-              f"{p50:.1f} mm, 95th percentile {p95:.1f} mm, max {p100:.1f} mm; frames above "
-              + ", ".join(f"{x} mm {np.mean(worst > x):.1%}" for x in (10, 20, 30, 50)))
+        print(
+            f"{label}: {len(worst)} frames; a frame's largest keypoint sd (3D): median "
+            f"{p50:.1f} mm, 95th percentile {p95:.1f} mm, max {p100:.1f} mm; frames above "
+            + ", ".join(f"{x} mm {np.mean(worst > x):.1%}" for x in (10, 20, 30, 50))
+        )
         print(f"{label}: noise measured {1000 * levels['measured']['sd_m']:.1f} mm, filled "
               f"{1000 * levels['filled']['sd_m']:.1f} mm ({levels['filled']['samples']} "
               f"filled samples); keypoint sd (3D) median {np.nanmedian(sd):.1f} mm, per "

@@ -110,6 +110,9 @@ def test_settings_rerun_the_steps_they_shape(settled, edit, expected):
     if edit.startswith("refine"):
         assert edit in text
         text = text.replace(edit, "refine_iterations = 5")
+    elif edit.split("\n")[0] in text:  # the table is there (the shared session's [settings.ik])
+        header, line = edit.split("\n", 1)
+        text = text.replace(header + "\n", f"{header}\n{line}\n", 1)
     else:
         text += "\n" + edit + "\n"
     toml.write_text(text)
