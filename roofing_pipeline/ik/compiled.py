@@ -5,7 +5,7 @@ far more than evaluating the residual of one frame. Generating C once per model 
 compiling it with the system C compiler and calling it through ctypes removes that overhead.
 Compiled libraries are cached by a hash of the generated source. CasADi is imported only to
 compile, so worker processes that merely evaluate start fast. NativeLM runs the per-frame
-Levenberg-Marquardt loop itself in C (lm_c), on the buffers of a compiled residual.
+Levenberg-Marquardt loop itself in C (ik_lm.c), on the buffers of a compiled residual.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -97,13 +98,18 @@ def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2"
 _NATIVE: dict[Path, ctypes.CDLL] = {}
 
 
+def package_c_source(name: str) -> str:
+    """A C source shipped in this package (roofing_pipeline/ik/NAME)."""
+    return resources.files("roofing_pipeline.ik").joinpath(name).read_text()
+
+
 def native_library(cache_dir: Path) -> ctypes.CDLL:
-    """lm_c's library (the LM loop, the warm tracking, row evaluation), built once per machine
+    """The library of ik_lm.c and ik_track.c (the LM loop, the warm tracking, row
+    evaluation; package data, one library as the second calls the first), built once per machine
     into `cache_dir` and loaded once per process."""
     if cache_dir not in _NATIVE:
-        from roofing_pipeline.ik import lm_c
-
-        lib = ctypes.CDLL(str(build_library(lm_c.NAME, lm_c.SOURCE, cache_dir, "-O3")))
+        source = "".join(package_c_source(name) for name in ("ik_lm.c", "ik_track.c"))
+        lib = ctypes.CDLL(str(build_library("ik_lm", source, cache_dir, "-O3")))
         for name, n_args in (("ik_lm_solve", 1), ("ik_track_warm", 2), ("ik_eval_rows", 1)):
             fn = getattr(lib, name)
             fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p] * n_args
@@ -225,7 +231,7 @@ class CompiledFunction:
 
 
 class NativeLM:
-    """FrameSolver's Levenberg-Marquardt loop run in C on a CompiledFunction (see lm_c).
+    """FrameSolver's Levenberg-Marquardt loop run in C on a CompiledFunction (see ik_lm.c).
 
     Slot 0 is the function's own buffers; slot 1 has its own pose inputs (p, R, x) and
     outputs (r, J, points), so a candidate step never overwrites the current iterate. After

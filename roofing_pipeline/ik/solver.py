@@ -112,7 +112,7 @@ class FrameSolver:
         """A step not worth evaluating: below the step tolerance, or its Gauss-Newton model
         decrease -(2 g.dx + dx^T H dx), from the damped system, below `share` of the
         relative cost tolerance (near a minimum it tracks the true decrease closely); a step
-        that a bound would clamp is always evaluated. As lm_c's loop."""
+        that a bound would clamp is always evaluated. As ik_lm.c's loop."""
         prob = self.problem
         moved = pose.coordinates + dx[6:]
         if np.any((moved < prob.lower) | (moved > prob.upper)):
@@ -154,7 +154,7 @@ class FrameSolver:
         while iteration < max_iterations:
             iteration += 1
             g = J.T @ r
-            if near and factor is not None:  # lm_c's test before forming the system
+            if near and factor is not None:  # ik_lm.c's test before forming the system
                 U, free_f, lam_f, h_f = factor
                 if np.array_equal(self._free_mask(pose, g), free_f):
                     step, _ = _dpotrs(U, -g[free_f])

@@ -1,4 +1,4 @@
-"""Warm-started frames solved in C, many per call (track_c's ik_track_warm).
+"""Warm-started frames solved in C, many per call (ik_track.c's ik_track_warm).
 
 A warm frame that needs no re-solve costs one LM solve in C; its Python bookkeeping (loading
 the frame, the marker errors, the local-minimum tests, the flags) cost as much again. The C

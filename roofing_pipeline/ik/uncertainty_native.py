@@ -3,7 +3,7 @@
 The kernel reads the Jacobians' nonzeros as the compiled functions write them (their `raw`
 rows) and computes what ik.uncertainty.covariances computes from dense arrays, for a small
 part of the work (the C file says how). Built once per machine into the IK cache, like
-lm_c's library; without a compiler the IK itself runs uncompiled and the uncertainty takes
+ik_lm.c's library; without a compiler the IK itself runs uncompiled and the uncertainty takes
 the NumPy path. NumPy and ctypes only (a worker's).
 """
 
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,9 @@ _LIBRARIES: dict[Path, ctypes.CDLL] = {}
 
 
 def kernel_source() -> str:
-    return resources.files("roofing_pipeline.ik").joinpath("uncertainty_kernel.c").read_text()
+    from roofing_pipeline.ik.compiled import package_c_source
+
+    return package_c_source("uncertainty_kernel.c")
 
 
 def kernel_library(cache_dir: Path) -> ctypes.CDLL:

@@ -1,11 +1,9 @@
-"""C source of the warm tracking loop and the row evaluator (compiled with lm_c's loop).
+/* The warm tracking loop and the row evaluator (compiled after ik_lm.c, in one library).
 
-ik_track_warm runs TrialTracker's warm frames rule for rule (track_native.py binds it);
-ik_eval_rows evaluates a compiled function on many rows (CompiledFunction.rows). Both are
-appended to lm_c.LOOP, whose static functions they call, and built as one library.
-"""
+   ik_track_warm runs TrialTracker's warm frames rule for rule (track_native.py binds it);
+   ik_eval_rows evaluates a compiled function on many rows (CompiledFunction.rows). Both are
+   appended to ik_lm.c, whose static functions they call, and built as one library. */
 
-SOURCE = r"""
 /* r's marker rows, sqrt_w (model point - target) per coordinate, as the residual function
    computes them: points, targets (3, M) column-major. */
 static void marker_rows(const double *points, const double *targets, const double *sqrt_w,
@@ -154,4 +152,3 @@ int ik_eval_rows(void *const *spec) {
     }
     return (int)F;
 }
-"""

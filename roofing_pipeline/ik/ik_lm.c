@@ -1,18 +1,13 @@
-"""C source of the per-frame Levenberg-Marquardt loop (see compiled.NativeLM).
+/* The per-frame Levenberg-Marquardt loop (compiled.NativeLM binds it); ik_track.c follows it
+   in one library.
 
-Written in C because, with the residual and Jacobian already compiled, the NumPy bookkeeping
-of one iteration (normal equations, bound mask, factorisation, step) cost five times the
-evaluation. It runs FrameSolver's projected LM rule for rule (solver.py explains each rule);
-only the summation order of the sums differs from NumPy's, a rounding-level difference.
-The residual is the CasADi-generated function, called through a pointer: this file does
-not depend on the model and compiles in a fraction of a second, once per machine.
-"""
+   Written in C because, with the residual and Jacobian already compiled, the NumPy bookkeeping
+   of one iteration (normal equations, bound mask, factorisation, step) cost five times the
+   evaluation. It runs FrameSolver's projected LM rule for rule (solver.py explains each rule);
+   only the summation order of the sums differs from NumPy's, a rounding-level difference.
+   The residual is the CasADi-generated function, called through a pointer: this file does
+   not depend on the model and compiles in a fraction of a second, once per machine. */
 
-from roofing_pipeline.ik import track_c
-
-NAME = "ik_lm"
-
-LOOP = r"""
 #include <math.h>
 #include <string.h>
 
@@ -279,7 +274,3 @@ static int lm_run(void *const *ctx, int evaluated) {
 }
 
 int ik_lm_solve(void *const *ctx) { return lm_run(ctx, 0); }
-"""
-
-# The warm tracking loop and the row evaluator follow the LM loop in one library (they call it).
-SOURCE = LOOP + track_c.SOURCE
