@@ -21,7 +21,6 @@ COLOURS = {"IK": "#1f77b4", "truth": "#ff7f0e", "reference": "#2ca02c"}
 DASH = {"IK": "solid", "truth": "dash", "reference": "dot"}
 MIN_SPAN = {"angle (deg)": 2.0, "position (m)": 0.02}  # y range shown at least (display units)
 DIGITS = {"angle (deg)": 2, "position (m)": 4}  # decimals sent: 0.01 deg, 0.1 mm
-CONFIG = {"displaylogo": False, "responsive": True}
 
 
 @dataclass(frozen=True)
@@ -190,19 +189,15 @@ def shared_x(spec: Mapping) -> dict:
 
 def figure_html(fig: InteractiveFigure, key: str, *, caption: str = "") -> str:
     """A <figure> holding the plot's <div>, its spec (JSON, x arrays shared: shared_x) and
-    the call that draws it."""
+    the call that draws it (plots.js, which the page's head carries: plotly_js.plotly_head)."""
     ident = f"plot-{key}"
     packed = shared_x(fig.spec)
     spec = json.dumps(packed, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     note = f" (one sample in {fig.step} drawn)" if fig.step > 1 else ""
     cap = f"<figcaption>{esc(caption + note)}</figcaption>" if caption or note else ""
-    script = (f'(function(){{var s=JSON.parse(document.getElementById("{ident}-spec")'
-              f'.textContent);s.data.forEach(function(t){{if(typeof t.x==="number")'
-              f't.x=s.xs[t.x];}});Plotly.newPlot("{ident}",s.data,s.layout,'
-              f"{json.dumps(CONFIG)});}})();")  # fmt: skip
     return (
         f'<figure id="fig-{esc(key)}"><div id="{ident}" class="plot" role="img" '
         f'aria-label="{esc(fig.alt)}"></div>'
         f'<script type="application/json" id="{ident}-spec">{spec}</script>'
-        f"<script>{script}</script>{cap}</figure>"
+        f'<script>rpDrawPlot("{ident}");</script>{cap}</figure>'
     )

@@ -4,6 +4,7 @@ offline, also from a copied folder, since they name it by a relative path)."""
 from __future__ import annotations
 
 from functools import cache
+from importlib import resources
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
@@ -37,5 +38,7 @@ def write_plotly(folder: Path) -> Path:
 
 
 def plotly_head(src: str) -> str:
-    """The <script> element a page's <head> carries for plotly.js at `src` (relative URL)."""
-    return f'<script src="{src}" charset="utf-8"></script>\n'
+    """The <script> elements a page's <head> carries: plotly.js at `src` (relative URL) and
+    plots.js (package data), which draws each figure."""
+    plots = resources.files(__package__).joinpath("plots.js").read_text(encoding="utf-8")
+    return f'<script src="{src}" charset="utf-8"></script>\n<script>{plots}</script>\n'
