@@ -23,7 +23,7 @@ from roofing_pipeline.cameras.toml_io import (
     rig_from_toml_data,
     write_rig_toml,
 )
-from roofing_pipeline.cameras.xcp import read_xcp, write_xcp
+from roofing_pipeline.cameras.xcp import read_xcp, read_xcp_device_ids, write_xcp
 from roofing_pipeline.errors import CalibrationError, InputFileError
 
 
@@ -64,6 +64,21 @@ def read_rig(path: str | Path, **xcp_options) -> CameraRig:
     if flavour == "caliscope":
         return rig_from_caliscope_data(data, path)
     return rig_from_pose2sim_data(data, path)
+
+
+def camera_keys(path: str | Path, rig: CameraRig) -> dict[str, dict[str, str]]:
+    """{camera name: {a name a video file may give it: what that name is}}: a camera's name
+    (in a QTM calibration its serial number), and in a Vicon .xcp its DEVICEID (Nexus names a
+    trial's videos NAME.<DEVICEID>.avi; it leaves NAME empty, so the name is often the ID)."""
+    path = Path(path)
+    ids = read_xcp_device_ids(path) if path.suffix.lower() == ".xcp" else {}
+    own = "serial number" if is_qca(path) else "name"
+    keys: dict[str, dict[str, str]] = {}
+    for camera in rig:
+        device = ids.get(camera.name)
+        keys[camera.name] = {device: "device ID"} if device else {}
+        keys[camera.name].setdefault(camera.name, own)
+    return keys
 
 
 def write_rig(path: str | Path, rig: CameraRig) -> Path:

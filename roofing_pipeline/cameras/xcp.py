@@ -81,7 +81,7 @@ def _keyframe(path: Path, name: str, element: ET.Element) -> ET.Element:
 
 
 def _camera(path: Path, element: ET.Element, max_error_px: float) -> Camera:
-    name = element.get("NAME") or element.get("DEVICEID") or ""
+    name = _camera_name(element)
     if not name:
         raise CalibrationError(f"{path}: a camera has neither NAME nor DEVICEID")
     keyframe = _keyframe(path, name, element)
@@ -136,6 +136,29 @@ def _selected(element: ET.Element, types: Sequence[str], names: Sequence[str] | 
     return any(t.lower() in kind for t in types)
 
 
+def _root(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except FileNotFoundError:
+        raise InputFileError(path, "no such file") from None
+    except (OSError, ET.ParseError) as exc:
+        raise InputFileError(path, f"not a readable XML calibration ({exc})") from None
+
+
+def _camera_name(element: ET.Element) -> str:
+    return element.get("NAME") or element.get("DEVICEID") or ""
+
+
+def read_xcp_device_ids(
+    path: str | Path, *, types: Sequence[str] = DEFAULT_TYPES
+) -> dict[str, str]:
+    """{camera name: DEVICEID} of the cameras read_xcp reads with these `types` (a camera
+    without DEVICEID left out): Nexus names a trial's videos NAME.<DEVICEID>.avi."""
+    path = Path(path)
+    cameras = [e for e in _root(path).iter("Camera") if _selected(e, types, None)]
+    return {_camera_name(e): e.get("DEVICEID", "") for e in cameras if e.get("DEVICEID")}
+
+
 def read_xcp(
     path: str | Path,
     *,
@@ -152,13 +175,7 @@ def read_xcp(
         vicon_lens).
     """
     path = Path(path)
-    try:
-        root = ET.parse(path).getroot()
-    except FileNotFoundError:
-        raise InputFileError(path, "no such file") from None
-    except (OSError, ET.ParseError) as exc:
-        raise InputFileError(path, f"not a readable XML calibration ({exc})") from None
-    elements = [e for e in root.iter("Camera") if _selected(e, types, names)]
+    elements = [e for e in _root(path).iter("Camera") if _selected(e, types, names)]
     if not elements:
         wanted = f"named {', '.join(names)}" if names is not None else f"of type {', '.join(types)}"
         raise CalibrationError(f"{path}: no camera {wanted}")
@@ -176,7 +193,7 @@ def _fmt(values) -> str:
     return " ".join(repr(float(v)) for v in np.atleast_1d(values))
 
 
-def _camera_element(camera: Camera, index: int, camera_type: str) -> ET.Element:
+def _camera_element(camera: Camera, index: int, camera_type: str, device_id: str) -> ET.Element:
     K = camera.K_px
     radial = vicon_radial_for_opencv(
         image_size_px=camera.image_size_px, K_px=K, distortion=camera.distortion
@@ -185,7 +202,7 @@ def _camera_element(camera: Camera, index: int, camera_type: str) -> ET.Element:
         "Camera",
         {
             "ACTIVE_THRESHOLD": "1",
-            "DEVICEID": str(index + 1),
+            "DEVICEID": device_id,
             "DISPLAY_TYPE": camera_type,
             "ISDV": "1",
             "NAME": camera.name,
@@ -224,18 +241,23 @@ def write_xcp(
     rig: CameraRig,
     *,
     camera_type: str = "VideoInputDevice:roofing-pipeline synthetic",
+    device_ids: Sequence[str] | None = None,
 ) -> Path:
     """Write `rig` as a Vicon .xcp (atomically); returns the path.
 
     For tests and synthetic sessions: every camera becomes a video camera of `camera_type`,
-    NAME is the camera name, DEVICEID/USERID its 1-based index. The lens is written as the
-    Vicon radial model that read_xcp converts back to the same OpenCV coefficients; cameras
-    with tangential distortion cannot be written (CalibrationError).
+    NAME is the camera name, USERID its 1-based index and DEVICEID `device_ids` (one per
+    camera, in rig order; default the 1-based index). The lens is written as the Vicon radial
+    model that read_xcp converts back to the same OpenCV coefficients; cameras with
+    tangential distortion cannot be written (CalibrationError).
     """
     path = Path(path)
+    ids = [str(i + 1) for i in range(len(rig))] if device_ids is None else list(device_ids)
+    if len(ids) != len(rig) or len(set(ids)) != len(ids):
+        raise CalibrationError(f"{path}: need {len(rig)} distinct device ids, got {ids}")
     root = ET.Element("Cameras", {"SOURCE": "roofing-pipeline", "VERSION": "2.0"})
     for index, camera in enumerate(rig):
-        root.append(_camera_element(camera, index, camera_type))
+        root.append(_camera_element(camera, index, camera_type, ids[index]))
     ET.indent(root)
     with atomic_path(path) as tmp:
         ET.ElementTree(root).write(tmp, encoding="UTF-8", xml_declaration=True)
