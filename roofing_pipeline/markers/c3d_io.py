@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -290,7 +291,11 @@ def _declared_up(opened: C3dPoints) -> str:
 
 
 def write_c3d(
-    markers: MarkerTrajectories, path: str | Path, *, subject_prefix: bool = False
+    markers: MarkerTrajectories,
+    path: str | Path,
+    *,
+    subject_prefix: bool = False,
+    parameters: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Path:
     """Write `markers` as a C3D in millimetres (float storage), atomically.
 
@@ -298,6 +303,8 @@ def write_c3d(
     with residual 0. Rate and first frame are kept; a start time other than 0 cannot be (a C3D
     reads back from 0 s, here and in OpenSim), which warns.
     subject_prefix: write labels as `subject:label` (needs metadata.subject).
+    parameters: more numeric parameters, {group: {name: value}} (Nexus writes a subject's
+        measurements as PROCESSING:Bodymass, kg, and PROCESSING:Height, mm).
     """
     import ezc3d
 
@@ -331,6 +338,9 @@ def write_c3d(
         c3d.add_parameter("SUBJECTS", "NAMES", [subject])
         c3d.add_parameter("SUBJECTS", "USES_PREFIXES", int(subject_prefix))
     c3d.add_parameter("MANUFACTURER", "SOFTWARE", ["roofing-pipeline"])
+    for group, values in (parameters or {}).items():
+        for name, value in values.items():
+            c3d.add_parameter(group, name, [float(value)])
     c3d["data"]["points"], c3d["data"]["meta_points"]["residuals"] = _point_arrays(markers)
     c3d["header"]["points"]["first_frame"] = max(markers.first_frame - 1, 0)
     with atomic_path(path) as tmp:

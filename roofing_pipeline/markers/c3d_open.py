@@ -21,7 +21,7 @@ from roofing_pipeline.markers.c3d_checks import char_values, check_for_ezc3d, wa
 from roofing_pipeline.markers.c3d_sandbox import Ezc3dRead, read_limits, run_ezc3d
 
 
-def _head(path: Path, header: C3dHeader) -> bytes:
+def head_bytes(path: Path, header: C3dHeader) -> bytes:
     """The header and parameter section (up to the data) of a checked C3D file."""
     try:
         with path.open("rb") as f:
@@ -36,7 +36,7 @@ def _head(path: Path, header: C3dHeader) -> bytes:
 def read_checked(path: Path, header: C3dHeader) -> tuple[Ezc3dRead, bytes | None]:
     """ezc3d's reading (bounded, c3d_sandbox) and the little-endian bytes it read when they
     are in memory: a big-endian file is byte-swapped first (ezc3d reads Intel/DEC only)."""
-    blob = path.read_bytes() if header.endian == ">" else _head(path, header)
+    blob = path.read_bytes() if header.endian == ">" else head_bytes(path, header)
     section = walk_parameters(blob, header, path=path)
     check_for_ezc3d(section, blob, header, path=path)
     limits = read_limits(header.size_bytes)

@@ -1,11 +1,63 @@
-"""A trial's frame count from its header alone, to plan work before reading it (a hint)."""
+"""What a marker file says of itself before its frames are read: a C3D's frame count (a hint
+to plan work), its rate and its subjects."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from roofing_pipeline.errors import InputFileError
-from roofing_pipeline.markers.c3d_bytes import read_c3d_header
+from roofing_pipeline.markers.c3d_bytes import parameter_records, parameter_values, read_c3d_header
+from roofing_pipeline.markers.c3d_checks import char_values
+from roofing_pipeline.markers.c3d_open import head_bytes
+
+
+@dataclass(frozen=True)
+class C3dPeek:
+    """A C3D's header and parameters, read without its frames (nor ezc3d).
+
+    rate_hz: POINT:RATE (Hz), None when absent. subjects: SUBJECTS:NAMES, else the distinct
+    `Subject:` prefixes of POINT:LABELS (Vicon Nexus writes both), in file order.
+    processing: the PROCESSING group's numbers, {NAME in capitals: value} (Nexus: the
+    subject's Bodymass, kg, Height, mm, ...), stored as float32 and given back as the
+    shortest decimal that is that float32 (84.7, not 84.69999694824219).
+    """
+
+    path: Path
+    rate_hz: float | None
+    subjects: tuple[str, ...]
+    processing: Mapping[str, float] = field(default_factory=dict)
+
+
+def peek_c3d(path: str | Path) -> C3dPeek:
+    """The rate and subjects of a C3D from its parameter section; InputFileError naming the
+    file when it is no C3D (the header's checks)."""
+    path = Path(path)
+    header = read_c3d_header(path)
+    blob = head_bytes(path, header)
+    records = {(r.group, r.name): r for r in parameter_records(blob, endian=header.endian)}
+    rate = records.get(("POINT", "RATE"))
+    rate_hz = None
+    if rate is not None and rate.type_code == 4 and rate.n_elements >= 1:
+        value = float(parameter_values(blob, rate, endian=header.endian)[0])
+        rate_hz = value if value > 0 else None
+    names = records.get(("SUBJECTS", "NAMES"))
+    subjects = (
+        [s.strip() for s in char_values(blob, names)] if names and names.type_code == -1 else []
+    )
+    if not any(subjects):
+        labels = records.get(("POINT", "LABELS"))
+        values = char_values(blob, labels) if labels and labels.type_code == -1 else []
+        subjects = [v.split(":", 1)[0].strip() for v in values if ":" in v]
+    processing = {
+        name: float(str(np.float32(parameter_values(blob, r, endian=header.endian)[0])))
+        for (group, name), r in records.items()
+        if group == "PROCESSING" and r.type_code == 4 and r.n_elements == 1
+    }
+    return C3dPeek(path, rate_hz, tuple(dict.fromkeys(s for s in subjects if s)), processing)
 
 
 def frame_count_hint(path: str | Path) -> int | None:
