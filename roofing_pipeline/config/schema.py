@@ -81,6 +81,20 @@ def _videos(value: Any) -> str | None:
 
 UNITS = Rule("choice", choices=("mm", "cm", "m"), optional=True).problem
 
+# What `roofing-pipeline init` writes for a subject whose files give no mass: a value no run
+# accepts, so that the session is not scaled with the model's generic mass by oversight.
+MASS_PLACEHOLDER = "FILL IN"
+_MASS = Rule("number", above=0).problem
+
+
+def _mass(value: Any) -> str | None:
+    if value == MASS_PLACEHOLDER:
+        return (
+            f"is still init's placeholder {MASS_PLACEHOLDER!r}: write the subject's mass in kg "
+            "(or delete the line to scale with the model's generic mass)"
+        )
+    return _MASS(value)
+
 
 @dataclass(frozen=True)
 class Key:
@@ -114,7 +128,7 @@ SESSION_KEYS: dict[str, Key] = {
 SUBJECT_KEYS: dict[str, Key] = {
     "name": Key(name_problem, NAME, "the subject (its folder subjects/<name>/); required"),
     "static": Key(_text, "path", "its static trial (.c3d or .trc); required"),
-    "mass_kg": Key(_rule(Rule("number", above=0)), "a number > 0", "its mass (kg)"),
+    "mass_kg": Key(_mass, "a number > 0", "its mass (kg)"),
     "time_range_s": Key(_range, "[start, end], start <= end", "the static window (s, on "
                         "the static's clock; default: the stillest second)"),
     "lab_up": _AXIS,
