@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "roofing_pipeline.cli.scale",
     "roofing_pipeline.cli.ik",
     "roofing_pipeline.cli.calibrate",
+    "roofing_pipeline.cli.init",
     "roofing_pipeline.cli.session",
     "roofing_pipeline.cli.dataset",
     "roofing_pipeline.cli.synth",

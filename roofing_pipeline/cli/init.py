@@ -1,0 +1,102 @@
+"""`roofing-pipeline init`: a commented session file from a lab's capture folder."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from roofing_pipeline.errors import ConfigError, RoofingError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "init",
+        help="a commented session file from a capture folder (Vicon Nexus, Qualisys, "
+        "Pose2Sim, or C3D files with videos); again, it adds new trials and keeps your edits",
+    )
+    p.add_argument("capture", type=Path, metavar="CAPTURE_FOLDER", help="the capture folder")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="session file (default CAPTURE_FOLDER/session.toml); one already there gets "
+        "what is new, keeping its values and comments",
+    )
+    p.add_argument("--dry-run", action="store_true", help="print the table, write nothing")
+    p.add_argument("--model", metavar="NAME|DIR", help="model to solve with (default pose2sim)")
+    p.add_argument("--markerset", metavar="NAME|PATH", help="marker set (default: the model's)")
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="SETTINGS.toml",
+        help="a settings file whose [settings.*] tables go into the session file",
+    )
+    p.set_defaults(run=run)
+
+
+def _as_written(value: str | None, session: Path, *, folders: bool) -> str | None:
+    """A model or marker set as the session file says it: a shipped name as it is, a file or
+    folder given on the command line relative to the session file (which the loader reads
+    them against)."""
+    if value is None:
+        return None
+    given = Path(value)
+    if "/" in value or value.endswith(".toml") or (folders and given.is_dir()):
+        return Path(os.path.relpath(given.resolve(), session.parent)).as_posix()
+    return value
+
+
+def _choices(args: argparse.Namespace, session: Path):
+    """SessionChoices of the flags, each checked (ConfigError naming the flag)."""
+    from roofing_pipeline.config.session import load_settings
+    from roofing_pipeline.model.definition import DEFAULT_MODEL, load_model_definition
+    from roofing_pipeline.model.markerset_io import markerset_path
+    from roofing_pipeline.session.capture import SessionChoices
+
+    try:
+        definition = load_model_definition(args.model or DEFAULT_MODEL)
+    except RoofingError as exc:
+        raise ConfigError(f"--model: {exc}") from None
+    try:
+        markerset_path(args.markerset, definition)
+    except RoofingError as exc:
+        raise ConfigError(f"--markerset: {exc}") from None
+    settings = None
+    if args.config is not None:
+        load_settings(args.config)  # its tables judged as a session file's would be
+        settings = args.config.read_text(encoding="utf-8")
+    return SessionChoices(
+        _as_written(args.model, session, folders=True),
+        _as_written(args.markerset, session, folders=False),
+        settings,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from roofing_pipeline.session.capture import (
+        build_plan,
+        session_text,
+        summary_lines,
+        write_session,
+    )
+    from roofing_pipeline.session.capture.conventions import SESSION_FILE
+
+    output = args.output if args.output is not None else args.capture / SESSION_FILE
+    session = output.resolve()
+    choices = _choices(args, session)
+    plan = build_plan(args.capture)
+    text = session_text(plan, session, choices)
+    for line in summary_lines(plan, text.notes):
+        print(line)
+    if text.notes and (args.model or args.markerset or args.config):
+        print(
+            "(--model, --markerset and --config shape a new session file: the one there "
+            "keeps its own)"
+        )
+    if args.dry_run:
+        print(f"dry run: {output} not written")
+        return 0
+    write_session(output, text.text)
+    print(f"wrote {output}")
+    return 0
