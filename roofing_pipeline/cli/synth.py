@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from roofing_pipeline.cli.arguments import non_negative, positive
+from roofing_pipeline.session.synth.layouts import LAYOUTS
 
 
 def _count(text: str) -> int:
@@ -33,6 +34,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("--no-soft-tissue", action="store_true", help="no soft-tissue artefact")
     p.add_argument("--no-gaps", action="store_true", help="no occlusion gaps while crouching")
+    p.add_argument(
+        "--layout",
+        choices=LAYOUTS,
+        default="ours",
+        help="files laid out as ours (session.toml beside them), or as a Vicon Nexus, Pose2Sim "
+        "or plain capture folder for `init` (the generator's session file: truth/session.toml)",
+    )
     p.add_argument(
         "--model",
         default=None,
@@ -66,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         progress=True,
         solve_model=str(args.model or GENERATOR_MODEL),
         workers=args.workers,
+        layout=args.layout,
     )
     for path in session.files():
         print(f"wrote {path} ({_size(path)})")

@@ -1,6 +1,7 @@
 """generate_session: a complete synthetic roofing session with its ground truth.
 
-Layout under out_dir (paths in session.toml are relative to it):
+Layout under out_dir (`layout="ours"`; the capture layouts of `synth --layout`: layouts.py;
+paths in session.toml are relative to it):
     session.toml                      subjects, trials, videos, sync, split
     calibration.xcp                   the three true video cameras (Vicon XML)
     S1/static.c3d                     static trial, Vicon-like labels "S1:R.ASIS"
@@ -15,6 +16,7 @@ Every file is written atomically; session.toml is written last.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +38,12 @@ from roofing_pipeline.session.synth.anthropometry import (
     true_urdf_xml,
 )
 from roofing_pipeline.session.synth.camera_rig import make_rig
+from roofing_pipeline.session.synth.layouts import (
+    STATIC,
+    CaptureLayout,
+    write_nexus_files,
+    write_pose2sim_files,
+)
 from roofing_pipeline.session.synth.markers import SimulatedMarkers, simulate_marker_parts
 from roofing_pipeline.session.synth.motion import make_motion
 from roofing_pipeline.session.synth.records import SubjectRecord, SyntheticSession, TrialTruth
@@ -55,9 +63,8 @@ from roofing_pipeline.session.synth.truth import (
     write_subject_truth,
     write_trial_truth,
 )
-from roofing_pipeline.session.synth.video_out import VIDEO_SUFFIX, write_trial_videos
+from roofing_pipeline.session.synth.video_out import write_trial_videos
 
-CALIBRATION = "calibration.xcp"
 TRUTH_DIR = "truth"
 SYNC_OFFSET_RANGE_S = (0.05, 0.10)  # drawn as whole mocap samples, so frames align exactly
 
@@ -95,20 +102,22 @@ class _Options:
     progress: bool
     roof: Roof
     rig: CameraRig
+    layout: CaptureLayout
 
 
-def _rel(options: _Options, path: Path) -> str:
-    return path.relative_to(options.out_dir).as_posix()
+def _rel(path: Path, base: Path) -> str:
+    return Path(os.path.relpath(path, base)).as_posix()
 
 
-def _write_markers(markers: SimulatedMarkers, path: Path) -> Path:
+def _write_markers(markers: SimulatedMarkers, path: Path, parameters: dict | None) -> Path:
     # Vicon Nexus writes "Subject:Marker" labels; so do we.
-    return write_c3d(markers.trajectories, path, subject_prefix=True)
+    return write_c3d(markers.trajectories, path, subject_prefix=True, parameters=parameters)
 
 
 def _make_trial(
-    options: _Options, human: HumanModel, placed: MarkerSet, subject: str, trial: str
-) -> TrialTruth:
+    options: _Options, human: HumanModel, placed: MarkerSet, subject: str, trial: str,
+    parameters: dict | None,
+) -> TrialTruth:  # fmt: skip
     o = options
     q = make_motion(
         human,
@@ -128,12 +137,14 @@ def _make_trial(
         rate_hz=o.rate_hz,
         subject=subject,
     )
-    c3d = _write_markers(markers, o.out_dir / subject / f"{trial}.c3d")
+    c3d = _write_markers(markers, o.layout.c3d(subject, trial), parameters)
     first = sync_offset_samples(derive_seed(o.seed, subject, trial, "sync"), o.rate_hz)
+    first = 0 if o.layout.videos_start_with_mocap else first
     video = VideoTruth(first / o.rate_hz, 1.0, len(q) - first, o.rig)
     videos: dict[str, Path] = {}
     if o.video:
-        videos = {c: o.out_dir / subject / f"{trial}_{c}{VIDEO_SUFFIX}" for c in o.rig.names}
+        names = o.rig.names
+        videos = {c: o.layout.video(subject, trial, c, k) for k, c in enumerate(names)}
         points = skeleton_points_lab_m(human, q[video.mocap_index(o.rate_hz)])
         write_trial_videos(
             videos,
@@ -188,7 +199,8 @@ def _make_subject(
         soft_tissue=o.soft_tissue,
         subject=name,
     )
-    static_c3d = _write_markers(static.markers, o.out_dir / name / "static.c3d")
+    parameters = o.layout.c3d_parameters(truth.mass_kg, truth.stature_m)
+    static_c3d = _write_markers(static.markers, o.layout.c3d(name, STATIC), parameters)
     static_h5 = write_trial_truth(
         o.out_dir / TRUTH_DIR / f"{name}_static.h5",
         human,
@@ -198,7 +210,8 @@ def _make_subject(
         trial="static",
         rate_hz=o.rate_hz,
     )
-    trials = tuple(_make_trial(o, human, placed, name, trial_name(k)) for k in range(n_trials))
+    trials = tuple(_make_trial(o, human, placed, name, trial_name(k), parameters)
+                   for k in range(n_trials))  # fmt: skip
     return SubjectRecord(truth, truth_json, urdf, static_c3d, static_h5, static.q, trials)
 
 
@@ -222,20 +235,23 @@ def trial_name(index: int) -> str:
 
 
 def _session_entries(options: _Options, subjects) -> list[SubjectEntry]:
+    """The session file's subjects, paths relative to the session file."""
+    layout = options.layout
+    base = layout.session_toml().parent
     entries = []
     for s in subjects:
         trials = tuple(
             TrialEntry(
                 name=t.name,
-                c3d=_rel(options, t.c3d),
-                calibration=CALIBRATION,
-                videos={c: _rel(options, p) for c, p in t.videos.items()},
+                c3d=_rel(t.c3d, base),
+                calibration=_rel(layout.trial_calibration(s.name, t.name), base),
+                videos={c: _rel(p, base) for c, p in t.videos.items()},
                 sync_offset_s=t.sync_offset_s,
                 rate_ratio=t.rate_ratio,
             )
             for t in s.trials
         )
-        entries.append(SubjectEntry(s.name, _rel(options, s.static_c3d), s.truth.mass_kg, trials))
+        entries.append(SubjectEntry(s.name, _rel(s.static_c3d, base), s.truth.mass_kg, trials))
     return entries
 
 
@@ -254,7 +270,7 @@ def _write_session_json(options: _Options, path: Path, n_subjects: int, n_trials
         "video": o.video,
         "markerset": MARKERSET,
         "roof": o.roof.to_dict(),
-        "calibration": CALIBRATION,
+        "calibration": _rel(o.layout.calibration(), o.out_dir),
         "cameras_toml": "cameras.toml",
     }
     with atomic_path(path) as tmp:
@@ -276,6 +292,7 @@ def generate_session(
     progress: bool = False,
     solve_model: str = GENERATOR_MODEL,
     workers: int = 1,
+    layout: str = "ours",
 ) -> SyntheticSession:
     """Generate a synthetic roofing session into `out_dir` (layout in the module docstring).
 
@@ -284,12 +301,14 @@ def generate_session(
     solve_model: the model session.toml solves with (the truth is generated with human36).
     workers: subjects generated in parallel processes (session.runner.run_jobs); every
     subject's draws come from its own seeds, so the files do not depend on it.
+    layout: "ours", or a capture software's ("nexus", "pose2sim", "plain": layouts.py).
     The same arguments always give the same files.
     """
     from roofing_pipeline.session.runner import run_jobs
 
     _check(n_subjects, trials_per_subject, duration_s, rate_hz, noise_m)
     out_dir = Path(out_dir)
+    capture = CaptureLayout(layout, out_dir)
     roof = make_roof(derive_seed(seed, "roof"))
     rig = make_rig(derive_seed(seed, "cameras"), roof=roof)
     options = _Options(
@@ -304,17 +323,20 @@ def generate_session(
         progress=progress and workers <= 1,  # one bar per video: readable from one process
         roof=roof,
         rig=rig,
+        layout=capture,
     )
-    calibration = write_rig(out_dir / CALIBRATION, rig)
+    calibration = capture.write_calibration(rig)
     cameras_toml = write_rig(out_dir / TRUTH_DIR / "cameras.toml", rig)
     markerset = load_markerset(MARKERSET)
     jobs = [_SubjectJob(options, markerset, i, trials_per_subject) for i in range(n_subjects)]
     subjects = tuple(run_jobs(_subject_job, jobs, workers=workers, scheduler=None,
                               desc="synth", progress=progress and workers > 1))  # fmt: skip
+    extra = write_nexus_files(capture, rig, subjects) if layout == "nexus" else ()
+    extra = write_pose2sim_files(capture, subjects) if layout == "pose2sim" else extra
     session_json = out_dir / TRUTH_DIR / "session.json"
     _write_session_json(options, session_json, n_subjects, trials_per_subject)
     session_toml = write_session_toml(
-        out_dir / "session.toml", _session_entries(options, subjects), solve_model=solve_model
+        capture.session_toml(), _session_entries(options, subjects), solve_model=solve_model
     )
     return SyntheticSession(
         out_dir=out_dir,
@@ -327,4 +349,6 @@ def generate_session(
         seed=int(seed),
         rate_hz=float(rate_hz),
         subjects=subjects,
+        layout=layout,
+        extra_files=extra,
     )

@@ -65,6 +65,8 @@ class SyntheticSession:
     seed: int
     rate_hz: float
     subjects: tuple[SubjectRecord, ...]
+    layout: str = "ours"  # synth.layouts.LAYOUTS
+    extra_files: tuple[Path, ...] = ()  # a capture layout's own files (Nexus .xcp, .enf, .mp)
 
     @property
     def trials(self) -> tuple[TrialTruth, ...]:
@@ -83,4 +85,4 @@ class SyntheticSession:
             out += [s.truth_json, s.urdf, s.static_c3d, s.static_truth_h5]
             for t in s.trials:
                 out += [t.c3d, *t.videos.values(), t.truth_h5]
-        return (*out, self.session_json, self.session_toml)
+        return (*out, *self.extra_files, self.session_json, self.session_toml)
