@@ -206,5 +206,6 @@ def test_a_rerun_adds_new_trials_and_keeps_the_users_edits(tmp_path, capsys):
     )
     assert "added: trial S1/walk_02" in out and "added: subject S2 to [split] train" in out
     assert "# choice: S1/walk_02: sync_offset_s 0.02 s from S1/walk_02.Trial.enf" in text
-    assert _init(capsys, lab)[0] == 0
-    assert session_toml.read_text() == text  # nothing new: nothing changed
+    code, out, _ = _init(capsys, lab)
+    assert code == 0 and "nothing new, left as it was" in out
+    assert session_toml.read_text() == text

@@ -58,7 +58,14 @@ def find_capture(root: Path, calibrations: Calibrations) -> FoundCapture:
     return find_plain(root, files, calibrations)
 
 
-def _task(trial: FoundTrial, rate_hz, calibrations: Calibrations, root: Path, subject: str):
+def _task(
+    trial: FoundTrial,
+    calibrations: Calibrations,
+    *,
+    rate_hz: float | None,
+    root: Path,
+    subject: str,
+):
     """(CaptureTrial, notes) of a task trial: its cameras' videos and its sync."""
     where = {"subject": subject, "trial": trial.name}
     calibration = calibrations.get(trial.calibration) if trial.calibration else None
@@ -79,7 +86,7 @@ def _task(trial: FoundTrial, rate_hz, calibrations: Calibrations, root: Path, su
     if not match.videos:
         return CaptureTrial(trial.name, trial.c3d, trial.calibration, cameras), tuple(notes)
     sync = trial_sync(
-        trial.info, rate_hz, match.videos, root=root, subject=subject, trial=trial.name
+        trial.info, match.videos, rate_hz=rate_hz, root=root, subject=subject, trial=trial.name
     )
     notes += sync.notes
     task = CaptureTrial(
@@ -107,7 +114,8 @@ def _subject(group: SubjectGroup, peeks, calibrations: Calibrations, root: Path)
     notes = [*choice.notes, *found.notes]
     tasks = []
     for trial in choice.tasks:
-        task, said = _task(trial, peeks[trial.c3d].rate_hz, calibrations, root, group.name)
+        rate_hz = peeks[trial.c3d].rate_hz
+        task, said = _task(trial, calibrations, rate_hz=rate_hz, root=root, subject=group.name)
         tasks.append(task)
         notes += said
     subject = CaptureSubject(

@@ -9,13 +9,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from roofing_pipeline.cameras.qca import QCA_SUFFIXES
 from roofing_pipeline.session.capture.cameras import Calibrations
 from roofing_pipeline.session.capture.conventions import C3D_SUFFIXES
 from roofing_pipeline.session.capture.files import of_kind, relative, videos_beside
 from roofing_pipeline.session.capture.records import AMBIGUOUS, FoundCapture, FoundTrial, Note
 
 NAME = "Qualisys Track Manager"
-QCA_SUFFIXES = (".qca", ".qca.txt")
 
 
 def looks_like_qualisys(files: Sequence[Path]) -> bool:

@@ -60,13 +60,13 @@ def _mm_s(speed_m_s: float) -> str:
 
 def _stillest(candidates: Sequence[FoundTrial], stillness: Stillness, subject: str):
     """(the stillest candidate, its note if equally still as another, speeds by trial)."""
-    speeds = {t.name: stillness(t) for t in candidates}
-    ordered = sorted(candidates, key=lambda t: (speeds[t.name], t.name))
-    best = speeds[ordered[0].name]
-    ties = [t for t in ordered if speeds[t.name] <= best * (1 + STILLNESS_TIE_FRACTION)]
+    speeds_m_s = {t.name: stillness(t) for t in candidates}
+    ordered = sorted(candidates, key=lambda t: (speeds_m_s[t.name], t.name))
+    best = speeds_m_s[ordered[0].name]
+    ties = [t for t in ordered if speeds_m_s[t.name] <= best * (1 + STILLNESS_TIE_FRACTION)]
     note = None
     if len(ties) > 1:
-        shown = ", ".join(f"{t.name} ({_mm_s(speeds[t.name])})" for t in ties)
+        shown = ", ".join(f"{t.name} ({_mm_s(speeds_m_s[t.name])})" for t in ties)
         note = Note(
             AMBIGUOUS,
             f"{subject}: {len(ties)} statics equally still in their stillest "
@@ -74,7 +74,7 @@ def _stillest(candidates: Sequence[FoundTrial], stillness: Stillness, subject: s
             f"{', '.join(t.name for t in ties[1:])}",
             subject,
         )
-    return ordered[0], note, speeds
+    return ordered[0], note, speeds_m_s
 
 
 def _declared(trial: FoundTrial, root: Path) -> str:
@@ -90,13 +90,15 @@ def _pick(level: str, candidates, stillness, subject, root) -> tuple[FoundTrial,
         return trial, [
             Note(CHOICE, f"{subject}: static {relative(trial.c3d, root)} ({why})", subject)
         ]
-    trial, tie, speeds = _stillest(candidates, stillness, subject)
-    others = ", ".join(f"{t.name} {_mm_s(speeds[t.name])}" for t in candidates if t is not trial)
+    trial, tie, speeds_m_s = _stillest(candidates, stillness, subject)
+    others = ", ".join(
+        f"{t.name} {_mm_s(speeds_m_s[t.name])}" for t in candidates if t is not trial
+    )
     what = {"type": "typed static", "name": "named static", "stillness": "trials of unknown type"}
     kind = CHOICE if level != "stillness" else GUESS
     text = (
         f"{subject}: static {relative(trial.c3d, root)}, the stillest of its {len(candidates)} "
-        f"{what[level]} ({_mm_s(speeds[trial.name])} in its stillest second; {others})"
+        f"{what[level]} ({_mm_s(speeds_m_s[trial.name])} in its stillest second; {others})"
     )
     return trial, [Note(kind, text, subject), *([tie] if tie else [])]
 

@@ -28,6 +28,8 @@ from roofing_pipeline.session.capture.records import (
     SubjectParameters,
 )
 
+_MM_PER_M = 1000.0  # Vicon writes lengths in mm
+
 
 @dataclass(frozen=True)
 class SubjectGroup:
@@ -155,7 +157,7 @@ def c3d_measurements(peek: C3dPeek) -> SubjectParameters:
     return SubjectParameters(
         peek.path,
         mass if mass and mass > 0 else None,
-        height_mm / 1000.0 if height_mm and height_mm > 0 else None,
+        height_mm / _MM_PER_M if height_mm and height_mm > 0 else None,
         "PROCESSING:Bodymass",
         "PROCESSING:Height",
     )

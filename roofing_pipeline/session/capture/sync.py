@@ -51,9 +51,9 @@ def _video_fps(videos: Mapping[str, Path]) -> tuple[float | None, str]:
 
 def trial_sync(
     info: TrialInfo | None,
-    rate_hz: float | None,
     videos: Mapping[str, Path],
     *,
+    rate_hz: float | None,
     root: Path,
     subject: str,
     trial: str,

@@ -190,6 +190,12 @@ def merged_document(existing: str, plan: CapturePlan, session_path: Path, path_s
     if subjects is None:
         subjects = tomlkit.aot()
         doc.add("subjects", subjects)
+    tables = [subjects, *(s.get("trials") for s in subjects if isinstance(s, Table))]
+    if not all(t is None or isinstance(t, AoT) for t in tables):
+        raise ConfigError(
+            f"{path_shown}: init adds to [[subjects]] and [[subjects.trials]] "
+            "tables; this file writes them another way (inline arrays)"
+        )
     have = {str(s.get("name")): s for s in subjects}
     notes = []
     for subject in plan.subjects:

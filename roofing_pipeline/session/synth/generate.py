@@ -199,7 +199,7 @@ def _make_subject(
         soft_tissue=o.soft_tissue,
         subject=name,
     )
-    parameters = o.layout.c3d_parameters(truth.mass_kg, truth.stature_m)
+    parameters = o.layout.c3d_parameters(mass_kg=truth.mass_kg, stature_m=truth.stature_m)
     static_c3d = _write_markers(static.markers, o.layout.c3d(name, STATIC), parameters)
     static_h5 = write_trial_truth(
         o.out_dir / TRUTH_DIR / f"{name}_static.h5",

@@ -91,7 +91,7 @@ class CaptureLayout:
             return self.out_dir / subject / f"{trial}.{nexus_device_id(index)}{VIDEO_SUFFIX}"
         return self.out_dir / subject / f"{trial}_{camera}{VIDEO_SUFFIX}"
 
-    def c3d_parameters(self, mass_kg: float, stature_m: float) -> dict | None:
+    def c3d_parameters(self, *, mass_kg: float, stature_m: float) -> dict | None:
         """The C3D parameters a layout's marker files carry beyond ours (plain: the subject's
         PROCESSING:Bodymass, kg, and Height, mm, as Nexus exports them)."""
         if self.name != "plain":
@@ -124,7 +124,7 @@ def _enf(trial: str, kind: str, sync: tuple[float, float] | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _subject_file(path: Path, mass_kg: float, height_m: float) -> Path:
+def _subject_file(path: Path, *, mass_kg: float, height_m: float) -> Path:
     height_mm = round(height_m * _MM_PER_M, 1)
     if path.suffix == ".mp":
         return _write_text(path, f"$Bodymass = {mass_kg!r}\n$Height = {height_mm!r}\n")
@@ -150,7 +150,9 @@ def write_nexus_files(layout: CaptureLayout, rig: CameraRig, subjects) -> tuple[
         suffix = ".mp" if index % 2 == 0 else ".vsk"
         written.append(
             _subject_file(
-                folder / f"{subject.name}{suffix}", subject.truth.mass_kg, subject.truth.stature_m
+                folder / f"{subject.name}{suffix}",
+                mass_kg=subject.truth.mass_kg,
+                height_m=subject.truth.stature_m,
             )
         )
         trials = [(STATIC, "Static", None)]
