@@ -27,14 +27,15 @@ def write_trial_c3d(
     seed: int = 0,
     frames: int = 150,
     rate_hz: float = 100.0,
+    labels: tuple[str, ...] = LABELS,
 ) -> Path:
     """Markers standing at seeded places, swaying `sway_mm` (a static's 2 mm, a task's 100)."""
     rng = np.random.default_rng(seed)
-    base = rng.uniform(-0.3, 0.3, (1, len(LABELS), 3)) + np.array([0.0, 0.0, 1.0])
+    base = rng.uniform(-0.3, 0.3, (1, len(labels), 3)) + np.array([0.0, 0.0, 1.0])
     t = np.arange(frames)[:, None, None] / rate_hz
-    sway = sway_mm / 1000.0 * np.sin(2 * np.pi * 0.8 * t + rng.uniform(0, 6, (1, len(LABELS), 3)))
+    sway = sway_mm / 1000.0 * np.sin(2 * np.pi * 0.8 * t + rng.uniform(0, 6, (1, len(labels), 3)))
     meta = TrajectoryMetadata(subject=subject, original_units="mm")
-    markers = MarkerTrajectories(LABELS, base + sway, rate_hz, metadata=meta)
+    markers = MarkerTrajectories(labels, base + sway, rate_hz, metadata=meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_c3d(markers, path, subject_prefix=True)
 

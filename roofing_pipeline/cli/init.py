@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 from pathlib import Path
 
@@ -25,7 +26,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("--dry-run", action="store_true", help="print the table, write nothing")
     p.add_argument("--model", metavar="NAME|DIR", help="model to solve with (default pose2sim)")
-    p.add_argument("--markerset", metavar="NAME|PATH", help="marker set (default: the model's)")
+    p.add_argument(
+        "--markerset",
+        metavar="NAME|PATH",
+        help="marker set (default: the one of the model's sets whose markers the statics' "
+        "labels hold best; the model's own on a tie)",
+    )
     p.add_argument(
         "--config",
         type=Path,
@@ -48,7 +54,8 @@ def _as_written(value: str | None, session: Path, *, folders: bool) -> str | Non
 
 
 def _choices(args: argparse.Namespace, session: Path):
-    """SessionChoices of the flags, each checked (ConfigError naming the flag)."""
+    """SessionChoices of the flags, each checked (ConfigError naming the flag), and the
+    model's definition."""
     from roofing_pipeline.config.session import load_settings
     from roofing_pipeline.model.definition import DEFAULT_MODEL, load_model_definition
     from roofing_pipeline.model.markerset_io import markerset_path
@@ -58,19 +65,30 @@ def _choices(args: argparse.Namespace, session: Path):
         definition = load_model_definition(args.model or DEFAULT_MODEL)
     except RoofingError as exc:
         raise ConfigError(f"--model: {exc}") from None
-    try:
-        markerset_path(args.markerset, definition)
-    except RoofingError as exc:
-        raise ConfigError(f"--markerset: {exc}") from None
+    if args.markerset is not None:  # else the statics' labels tell it (markerset_choice)
+        try:
+            markerset_path(args.markerset, definition)
+        except RoofingError as exc:
+            raise ConfigError(f"--markerset: {exc}") from None
     settings = None
     if args.config is not None:
         load_settings(args.config)  # its tables judged as a session file's would be
         settings = args.config.read_text(encoding="utf-8")
-    return SessionChoices(
+    choices = SessionChoices(
         _as_written(args.model, session, folders=True),
         _as_written(args.markerset, session, folders=False),
         settings,
     )
+    return choices, definition
+
+
+def _with_markerset(plan, choices, definition):
+    """The plan and choices with the marker set its statics' labels tell (its note added)."""
+    from roofing_pipeline.session.capture.markerset_choice import choose_markerset
+
+    chosen = choose_markerset(definition, plan)
+    plan = dataclasses.replace(plan, notes=(*plan.notes, *chosen.notes))
+    return plan, dataclasses.replace(choices, markerset=chosen.name)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,8 +102,10 @@ def run(args: argparse.Namespace) -> int:
 
     output = args.output if args.output is not None else args.capture / SESSION_FILE
     session = output.resolve()
-    choices = _choices(args, session)
+    choices, definition = _choices(args, session)
     plan = build_plan(args.capture)
+    if args.markerset is None and not output.is_file():  # a re-run keeps the file's own
+        plan, choices = _with_markerset(plan, choices, definition)
     text = session_text(plan, session, choices)
     for line in summary_lines(plan, text.notes):
         print(line)

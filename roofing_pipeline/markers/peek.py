@@ -13,6 +13,7 @@ from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.markers.c3d_bytes import parameter_records, parameter_values, read_c3d_header
 from roofing_pipeline.markers.c3d_checks import char_values
 from roofing_pipeline.markers.c3d_open import head_bytes
+from roofing_pipeline.markers.labels import split_subject
 
 
 @dataclass(frozen=True)
@@ -24,12 +25,15 @@ class C3dPeek:
     processing: the PROCESSING group's numbers, {NAME in capitals: value} (Nexus: the
     subject's Bodymass, kg, Height, mm, ...), stored as float32 and given back as the
     shortest decimal that is that float32 (84.7, not 84.69999694824219).
+    labels: POINT:LABELS then LABELS2, LABELS3, ... (more than 255 points), each without its
+    `Subject:` prefix, in file order: every point, markers or not.
     """
 
     path: Path
     rate_hz: float | None
     subjects: tuple[str, ...]
     processing: Mapping[str, float] = field(default_factory=dict)
+    labels: tuple[str, ...] = ()
 
 
 def peek_c3d(path: str | Path) -> C3dPeek:
@@ -48,16 +52,28 @@ def peek_c3d(path: str | Path) -> C3dPeek:
     subjects = (
         [s.strip() for s in char_values(blob, names)] if names and names.type_code == -1 else []
     )
+    values = _point_labels(blob, records)
     if not any(subjects):
-        labels = records.get(("POINT", "LABELS"))
-        values = char_values(blob, labels) if labels and labels.type_code == -1 else []
         subjects = [v.split(":", 1)[0].strip() for v in values if ":" in v]
     processing = {
         name: float(str(np.float32(parameter_values(blob, r, endian=header.endian)[0])))
         for (group, name), r in records.items()
         if group == "PROCESSING" and r.type_code == 4 and r.n_elements == 1
     }
-    return C3dPeek(path, rate_hz, tuple(dict.fromkeys(s for s in subjects if s)), processing)
+    labels = tuple(split_subject(v)[1] for v in values)
+    subjects = tuple(dict.fromkeys(s for s in subjects if s))
+    return C3dPeek(path, rate_hz, subjects, processing, labels)
+
+
+def _point_labels(blob: bytes, records) -> list[str]:
+    """POINT:LABELS, LABELS2, LABELS3, ... as written (the C3D user guide's continuation)."""
+    values: list[str] = []
+    for k in range(1, 100):
+        record = records.get(("POINT", "LABELS" if k == 1 else f"LABELS{k}"))
+        if record is None or record.type_code != -1:
+            break
+        values += char_values(blob, record)
+    return values
 
 
 def frame_count_hint(path: str | Path) -> int | None:

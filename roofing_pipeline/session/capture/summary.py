@@ -23,11 +23,16 @@ def _rows(plan: CapturePlan) -> list[tuple[str, ...]]:
     return rows
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def summary_lines(plan: CapturePlan, extra: Sequence[Note] = ()) -> list[str]:
     """The table of the plan's trials and its notes (and `extra`: a re-run's), as lines."""
     n_trials = sum(len(s.trials) for s in plan.subjects)
     lines = [
-        f"{plan.layout} in {plan.folder}: {len(plan.subjects)} subjects, {n_trials} task trials"
+        f"{plan.layout} in {plan.folder}: {_count(len(plan.subjects), 'subject')}, "
+        f"{_count(n_trials, 'task trial')}"
     ]
     rows = [_COLUMNS, *_rows(plan)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(_COLUMNS))]
