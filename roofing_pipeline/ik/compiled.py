@@ -104,11 +104,11 @@ def package_c_source(name: str) -> str:
 
 
 def native_library(cache_dir: Path) -> ctypes.CDLL:
-    """The library of ik_lm.c and ik_track.c (the LM loop, the warm tracking, row
-    evaluation; package data, one library as the second calls the first), built once per machine
-    into `cache_dir` and loaded once per process."""
+    """The library of cholesky.c, ik_lm.c and ik_track.c (the LM loop, the warm tracking, row
+    evaluation; package data, one library as each calls the ones before it), built once per
+    machine into `cache_dir` and loaded once per process."""
     if cache_dir not in _NATIVE:
-        source = "".join(package_c_source(name) for name in ("ik_lm.c", "ik_track.c"))
+        source = "".join(map(package_c_source, ("cholesky.c", "ik_lm.c", "ik_track.c")))
         lib = ctypes.CDLL(str(build_library("ik_lm", source, cache_dir, "-O3")))
         for name, n_args in (("ik_lm_solve", 1), ("ik_track_warm", 2), ("ik_eval_rows", 1)):
             fn = getattr(lib, name)

@@ -18,27 +18,6 @@ typedef long long ll;
 
 #define G 3 /* components: measured, filled (1 m^2 per axis), prior */
 
-/* Cholesky A = U^T U in place (A: n x n, upper triangle row-major, overwritten by U).
-   Returns 1 when A is not positive definite. Rows with a zero multiplier are skipped:
-   in a fill-reducing order most of them (limbs do not couple). */
-static int cholesky_factor(double *A, ll n) {
-    for (ll j = 0; j < n; j++) {
-        double *Uj = A + j * n;
-        double d = Uj[j];
-        if (!(d > 0.0)) return 1;
-        d = sqrt(d);
-        Uj[j] = d;
-        double inv = 1.0 / d;
-        for (ll i = j + 1; i < n; i++) Uj[i] *= inv;
-        for (ll k = j + 1; k < n; k++) {
-            double u = Uj[k], *Ak = A + k * n;
-            if (u == 0.0) continue;
-            for (ll i = k; i < n; i++) Ak[i] -= u * Uj[i];
-        }
-    }
-    return 0;
-}
-
 /* X = U^-1 (upper triangular, n x n row-major), row by row from the last: row i of X is
    (e_i - sum_{k > i} U_ik X_k) / U_ii, X_k the rows already made (zero multipliers
    skipped). */

@@ -27,7 +27,7 @@ _LIBRARIES: dict[Path, ctypes.CDLL] = {}
 def kernel_source() -> str:
     from roofing_pipeline.ik.compiled import package_c_source
 
-    return package_c_source("uncertainty_kernel.c")
+    return package_c_source("cholesky.c") + package_c_source("uncertainty_kernel.c")
 
 
 def kernel_library(cache_dir: Path) -> ctypes.CDLL:
