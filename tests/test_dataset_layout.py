@@ -89,6 +89,10 @@ def _replace(h5, name, data):
         (lambda h5: h5["samples/keypoints_px"].attrs.__setitem__("units", "m"), "attribute units"),
         (lambda h5: h5.attrs.__setitem__("crops", "png"), "attribute crops is 'png'"),
         (
+            lambda h5: h5.attrs.__setitem__("format_version", 1),  # before samples/uncertainty
+            "format_version 1 is not 2 (another roofing-pipeline wrote it: export it again)",
+        ),
+        (
             lambda h5: h5["recordings/sample_count"].__setitem__(0, 3),
             "recordings sample ranges are not contiguous",
         ),

@@ -17,7 +17,8 @@ import numpy as np
 from roofing_pipeline.errors import InputFileError
 
 FORMAT = "roofing-pipeline multi-view dataset"
-FORMAT_VERSION = 1
+# 2: samples/uncertainty/* (issue 25); 1: before it
+FORMAT_VERSION = 2
 GROWING = ("N", "R", "S", "A")
 CROP_MODES = ("jpeg", "raw", "none")
 # Root attributes every file carries (JSON ones are marked).
@@ -218,10 +219,18 @@ def _check_attrs(h5: h5py.File) -> list[str]:
     if h5.attrs.get("format") != FORMAT:
         problems.append(f"attribute format is {h5.attrs.get('format')!r}, expected {FORMAT!r}")
     if h5.attrs.get("format_version") != FORMAT_VERSION:
-        problems.append(f"format_version {h5.attrs.get('format_version')!r} is not 1")
+        problems.append(
+            f"format_version {_plain(h5.attrs.get('format_version'))!r} is not {FORMAT_VERSION} "
+            "(another roofing-pipeline wrote it: export it again)"
+        )
     if h5.attrs.get("crops") not in CROP_MODES:
         problems.append(f"attribute crops is {h5.attrs.get('crops')!r}, not one of {CROP_MODES}")
     return problems + _check_present(h5)
+
+
+def _plain(value):
+    """An attribute as the file's writer meant it: 1, not np.int64(1)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _check_present(h5: h5py.File) -> list[str]:
