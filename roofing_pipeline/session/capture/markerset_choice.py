@@ -13,8 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.markers.peek import peek_c3d
-from roofing_pipeline.model.markerset_io import load_markerset
+from roofing_pipeline.model.markerset_io import load_markerset, markerset_path
 from roofing_pipeline.resources import data_dir
 from roofing_pipeline.session.capture.records import (
     AMBIGUOUS,
@@ -59,7 +58,7 @@ def candidate_sets(definition) -> dict[str | None, Path]:
     -> file (its folder's sets for an imported OpenSim model, else the shipped ones)."""
     sets: dict[str | None, Path] = {}
     if definition.default_markerset is not None:
-        sets[None] = definition.folder / definition.default_markerset
+        sets[None] = markerset_path(None, definition)
     osim = definition.kind == "osim"
     folder = definition.folder / "markersets" if osim else data_dir("markersets")
     known = {p.resolve() for p in sets.values()}
@@ -73,10 +72,7 @@ def static_labels(plan: CapturePlan) -> tuple[list[str], str]:
     """The labels of the plan's statics (of its task trials when it has none), and which."""
     statics = [s.static for s in plan.subjects if s.static is not None]
     files, which = (statics, "statics") if statics else (_tasks(plan), "trials")
-    labels: list[str] = []
-    for path in files:
-        labels += peek_c3d(path).labels
-    return labels, which
+    return [label for path in files for label in plan.labels[path]], which
 
 
 def _tasks(plan: CapturePlan) -> list[Path]:

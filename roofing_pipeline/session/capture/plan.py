@@ -144,4 +144,5 @@ def build_plan(folder: str | Path) -> CapturePlan:
         subject, said = _subject(group, peeks, calibrations, root)
         subjects.append(subject)
         notes += said
-    return CapturePlan(root, found.layout, tuple(subjects), tuple(dict.fromkeys(notes)))
+    labels = {path: peek.labels for path, peek in peeks.items()}
+    return CapturePlan(root, found.layout, tuple(subjects), tuple(dict.fromkeys(notes)), labels)

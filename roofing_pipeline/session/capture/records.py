@@ -138,12 +138,14 @@ class CaptureSubject:
 
 @dataclass(frozen=True)
 class CapturePlan:
-    """Everything `init` found in a capture folder, and what it said about it."""
+    """Everything `init` found in a capture folder, and what it said about it. labels: each
+    C3D's point labels, `Subject:` prefixes removed (markers.peek.C3dPeek.labels)."""
 
     folder: Path
     layout: str
     subjects: tuple[CaptureSubject, ...]
     notes: tuple[Note, ...]
+    labels: Mapping[Path, tuple[str, ...]] = field(default_factory=dict)
 
     def notes_of(self, subject: str | None, trial: str | None = None) -> tuple[Note, ...]:
         return tuple(n for n in self.notes if (n.subject, n.trial) == (subject, trial))
