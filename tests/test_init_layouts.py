@@ -84,3 +84,19 @@ def test_ours_layout_is_todays(tmp_path):
         "truth/cameras.toml", "truth/session.json",
     ]  # fmt: skip
     assert 'calibration = "calibration.xcp"' in session.session_toml.read_text()
+
+
+def test_the_report_finds_the_truth_from_either_session_file(tmp_path):
+    """truth_file: beside ours (DIR/session.toml -> DIR/truth/) and from the generator's own
+    file of a capture layout (DIR/truth/session.toml -> DIR/truth/)."""
+    from types import SimpleNamespace
+
+    from roofing_pipeline.report.session import truth_file
+
+    truth = tmp_path / "truth"
+    truth.mkdir()
+    (truth / "S1_shingles_01.h5").write_bytes(b"")
+    for session_file in (tmp_path / "session.toml", truth / "session.toml"):
+        found = truth_file(SimpleNamespace(path=session_file), "S1", "shingles_01")
+        assert found == truth / "S1_shingles_01.h5", session_file
+    assert truth_file(SimpleNamespace(path=tmp_path / "session.toml"), "S1", "walk") is None

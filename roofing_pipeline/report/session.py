@@ -29,12 +29,12 @@ from roofing_pipeline.report.trial_page import (
     write_trial_report,
 )
 from roofing_pipeline.report.verdict import Thresholds, Verdict, verdict_dict
+from roofing_pipeline.session.synth.layouts import TRUTH_DIR
 
 REPORT_DIR = "report"
 INDEX_FILE = "index.html"
 VERDICTS_FILE = "verdicts.json"
 SESSION_POINTER = "session.json"
-TRUTH_DIR = "truth"
 
 
 def _pointer(run_dir: Path) -> Path | None:
@@ -86,8 +86,12 @@ def trial_videos(config: TrialConfig | None) -> TrialVideos | None:
 
 
 def truth_file(session: SessionConfig, subject: str, trial: str) -> Path | None:
-    """truth/<subject>_<trial>.h5 beside a synthetic session's file, if it exists."""
-    path = session.path.parent / TRUTH_DIR / f"{subject}_{trial}.h5"
+    """truth/<subject>_<trial>.h5 of a synthetic session, if it exists: beside its session
+    file, or beside it in truth/ (the generator's own file of a capture layout, synth
+    --layout, is truth/session.toml)."""
+    folder = session.path.parent
+    truth = folder if folder.name == TRUTH_DIR else folder / TRUTH_DIR
+    path = truth / f"{subject}_{trial}.h5"
     return path if path.is_file() else None
 
 

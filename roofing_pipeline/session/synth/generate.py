@@ -40,6 +40,7 @@ from roofing_pipeline.session.synth.anthropometry import (
 from roofing_pipeline.session.synth.camera_rig import make_rig
 from roofing_pipeline.session.synth.layouts import (
     STATIC,
+    TRUTH_DIR,
     CaptureLayout,
     write_nexus_files,
     write_pose2sim_files,
@@ -65,7 +66,6 @@ from roofing_pipeline.session.synth.truth import (
 )
 from roofing_pipeline.session.synth.video_out import write_trial_videos
 
-TRUTH_DIR = "truth"
 SYNC_OFFSET_RANGE_S = (0.05, 0.10)  # drawn as whole mocap samples, so frames align exactly
 
 
