@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 from roofing_pipeline.errors import ConfigError
+from roofing_pipeline.markers.units import METRES_PER_UNIT
 
 
 def _number(text: str) -> float:
@@ -84,7 +85,7 @@ def add_units(p: argparse.ArgumentParser) -> None:
     """--units mm|cm|m: the length unit of a marker file that does not say."""
     p.add_argument(
         "--units",
-        choices=("mm", "cm", "m"),
+        choices=tuple(METRES_PER_UNIT),
         help="length unit of a C3D without POINT:UNITS (a file whose units say otherwise is "
         "refused)",
     )

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from roofing_pipeline.errors import ConfigError
+from roofing_pipeline.markers.lab_frame import LAB_UP_AXES
+from roofing_pipeline.markers.units import METRES_PER_UNIT
 from roofing_pipeline.names import name_problem
 from roofing_pipeline.rules import Rule, rule_of
 
@@ -38,7 +40,7 @@ def _text(value: Any) -> str | None:
 
 
 def _axis(value: Any) -> str | None:
-    if isinstance(value, str) and value.strip().upper() in ("Z", "Y"):
+    if isinstance(value, str) and value.strip().upper() in LAB_UP_AXES:
         return None
     return f"must be 'Z' or 'Y' (the marker files' up axis), got {value!r}"
 
@@ -79,7 +81,7 @@ def _videos(value: Any) -> str | None:
     return None
 
 
-UNITS = Rule("choice", choices=("mm", "cm", "m"), optional=True).problem
+UNITS = Rule("choice", choices=tuple(METRES_PER_UNIT), optional=True).problem
 
 # What `roofing-pipeline init` writes for a subject whose files give no mass: a value no run
 # accepts, so that the session is not scaled with the model's generic mass by oversight.

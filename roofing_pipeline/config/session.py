@@ -22,6 +22,7 @@ from roofing_pipeline.config.schema import check_document, check_settings_tables
 from roofing_pipeline.errors import ConfigError, RoofingError
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.cleaning import CleanSettings
+from roofing_pipeline.markers.lab_frame import lab_up_setting
 from roofing_pipeline.model.definition import DEFAULT_MODEL
 from roofing_pipeline.rules import check_fields, flag, rule_of, whole
 
@@ -166,7 +167,8 @@ def _inherited(raw: dict, key: str, inherited: str | None) -> str | None:
     """`lab_up` / `units` of a table, else the one it inherits (lab_up in capitals)."""
     if key not in raw:
         return inherited
-    return raw[key].strip().upper() if key == "lab_up" else raw[key]
+    # the schema has checked it: lab_up_setting only spells it as the rest of the code does
+    return lab_up_setting(raw[key], where=key) if key == "lab_up" else raw[key]
 
 
 def _trial(raw: dict, where: str, base: Path, path: Path, outer: dict) -> TrialConfig:

@@ -24,7 +24,7 @@ PROCESSOR_ENDIAN = {INTEL: "<", DEC: "<", MIPS: ">"}  # DEC words are little-end
 # Header byte ranges by kind; everything else in the header is 16-bit words.
 _HEADER_FLOATS = ((12, 16), (20, 24), (304, 376))
 _HEADER_BYTES = ((0, 2), (376, 394), (396, 468))
-_WORD_BYTES = {-1: 1, 1: 1, 2: 2, 4: 4}  # parameter type code -> bytes per element
+WORD_BYTES = {-1: 1, 1: 1, 2: 2, 4: 4}  # parameter type code -> bytes per element
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ class ParameterRecord:
 
     @property
     def data_end(self) -> int:
-        return self.data_offset + self.n_elements * _WORD_BYTES[self.type_code]
+        return self.data_offset + self.n_elements * WORD_BYTES[self.type_code]
 
 
 def _walk_records(blob: bytes, start: int, end: int, endian: str):
@@ -140,7 +140,7 @@ def parameter_records(blob: bytes, *, endian: str) -> list[ParameterRecord]:
     records = []
     for group_id, name, name_offset, after in params:
         type_code = struct.unpack("b", blob[after + 2 : after + 3])[0]
-        if type_code not in _WORD_BYTES:
+        if type_code not in WORD_BYTES:
             continue
         n_dims = blob[after + 3]
         dims = tuple(blob[after + 4 : after + 4 + n_dims])
@@ -187,7 +187,7 @@ def swap_byte_order(blob: bytes, *, source_endian: str, processor: int) -> bytes
     for _, _, _, after, _ in _walk_records(blob, start, end, source_endian):
         _swap(out, after, after + 2, 2)
     for record in parameter_records(blob, endian=source_endian):
-        _swap(out, record.data_offset, record.data_end, _WORD_BYTES[record.type_code])
+        _swap(out, record.data_offset, record.data_end, WORD_BYTES[record.type_code])
     out[start + 3] = processor
     (scale,) = struct.unpack(source_endian + "f", blob[12:16])
     (data_start,) = struct.unpack(source_endian + "H", blob[16:18])

@@ -26,12 +26,12 @@ import numpy as np
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.markers.c3d_bytes import (
     BLOCK,
+    WORD_BYTES,
     C3dHeader,
     ParameterRecord,
     parameter_values,
 )
 
-_TYPE_BYTES = {-1: 1, 1: 1, 2: 2, 4: 4}
 # A frame of more values than the data section holds is garbage; one of more than this many
 # values (ezc3d stores each as an object of ~50 bytes) would cost memory the file does not
 # justify, whatever the data section's size.
@@ -132,7 +132,7 @@ def _record(blob: bytes, pos: int, n_chars: int, end: int, path: Path):
     if group_id < 0:
         return group_id, name, after, 0, (), _description_end(blob, after + 2, end, pos, path)
     type_code = _byte(blob, after + 2, signed=True)
-    if type_code not in _TYPE_BYTES:
+    if type_code not in WORD_BYTES:
         _corrupt(path, pos, f"{name!r} has type {type_code} (expected -1, 1, 2 or 4)")
     n_dims = _byte(blob, after + 3, signed=True)
     if n_dims < 0 or (n_dims == 0 and type_code == -1):
@@ -140,7 +140,7 @@ def _record(blob: bytes, pos: int, n_chars: int, end: int, path: Path):
         _corrupt(path, pos, f"{name!r} has {what}, which ezc3d reads out of bounds")
     dims = tuple(blob[after + 4 : after + 4 + n_dims])
     values = int(np.prod(dims, dtype=np.int64)) if dims else 1
-    data_end = after + 4 + n_dims + values * _TYPE_BYTES[type_code]
+    data_end = after + 4 + n_dims + values * WORD_BYTES[type_code]
     if data_end + 1 > end:
         _corrupt(
             path,

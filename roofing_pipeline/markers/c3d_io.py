@@ -40,7 +40,7 @@ from roofing_pipeline.markers.trajectories import (
     TrajectoryMetadata,
     finite_points,
 )
-from roofing_pipeline.markers.units import metres_per_unit
+from roofing_pipeline.markers.units import file_metres_per_unit, units_as_read
 
 _BLOCK = BLOCK
 _SATURATED_FRAME = 65535  # header frame fields are 16-bit; longer files rely on parameters
@@ -172,21 +172,12 @@ class C3dPoints:
     def metres_per_unit(self, units: str | None = None) -> float:
         """Metres per stored unit, from POINT:UNITS, or `units` (mm, cm, m: --units) for a
         file without them; InputFileError when unknown, missing, or contradicting `units`."""
-        stored = self.stored_units()
-        if not stored:
-            if units is None:
-                raise InputFileError(
-                    self.path,
-                    "POINT:UNITS missing: cannot tell millimetres from metres (give --units "
-                    "mm, cm or m)",
-                )
-            return metres_per_unit(self.path, units, where="--units")
-        scale = metres_per_unit(self.path, stored, where="POINT:UNITS")
-        if units is not None and metres_per_unit(self.path, units, where="--units") != scale:
-            raise InputFileError(
-                self.path, f"--units {units} contradicts the file's POINT:UNITS {stored!r}"
-            )
-        return scale
+        missing = (
+            "POINT:UNITS missing: cannot tell millimetres from metres (give --units mm, cm or m)"
+        )
+        return file_metres_per_unit(
+            self.path, self.stored_units(), units, field="POINT:UNITS", missing=missing
+        )
 
     def rate_hz(self) -> float:
         """POINT:RATE, else the header's rate (Hz); InputFileError when not positive."""
@@ -266,7 +257,7 @@ def read_c3d(
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),
-        original_units=opened.stored_units() or f"{units} (--units)",
+        original_units=units_as_read(opened.stored_units(), units),
         manufacturer=_manufacturer(params),
         dropped_points=selection.dropped,
         dropped_reasons=selection.dropped_reasons,

@@ -52,15 +52,15 @@ def peek_c3d(path: str | Path) -> C3dPeek:
     subjects = (
         [s.strip() for s in char_values(blob, names)] if names and names.type_code == -1 else []
     )
-    values = _point_labels(blob, records)
+    split = [split_subject(v) for v in _point_labels(blob, records)]
     if not any(subjects):
-        subjects = [v.split(":", 1)[0].strip() for v in values if ":" in v]
+        subjects = [prefix for prefix, _ in split]
     processing = {
         name: float(str(np.float32(parameter_values(blob, r, endian=header.endian)[0])))
         for (group, name), r in records.items()
         if group == "PROCESSING" and r.type_code == 4 and r.n_elements == 1
     }
-    labels = tuple(split_subject(v)[1] for v in values)
+    labels = tuple(name for _, name in split)
     subjects = tuple(dict.fromkeys(s for s in subjects if s))
     return C3dPeek(path, rate_hz, subjects, processing, labels)
 

@@ -30,7 +30,7 @@ from roofing_pipeline.markers.trajectories import (
     TrajectoryMetadata,
     finite_points,
 )
-from roofing_pipeline.markers.units import metres_per_unit
+from roofing_pipeline.markers.units import file_metres_per_unit, units_as_read
 
 _HEADER_KEYS = (
     "DataRate",
@@ -82,14 +82,8 @@ def _header(path: Path, lines: list[str]) -> dict[str, str]:
 def _scale(path: Path, stored: str, units: str | None) -> float:
     """Metres per unit: the header's Units, else `units` (--units); InputFileError when
     neither says or they disagree."""
-    if not stored:
-        if units is None:
-            raise InputFileError(path, "TRC header has no Units value (line 2-3; give --units)")
-        return metres_per_unit(path, units, where="--units")
-    scale = metres_per_unit(path, stored, where="TRC Units")
-    if units is not None and metres_per_unit(path, units, where="--units") != scale:
-        raise InputFileError(path, f"--units {units} contradicts the file's Units {stored!r}")
-    return scale
+    missing = "TRC header has no Units value (line 2-3; give --units)"
+    return file_metres_per_unit(path, stored, units, field="TRC Units", missing=missing)
 
 
 def _labels(path: Path, lines: list[str]) -> list[str]:
@@ -252,7 +246,7 @@ def read_trc(
     metadata = TrajectoryMetadata(
         subject=selection.subject,
         source_file=str(path),
-        original_units=header.get("Units") or f"{units} (--units)",
+        original_units=units_as_read(header.get("Units", ""), units),
         dropped_points=selection.dropped,
         dropped_reasons=selection.dropped_reasons,
         non_finite_samples=non_finite,

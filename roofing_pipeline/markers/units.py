@@ -46,3 +46,24 @@ def metres_per_unit(path: Path, units: str | None, *, where: str) -> float:
             "name such as metres)",
         )
     return scale
+
+
+def file_metres_per_unit(
+    path: Path, stored: str, units: str | None, *, field: str, missing: str
+) -> float:
+    """Metres per unit of a marker file: its stored unit (`stored`, from `field`), else
+    `units` (--units: mm, cm, m); InputFileError with `missing` when neither says, or when
+    --units contradicts the file."""
+    if not stored:
+        if units is None:
+            raise InputFileError(path, missing)
+        return metres_per_unit(path, units, where="--units")
+    scale = metres_per_unit(path, stored, where=field)
+    if units is not None and metres_per_unit(path, units, where="--units") != scale:
+        raise InputFileError(path, f"--units {units} contradicts the file's {field} {stored!r}")
+    return scale
+
+
+def units_as_read(stored: str, units: str | None) -> str:
+    """The unit a file was read in, as its metadata records it: as stored, else the flag's."""
+    return stored or f"{units} (--units)"
