@@ -70,6 +70,21 @@ def with_flag(settings, flag: str, **changes):
         raise ConfigError(f"{flag}: {exc}") from None
 
 
+def clean_from_flags(clean, args: argparse.Namespace, origins: dict[str, str]):
+    """(clean, origins): CleanSettings `clean` with --max-gap-s, --lowpass-hz and --no-lowpass
+    applied when given (each checked, ConfigError naming the flag), and the origins of what
+    they set (a new dict)."""
+    origins = dict(origins)
+    if args.max_gap_s is not None:
+        clean = with_flag(clean, "--max-gap-s", max_gap_s=args.max_gap_s)
+        origins["clean.max_gap_s"] = "--max-gap-s"
+    if args.no_lowpass or args.lowpass_hz is not None:
+        lowpass = None if args.no_lowpass else args.lowpass_hz
+        clean = with_flag(clean, "--lowpass-hz", lowpass_hz=lowpass)
+        origins["clean.lowpass_hz"] = "--no-lowpass" if args.no_lowpass else "--lowpass-hz"
+    return clean, origins
+
+
 def add_lab_up(p: argparse.ArgumentParser) -> None:
     """--lab-up Z|Y: the marker file's up axis (default: what the file declares, else Z)."""
     p.add_argument(

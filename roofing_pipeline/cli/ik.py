@@ -9,6 +9,7 @@ from roofing_pipeline.cli.arguments import (
     add_lab_up,
     add_time_range,
     add_units,
+    clean_from_flags,
     non_negative,
     positive,
     positive_int,
@@ -74,13 +75,7 @@ def options_of(args: argparse.Namespace):
         ik = with_flag(ik, "--workers", workers=args.workers)
     if args.uncertainty:
         ik = with_flag(ik, "--uncertainty", uncertainty=True)
-    if args.max_gap_s is not None:
-        clean = with_flag(clean, "--max-gap-s", max_gap_s=args.max_gap_s)
-        origins["clean.max_gap_s"] = "--max-gap-s"
-    if args.no_lowpass or args.lowpass_hz is not None:
-        lowpass = None if args.no_lowpass else args.lowpass_hz
-        clean = with_flag(clean, "--lowpass-hz", lowpass_hz=lowpass)
-        origins["clean.lowpass_hz"] = "--no-lowpass" if args.no_lowpass else "--lowpass-hz"
+    clean, origins = clean_from_flags(clean, args, origins)
     return IKOptions(clean=clean, ik=ik, time_range_s=time_range(args), origins=origins)
 
 

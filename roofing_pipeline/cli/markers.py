@@ -10,9 +10,9 @@ from pathlib import Path
 from roofing_pipeline.cli.arguments import (
     add_lab_up,
     add_units,
+    clean_from_flags,
     non_negative,
     positive,
-    with_flag,
 )
 from roofing_pipeline.markers.labels import DUPLICATE_POLICIES, RAISE
 
@@ -31,7 +31,7 @@ def register(subparsers) -> None:
     p = sub.add_parser("clean", help="fill gaps, optionally low-pass, check; write C3D or TRC")
     p.add_argument("input", type=Path, help="C3D or TRC file")
     p.add_argument("-o", "--output", type=Path, required=True, help="output .c3d or .trc")
-    p.add_argument("--max-gap-s", type=non_negative, default=0.2, help="longest spline gap (s)")
+    p.add_argument("--max-gap-s", type=non_negative, help="longest spline gap (s, default 0.2)")
     p.add_argument(
         "--lowpass-hz",
         type=positive,
@@ -173,10 +173,7 @@ def run_clean(args: argparse.Namespace) -> int:
         prepare_output(path, folder=False)
     clusters, source = _clusters(args)
     markers = _read(args, args.input)
-    lowpass = None if args.no_lowpass else (args.lowpass_hz or CleanSettings().lowpass_hz)
-    settings = with_flag(CleanSettings(), "--max-gap-s", max_gap_s=args.max_gap_s)
-    settings = with_flag(settings, "--lowpass-hz", lowpass_hz=lowpass)
-    origins = {"clean.lowpass_hz": "--lowpass-hz"} if args.lowpass_hz is not None else {}
+    settings, origins = clean_from_flags(CleanSettings(), args, {})
     result = clean_markers(
         markers, settings=settings, clusters=clusters, clusters_source=source, origins=origins
     )
