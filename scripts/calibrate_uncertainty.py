@@ -37,6 +37,7 @@ import numpy as np
 import osim_trials as ot
 import tomllib
 from opensim_oracle import call
+from scipy.stats import chi2
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data"
@@ -132,6 +133,7 @@ def solve(model: dict, markers: np.ndarray, label: str, *, lowpass: bool, config
             "keypoints": h5["keypoints_lab_m"][:].astype(float),
             "keypoint_names": [n.decode() for n in h5["keypoint_names"][:]],
             "kp_sd": g["keypoints_sd_m"][:].astype(float),
+            "kp_cov": g["keypoints_cov_m2"][:].astype(float),
             "coord_sd": g["coordinates_sd"][:].astype(float),
             "levels": json.loads(g.attrs["noise_levels"]),
             "undetermined": json.loads(h5.attrs["undetermined_coordinates"]),
@@ -223,14 +225,22 @@ def wrist_gap(model: dict) -> None:
     z = np.abs(c["kp_error"][:, k] / ours["kp_sd"][:, k])
     within_axes = 100 * float(np.mean(z[gap] <= 2))
     within_all = 100 * float(np.mean(np.all(z[gap] <= 2, axis=1)))
+    # the 3D 2-sigma region: the ellipsoid of the covariance that holds what +-2 sd holds on
+    # one axis (95.45 %); "all three axes within 2 sd" holds only 0.9545^3 = 87.0 % of
+    # honest errors, so it is printed for comparison, not as the test
+    level = chi2.ppf(chi2.cdf(4.0, 1), 3)
+    e = c["kp_error"][:, k][gap]
+    d2 = np.einsum("fi,fij,fj->f", e, np.linalg.inv(ours["kp_cov"][gap, k]), e)
+    within_region = 100 * float(np.mean(d2 <= level))
     error_mm = 1000 * np.linalg.norm(c["kp_error"][:, k], axis=1)
     print(f"\n{model['which']}: a {GAP_S} s gap on {wrist} (frames {start}-{start + length - 1}, "
           f"2 mm noise): r_wrist predicted sd (3D) median {np.median(sd[around]):.2f} mm in "
           f"the {GAP_S} s either side, {np.median(sd[gap]):.2f} mm in the gap (max "
           f"{sd[gap].max():.2f}); error median {np.median(error_mm[around]):.2f} / "
           f"{np.median(error_mm[gap]):.2f} mm; in the gap, errors within 2 sd: "
-          f"{within_axes:.1f} % of axes, {within_all:.1f} % of frames on all three "
-          "axes")  # fmt: skip
+          f"{within_axes:.1f} % of axes (honest bars: 95.4 %), {within_region:.1f} % of "
+          f"frames inside the 3D 2-sigma ellipsoid (95.4 %), {within_all:.1f} % of frames on "
+          "all three axes at once (87.0 %)")  # fmt: skip
 
 
 def interpolation_error(model: dict) -> None:
@@ -244,7 +254,8 @@ def interpolation_error(model: dict) -> None:
         markers,
         "every",
         lowpass=True,
-        config="[settings.ik]\nuncertainty_stride = 1\nuncertainty_anchor_deg = 0.0\n",
+        config="[settings.ik]\nuncertainty_stride = 1\nuncertainty_anchor_deg = 0.0\n"
+        "uncertainty_settle_frames = 1\n",
     )
     anchored = solve(model, markers, "tissue", lowpass=True)
     for label, key in (("keypoint sd", "kp_sd"), ("coordinate sd", "coord_sd")):

@@ -71,9 +71,10 @@ def _compile(function, cache_dir: Path) -> Path:
 
 
 def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2") -> Path:
-    """The shared library of C `source`, compiled once and cached by a hash of the source."""
-    digest = hashlib.sha256(f"{optimise}\n{source}".encode()).hexdigest()[:20]
-    library = cache_dir / f"{name}_{digest}.so"
+    """The shared library of C `source`, compiled once and cached by a hash of the source.
+
+    optimise: the compiler's flags, space-separated."""
+    library = _library_path(name, source, cache_dir, optimise)
     if library.is_file():
         return library
     compiler = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
@@ -86,13 +87,50 @@ def build_library(name: str, source: str, cache_dir: Path, optimise: str = "-O2"
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp, f"{name}.c")
         path.write_text(source)
-        cmd = [compiler, optimise, "-shared", "-fPIC", "-o", str(partial), str(path), "-lm"]
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        cmd = [compiler, *optimise.split(), "-shared", "-fPIC", "-o", str(partial), str(path)]
+        done = subprocess.run([*cmd, "-lm"], capture_output=True, text=True, check=False)
     if done.returncode != 0:
         partial.unlink(missing_ok=True)
         raise SolverError(f"compiling {name} failed: {done.stderr.strip()[:200]}")
     os.replace(partial, library)
     return library
+
+
+def build_first_library(name: str, source: str, cache_dir: Path, flags: tuple[str, ...]) -> Path:
+    """build_library with the first of `flags` (each a space-separated set) that this
+    compiler accepts: a set already built is taken before any is tried, so a rejected set
+    costs one failed compile per machine, not one per run."""
+    for optimise in flags:
+        library = _library_path(name, source, cache_dir, optimise)
+        if library.is_file():
+            return library
+    for optimise in flags[:-1]:
+        try:
+            return build_library(name, source, cache_dir, optimise)
+        except SolverError:
+            continue
+    return build_library(name, source, cache_dir, flags[-1])
+
+
+def _library_path(name: str, source: str, cache_dir: Path, optimise: str) -> Path:
+    # -march=native code runs only on CPUs like this one: a cache shared between machines
+    # (a network home) keeps one library per kind of CPU
+    machine = f"{_cpu_signature()}\n" if "native" in optimise else ""
+    digest = hashlib.sha256(f"{optimise}\n{machine}{source}".encode()).hexdigest()[:20]
+    return cache_dir / f"{name}_{digest}.so"
+
+
+def _cpu_signature() -> str:
+    """The CPU's model and instruction-set flags (Linux), else the machine's name."""
+    import platform
+
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.machine() + platform.processor()
+    keys = ("model name", "flags", "Features", "CPU part")
+    lines = {line.split(":")[0].strip(): line for line in text.splitlines() if ":" in line}
+    return "\n".join(lines.get(k, "") for k in keys) + platform.machine()
 
 
 _NATIVE: dict[Path, ctypes.CDLL] = {}

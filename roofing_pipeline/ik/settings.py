@@ -58,6 +58,9 @@ class IKSettings:
         (ik.uncertainty_chunk: interpolated linearly between them).
     uncertainty_anchor_deg: or fewer, where a coordinate or the root turns by more than this
         since the last such frame.
+    uncertainty_settle_frames: a spell of frames on a coordinate's bound, or off it, shorter
+        than this takes the state of the spell before it (ik.uncertainty_chunk.settled): a
+        coordinate that flickers onto its bound would otherwise make two anchors a flicker.
     """
 
     max_iterations: int = field(default=25, metadata=whole(at_least=1))
@@ -83,7 +86,8 @@ class IKSettings:
     uncertainty: bool = field(default=False, metadata=flag())
     noise_floor_m: float = field(default=0.0002, metadata=number(at_least=0))
     uncertainty_stride: int = field(default=24, metadata=whole(at_least=1))
-    uncertainty_anchor_deg: float = field(default=30.0, metadata=number(at_least=0))
+    uncertainty_anchor_deg: float = field(default=45.0, metadata=number(at_least=0))
+    uncertainty_settle_frames: int = field(default=48, metadata=whole(at_least=1))
 
     def __post_init__(self) -> None:
         check_fields(self, "settings.ik")

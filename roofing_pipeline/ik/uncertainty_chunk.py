@@ -133,8 +133,9 @@ class UncertaintyMaker:
 
     problem: the IK problem (its weights, pulls, bounds); residual: a compiled residual of
     its own (not the solver's buffers); jacobians: the model's OutputJacobians;
-    prior_sd: prior_sd(problem); stride, anchor_rad: the anchors' rule; shape: the C
-    kernel's uncertainty_native.KernelShape (None: the NumPy path, ik.uncertainty).
+    prior_sd: prior_sd(problem); stride, anchor_rad, settle: the anchors' rule (settle:
+    settled's frames); shape: the C kernel's uncertainty_native.KernelShape (None: the
+    NumPy path, ik.uncertainty).
     """
 
     problem: IKProblem
@@ -143,6 +144,7 @@ class UncertaintyMaker:
     prior_sd: np.ndarray
     stride: int
     anchor_rad: float
+    settle: int
     shape: object = None
 
     def __call__(
@@ -150,7 +152,7 @@ class UncertaintyMaker:
     ) -> ChunkUncertainty:
         """result: the chunk's ChunkResult; sqrt_w, filled: (F, M) its solver inputs; start:
         its first frame in the trial (the anchors' frames are the trial's)."""
-        held = settled(self._held(result.coordinates), frames=self.stride)
+        held = settled(self._held(result.coordinates), frames=self.settle)
         lib = self.library()
         if lib is None:
             frames = choose_anchors(

@@ -183,6 +183,7 @@ def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = No
         prior_sd=prior_sd(problem, coupled),
         stride=settings.uncertainty_stride,
         anchor_rad=float(np.deg2rad(settings.uncertainty_anchor_deg)),
+        settle=settings.uncertainty_settle_frames,
         shape=_kernel_shape(problem, jacobians),
     )
 

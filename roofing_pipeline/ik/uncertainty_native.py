@@ -20,6 +20,16 @@ from roofing_pipeline.ik.uncertainty import NOISE_CLASSES, G, NoiseSums
 NAME = "ik_uncertainty"
 # The kernel keeps a few rows of nx doubles on its stack.
 MAX_UNKNOWNS = 64
+# The kernel's flags, the first the compiler takes. Its sums may be reassociated (vectorised:
+# a rounding-level change; NaN and infinities keep their meaning, unlike -ffast-math), for
+# this CPU's instructions; AVX-512 off: on rows of ~40 unknowns its masked tails made the
+# kernel slower than AVX2 (25 ms a 6000-frame trial at -O3, 20 with AVX-512, 18.5 without).
+REASSOCIATE = "-fassociative-math -fno-signed-zeros -fno-trapping-math"
+KERNEL_FLAGS = (
+    f"-O3 -march=native -mno-avx512f {REASSOCIATE}",
+    f"-O3 -march=native {REASSOCIATE}",
+    f"-O3 {REASSOCIATE}",
+)
 
 _LIBRARIES: dict[Path, ctypes.CDLL] = {}
 
@@ -34,9 +44,10 @@ def kernel_library(cache_dir: Path) -> ctypes.CDLL:
     """The kernel's library, built once per machine into `cache_dir`, loaded once per
     process (SolverError without a compiler)."""
     if cache_dir not in _LIBRARIES:
-        from roofing_pipeline.ik.compiled import build_library
+        from roofing_pipeline.ik.compiled import build_first_library
 
-        lib = ctypes.CDLL(str(build_library(NAME, kernel_source(), cache_dir, "-O3")))
+        library = build_first_library(NAME, kernel_source(), cache_dir, KERNEL_FLAGS)
+        lib = ctypes.CDLL(str(library))
         lib.unc_covariances.restype = ctypes.c_int
         lib.unc_covariances.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.unc_anchors.restype = ctypes.c_longlong

@@ -322,7 +322,9 @@ def _uncertainty_attrs(options: IKOptions, lowpass_hz: float | None, rate_hz: fl
         "rate_hz": rate_hz,
         "anchors": f"covariances at anchor frames (every {options.ik.uncertainty_stride} "
         f"frames at most, or where a coordinate turned by {options.ik.uncertainty_anchor_deg} "
-        "deg, and where the markers change), interpolated linearly between them",
+        "deg, and where the markers or the coordinates on a bound change, spells on or off "
+        f"a bound shorter than {options.ik.uncertainty_settle_frames} frames taking the state "
+        "before them), interpolated linearly between them",
     }
 
 
