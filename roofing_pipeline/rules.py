@@ -22,8 +22,8 @@ RULE = "rule"  # the metadata key of a field's rule
 
 @dataclass(frozen=True)
 class Rule:
-    """kind: "number" (int or float), "whole" (int), "flag" (bool), "text" (str) or
-    "choice" (one of `choices`); at_least / above / at_most bound numbers; optional: None
+    """kind: "number" (int or float), "whole" (int), "flag" (bool) or "choice" (one of
+    `choices`); at_least / above / at_most bound numbers; optional: None
     (unset) is allowed too."""
 
     kind: str
@@ -39,7 +39,6 @@ class Rule:
             "number": "a number",
             "whole": "a whole number",
             "flag": "true or false",
-            "text": "a text",
             "choice": " or ".join(repr(c) for c in self.choices),
         }[self.kind]
         bounds = [f">= {self.at_least:g}"] if self.at_least is not None else []
@@ -64,9 +63,7 @@ class Rule:
             return isinstance(value, int | float) and math.isfinite(value)
         if self.kind == "whole":
             return isinstance(value, int)
-        if self.kind == "choice":
-            return value in self.choices
-        return isinstance(value, str)
+        return self.kind == "choice" and value in self.choices
 
     def _in_bounds(self, value: Any) -> bool:
         if self.kind not in ("number", "whole"):
@@ -91,11 +88,6 @@ def whole(*, at_least=None, at_most=None) -> dict:
 def flag() -> dict:
     """Field metadata: true or false."""
     return {RULE: Rule("flag")}
-
-
-def choice(*choices: str, optional: bool = False) -> dict:
-    """Field metadata: one of `choices`."""
-    return {RULE: Rule("choice", choices=tuple(choices), optional=optional)}
 
 
 def rule_of(field: dataclasses.Field) -> Rule:

@@ -43,7 +43,7 @@ def test_a_definition_takes_any_subset_in_the_order(tmp_path):
     definition = load_model_definition(_human36_with(tmp_path, names))
     assert definition.keypoint_names == names
     assert definition.missing_keypoints == ARMS
-    assert definition.has_keypoint("l_knee") and not definition.has_keypoint("r_elbow")
+    assert "l_knee" in definition.keypoint_names and "r_elbow" not in definition.keypoint_names
     full = load_model_definition("human36")
     assert full.keypoint_names == KEYPOINT_ORDER and full.missing_keypoints == ()
 

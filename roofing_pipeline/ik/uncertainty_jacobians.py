@@ -91,7 +91,6 @@ class OutputJacobians:
     function: object
     constants: tuple[np.ndarray, ...]
     n_keypoints: int
-    n_pairs: int
     n_unknowns: int
     n_coordinates: int
 
@@ -164,7 +163,7 @@ def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> Out
         value.setflags(write=False)
     n = len(human.coordinate_map.free_indices)
     n_coordinates = len(human.root.names) + len(human.coordinates)
-    return OutputJacobians(_COMPILED[key], constants, K, len(pairs), 6 + n, n_coordinates)
+    return OutputJacobians(_COMPILED[key], constants, K, 6 + n, n_coordinates)
 
 
 def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = None):

@@ -165,10 +165,6 @@ class ModelDefinition:
         """The keypoints of KEYPOINT_ORDER the model lacks (no joint of it is one)."""
         return missing_keypoints(self.keypoint_names)
 
-    def has_keypoint(self, name: str) -> bool:
-        """Whether the model has the keypoint `name` (one of KEYPOINT_ORDER)."""
-        return name in self.keypoint_names
-
 
 def resolve_model(name_or_path: str | Path) -> Path:
     """The definition file of `--model`: a model folder, a .toml file, or a shipped name."""

@@ -16,7 +16,6 @@ osim.layouts; a bare `<Model>` is read in the layout its contents show.
 
 from __future__ import annotations
 
-import copy
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -114,9 +113,9 @@ def _upgrade_ik_tool(tool: ET.Element, path: Path, *, bare: bool) -> ET.Element:
     out = ET.Element("InverseKinematicsTool", dict(tool.attrib))
     for child in tool:
         if child.tag not in ("IKTrialSet", "optimizer_algorithm"):
-            out.append(copy.deepcopy(child))
+            out.append(child)
     for child in trial:
-        out.append(copy.deepcopy(child))
+        out.append(child)
     for tag, value in (
         ("constraint_weight", _IKTOOL_CONSTRAINT_WEIGHT),
         ("accuracy", _IKTOOL_ACCURACY[bare]),
@@ -166,9 +165,9 @@ def parse_document(
         objects = [child for child in root if isinstance(child.tag, str)]
         if not objects:
             raise ModelError(f"{path}: the {WRAPPER} holds no object")
-        element, bare = copy.deepcopy(objects[0]), False
+        element, bare = objects[0], False  # a tree of its own: parsed here, just now
     else:
-        element, bare = copy.deepcopy(root), True
+        element, bare = root, True
         version = _bare_version(element)
     if element.tag == "IKTool":
         element = _upgrade_ik_tool(element, path, bare=bare)

@@ -37,8 +37,13 @@ def write_plotly(folder: Path) -> Path:
     return path
 
 
+@cache
+def _plots_js() -> str:
+    """plots.js (package data), read once per process: a report folder has a page a trial."""
+    return resources.files(__package__).joinpath("plots.js").read_text(encoding="utf-8")
+
+
 def plotly_head(src: str) -> str:
     """The <script> elements a page's <head> carries: plotly.js at `src` (relative URL) and
-    plots.js (package data), which draws each figure."""
-    plots = resources.files(__package__).joinpath("plots.js").read_text(encoding="utf-8")
-    return f'<script src="{src}" charset="utf-8"></script>\n<script>{plots}</script>\n'
+    plots.js, which draws each figure."""
+    return f'<script src="{src}" charset="utf-8"></script>\n<script>{_plots_js()}</script>\n'

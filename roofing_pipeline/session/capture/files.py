@@ -32,15 +32,6 @@ def of_kind(files: Iterable[Path], suffixes: Sequence[str]) -> list[Path]:
     return [f for f in files if has_suffix(f, suffixes)]
 
 
-def stem_of(path: Path, suffixes: Sequence[str]) -> str:
-    """The name without the first of `suffixes` it ends with (case-insensitive)."""
-    lower = path.name.lower()
-    for suffix in suffixes:
-        if lower.endswith(suffix):
-            return path.name[: len(path.name) - len(suffix)]
-    return path.stem
-
-
 def trial_file(c3d: Path, files: Iterable[Path]) -> Path | None:
     """A Nexus trial's information file beside its C3D: NAME.Trial.enf, NAME.enf, NAME.ENF."""
     wanted = {f"{c3d.stem}{s}".lower() for s in ENF_SUFFIXES}
