@@ -9,6 +9,7 @@ again where it is built (`inside`).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from roofing_pipeline.errors import OutputError
@@ -44,3 +45,9 @@ def inside(root: str | Path, *parts: str) -> Path:
     if not path.resolve().is_relative_to(root.resolve()):
         raise OutputError(path, f"is outside the output folder {root}: refused")
     return path
+
+
+def relative_posix(path: str | Path, base: str | Path) -> str:
+    """`path` relative to the folder `base` (with '..' where it is outside), '/'-separated:
+    how a session file names its files, the same on every system."""
+    return Path(os.path.relpath(path, base)).as_posix()

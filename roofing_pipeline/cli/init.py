@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 from pathlib import Path
 
 from roofing_pipeline.errors import ConfigError, RoofingError
+from roofing_pipeline.names import relative_posix
 
 
 def register(subparsers) -> None:
@@ -49,7 +49,7 @@ def _as_written(value: str | None, session: Path, *, folders: bool) -> str | Non
         return None
     given = Path(value)
     if "/" in value or value.endswith(".toml") or (folders and given.is_dir()):
-        return Path(os.path.relpath(given.resolve(), session.parent)).as_posix()
+        return relative_posix(given.resolve(), session.parent)
     return value
 
 

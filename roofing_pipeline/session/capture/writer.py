@@ -5,7 +5,6 @@ session file. Nothing is written until the whole text is built; then atomically.
 
 from __future__ import annotations
 
-import os
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.config.schema import MASS_PLACEHOLDER
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.model.definition import DEFAULT_MODEL
+from roofing_pipeline.names import relative_posix
 from roofing_pipeline.session.capture.records import (
     ADDED,
     KEPT,
@@ -47,10 +47,6 @@ class SessionText:
     notes: tuple[Note, ...]
 
 
-def _path(path: Path, base: Path) -> str:
-    return Path(os.path.relpath(path, base)).as_posix()
-
-
 def _comments(container, notes) -> None:
     for note in notes:
         lines = textwrap.wrap(note.line(), COMMENT_WIDTH, subsequent_indent="  ")
@@ -62,12 +58,12 @@ def _trial_table(trial: CaptureTrial, plan: CapturePlan, subject: str, base: Pat
     table = tomlkit.table()
     _comments(table, plan.notes_of(subject, trial.name))
     table.add("name", trial.name)
-    table.add("c3d", _path(trial.c3d, base))
+    table.add("c3d", relative_posix(trial.c3d, base))
     if trial.calibration is not None:
-        table.add("calibration", _path(trial.calibration, base))
+        table.add("calibration", relative_posix(trial.calibration, base))
     if trial.videos:
         videos = tomlkit.inline_table()
-        videos.update({c: _path(v, base) for c, v in trial.videos.items()})
+        videos.update({c: relative_posix(v, base) for c, v in trial.videos.items()})
         table.add("videos", videos)
         table.add("sync_offset_s", trial.sync_offset_s)
         table["sync_offset_s"].comment("time of video frame 0 on the mocap clock (s)")
@@ -80,7 +76,7 @@ def _subject_table(subject: CaptureSubject, plan: CapturePlan, base: Path) -> Ta
     table = tomlkit.table()
     _comments(table, plan.notes_of(subject.name))
     table.add("name", subject.name)
-    table.add("static", _path(subject.static, base))
+    table.add("static", relative_posix(subject.static, base))
     if subject.mass_kg is None:
         table.add("mass_kg", MASS_PLACEHOLDER)
         table["mass_kg"].comment("kg: fill in (run refuses the placeholder)")
@@ -103,7 +99,7 @@ def _without_static(doc, subject: CaptureSubject, base: Path) -> None:
     doc.add(tomlkit.comment(f'name = "{subject.name}"'))
     doc.add(tomlkit.comment('static = "..."'))
     for trial in subject.trials:
-        doc.add(tomlkit.comment(f"task trial {trial.name}: {_path(trial.c3d, base)}"))
+        doc.add(tomlkit.comment(f"task trial {trial.name}: {relative_posix(trial.c3d, base)}"))
 
 
 def _header(doc, plan: CapturePlan, choices: SessionChoices) -> None:

@@ -16,7 +16,6 @@ Every file is written atomically; session.toml is written last.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from roofing_pipeline.model.definition import GENERATOR_MODEL, load_model_defini
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.markerset import MarkerSet
 from roofing_pipeline.model.markerset_io import load_markerset
+from roofing_pipeline.names import relative_posix
 from roofing_pipeline.session.synth.anthropometry import (
     make_subject,
     true_markerset,
@@ -103,10 +103,6 @@ class _Options:
     roof: Roof
     rig: CameraRig
     layout: CaptureLayout
-
-
-def _rel(path: Path, base: Path) -> str:
-    return Path(os.path.relpath(path, base)).as_posix()
 
 
 def _write_markers(markers: SimulatedMarkers, path: Path, parameters: dict | None) -> Path:
@@ -243,15 +239,17 @@ def _session_entries(options: _Options, subjects) -> list[SubjectEntry]:
         trials = tuple(
             TrialEntry(
                 name=t.name,
-                c3d=_rel(t.c3d, base),
-                calibration=_rel(layout.trial_calibration(s.name, t.name), base),
-                videos={c: _rel(p, base) for c, p in t.videos.items()},
+                c3d=relative_posix(t.c3d, base),
+                calibration=relative_posix(layout.trial_calibration(s.name, t.name), base),
+                videos={c: relative_posix(p, base) for c, p in t.videos.items()},
                 sync_offset_s=t.sync_offset_s,
                 rate_ratio=t.rate_ratio,
             )
             for t in s.trials
         )
-        entries.append(SubjectEntry(s.name, _rel(s.static_c3d, base), s.truth.mass_kg, trials))
+        entries.append(
+            SubjectEntry(s.name, relative_posix(s.static_c3d, base), s.truth.mass_kg, trials)
+        )
     return entries
 
 
@@ -270,7 +268,7 @@ def _write_session_json(options: _Options, path: Path, n_subjects: int, n_trials
         "video": o.video,
         "markerset": MARKERSET,
         "roof": o.roof.to_dict(),
-        "calibration": _rel(o.layout.calibration(), o.out_dir),
+        "calibration": relative_posix(o.layout.calibration(), o.out_dir),
         "cameras_toml": "cameras.toml",
     }
     with atomic_path(path) as tmp:
