@@ -60,6 +60,18 @@ def test_lowpass_cutoff_must_be_below_nyquist():
         lowpass(m, cutoff_hz=100.0)
 
 
+def test_lowpass_false_cleans_as_no_cutoff_does():
+    from roofing_pipeline.markers.cleaning import CleanSettings, clean_markers
+
+    m, _ = _signal()
+    off = clean_markers(m, settings=CleanSettings(lowpass=False))
+    none = clean_markers(m, settings=CleanSettings(lowpass_hz=None))
+    on = clean_markers(m, settings=CleanSettings())
+    np.testing.assert_array_equal(off.markers.positions_m, none.markers.positions_m)
+    assert off.report.settings == none.report.settings and off.report.settings.lowpass_hz is None
+    assert not np.allclose(on.markers.positions_m, off.markers.positions_m)
+
+
 def _record(labels, xyz, rate=100.0):
     return MarkerTrajectories(tuple(labels), xyz, rate, first_frame=11)
 

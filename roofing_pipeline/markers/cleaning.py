@@ -20,7 +20,7 @@ from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
 from roofing_pipeline.markers.filtering import lowpass, short_runs
 from roofing_pipeline.markers.gaps import MODEL, NONE, RIGID_BODY, SPLINE, GapFill, fill_gaps
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
-from roofing_pipeline.rules import check_fields, number, whole
+from roofing_pipeline.rules import check_fields, flag, number, whole
 
 REPORT_SUFFIX = ".clean.json"
 REPORT_FORMAT = "roofing-pipeline markers clean report"
@@ -43,6 +43,8 @@ class CleanSettings:
         coordinate error from 1.11 to 0.99 deg and its joint-centre error from 2.76 to
         2.45 mm (OpenSim's IK tool on the raw markers: 1.08 deg, 2.70 mm). The default is
         not applied to trials sampled below 80 Hz (the clean report says so).
+    lowpass: false for no filtering whatever lowpass_hz says (a session file's way to say
+        None, which TOML cannot; `--no-lowpass` on the command line).
     """
 
     max_gap_s: float = field(default=0.2, metadata=number(at_least=0))
@@ -51,6 +53,7 @@ class CleanSettings:
     lowpass_hz: float | None = field(
         default=DEFAULT_LOWPASS_HZ, metadata=number(above=0, optional=True)
     )
+    lowpass: bool = field(default=True, metadata=flag())
     filter_order: int = field(default=4, metadata=whole(at_least=1))
     max_jump_m: float = field(default=0.2, metadata=number(above=0))
     max_speed_m_s: float = field(default=20.0, metadata=number(above=0))
@@ -108,6 +111,8 @@ def clean_markers(
         trial's file, checked before any work).
     """
     settings = settings or CleanSettings()
+    if not settings.lowpass:  # one way to say "off" from here on: lowpass_hz None
+        settings = dataclasses.replace(settings, lowpass_hz=None, lowpass=True)
     _check_lowpass(settings, markers, origins or {})
     if clusters is None:
         clusters, clusters_source = PLUG_IN_GAIT_CLUSTERS, "built-in Plug-in Gait"
