@@ -142,7 +142,7 @@ def test_the_dataset_reader_puts_them_in_their_slots(walk):
     assert not ik.hinge[~present].any()
 
 
-def test_scale_and_ik_without_arms(imported, tmp_path):
+def test_scale_and_ik_without_arms(imported, tmp_path, capsys):
     """Scaling needs no keypoint: the model's markers with two measurements added, on the
     static trial; the model is already this subject's, so the factors stay near 1."""
     model = tmp_path / "model"
@@ -159,6 +159,12 @@ def test_scale_and_ik_without_arms(imported, tmp_path):
     subject = tmp_path / "subject"
     static = GAIT / "subject01_static.trc"
     args = ["scale", str(static), "--lab-up", "Y", "--model", str(model), "--mass", "72.6"]
+    for unused in ("--separate-sides", "--refine-factors"):  # refused, not ignored
+        extra = [unused, "2"] if unused == "--refine-factors" else [unused]
+        assert main([*args, *extra, "-o", str(tmp_path / "refused")]) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert unused in line and "applies to the built-in URDF models" in line
+        assert not (tmp_path / "refused").exists()
     assert main([*args, "-o", str(subject)]) == 0
     factors = json.loads((subject / "scale_report.json").read_text())["scale_factors"]
     assert set(factors) >= {"pelvis", "femur_r", "tibia_l"}

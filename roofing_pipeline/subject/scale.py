@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from roofing_pipeline.errors import MarkerError
+from roofing_pipeline.errors import ConfigError, MarkerError
 from roofing_pipeline.markers.time_range import enclosing_rows
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.markers.up_axis import settle_up, up_evidence
@@ -58,12 +58,29 @@ def scale_subject(
     if not static.valid.any():
         raise MarkerError(f"{static.metadata.source_file}: every marker is missing in every frame")
     generic = generic or build_human_model(load_model_definition())
+    if generic.definition.kind == "osim":
+        _check_osim_options(options, generic)
     static, lab_up = settled_static(static, options)
     if generic.definition.kind == "osim":
         subject = scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
     else:
         subject = _scale_urdf_subject(static, markerset, options, generic, subject_dir, cache_dir)
     return dataclasses.replace(subject, lab_up=lab_up)
+
+
+def _check_osim_options(options: ScaleOptions, generic: HumanModel) -> None:
+    """ConfigError for the options an OpenSim model's scaling has no use for (it scales
+    as its ScaleTool measurements say, sides apart when they are), rather than ignoring them."""
+    unused = (
+        ("--separate-sides ([settings.scale] pooled = false)", not options.pooled),
+        ("--refine-factors ([settings.scale] refine_iterations)", options.refine_iterations),
+    )
+    for what, given in unused:
+        if given:
+            raise ConfigError(
+                f"{generic.definition.name}: {what} applies to the built-in URDF models; an "
+                "OpenSim model scales as its ScaleTool measurements say (markerset.toml)"
+            )
 
 
 def settled_static(
