@@ -141,8 +141,15 @@ def solve(model: dict, markers: np.ndarray, label: str, *, lowpass: bool, config
 
 
 def _fractions(z: np.ndarray) -> tuple[float, float]:
-    z = np.abs(z[np.isfinite(z)])
+    z = np.abs(z[~np.isnan(z)])  # an error over a zero sd (inf) counts, as outside
     return 100 * float(np.mean(z <= 1)), 100 * float(np.mean(z <= 2))
+
+
+def _z(error: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """error / sd: inf (outside every band) for an error over a zero sd; NaN (not counted)
+    where a frame is not solved or a coordinate is locked (its exact 0 over its 0 sd)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return error / sd
 
 
 def coverage(model: dict, ours: dict) -> dict:
@@ -159,8 +166,8 @@ def coverage(model: dict, ours: dict) -> dict:
                             zip(cols, angles, strict=True)], axis=1)  # fmt: skip
     angle_sd = ours["coord_sd"][:, cols]
     return {
-        "kp": _fractions(kp_error / ours["kp_sd"]),
-        "angle": _fractions(angle_error / angle_sd),
+        "kp": _fractions(_z(kp_error, ours["kp_sd"])),
+        "angle": _fractions(_z(angle_error, angle_sd)),
         "kp_rms_mm": 1000 * float(np.sqrt(np.nanmean(kp_error**2))),
         "kp_sd_mm": 1000 * float(np.sqrt(np.nanmean(ours["kp_sd"] ** 2))),
         "angle_rms_deg": float(np.rad2deg(np.sqrt(np.nanmean(angle_error**2)))),
