@@ -202,6 +202,11 @@ def test_every_value_of_a_wrong_type_once_is_refused_naming_its_key(valid, capsy
          "[session] no model named 'humann36' (known: human36, pose2sim)"),
         (lambda d: d["session"].update(markerset="plug_in_gate"),
          "[session] no markersets entry named 'plug_in_gate'"),
+        (lambda d: d["split"].update(test=["S1"]),
+         "[split] test names subject 'S1' and in train: a subject belongs to one part"),
+        (lambda d: d["split"].update(train=["S1", "S1"]),
+         "[split] train names subject 'S1' twice"),
+        (lambda d: d["split"].update(val=["S2"]), "[split] val names unknown subject 'S2'"),
     ],
 )  # fmt: skip
 def test_the_issue_s_typos_and_values_are_refused_in_one_line(valid, capsys, tmp_path, edit,

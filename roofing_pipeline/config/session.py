@@ -254,6 +254,23 @@ def _toml_value(value) -> str:
     return repr(value)
 
 
+def _check_split(split: dict[str, tuple[str, ...]], names: list[str], path: Path) -> None:
+    """ConfigError for a split naming an unknown subject, or one subject twice: a subject
+    in two parts would be trained on and judged on (its frames leak across the split)."""
+    part_of: dict[str, str] = {}
+    for part, members in split.items():
+        for m in members:
+            if m not in names:
+                raise ConfigError(f"{path}: [split] {part} names unknown subject {m!r}")
+            if m in part_of:
+                where = "twice" if part_of[m] == part else f"and in {part_of[m]}"
+                raise ConfigError(
+                    f"{path}: [split] {part} names subject {m!r} {where}: a subject belongs "
+                    "to one part (its frames would be trained on and judged on)"
+                )
+            part_of[m] = part
+
+
 def load_session(path: str | Path) -> SessionConfig:
     """Read and check a session file: its schema (config.schema), then that every file it
     names exists, names are not repeated, and the split names its subjects."""
@@ -271,10 +288,7 @@ def load_session(path: str | Path) -> SessionConfig:
     if len(set(names)) != len(names):
         raise ConfigError(f"{path}: duplicate subject names in {names}")
     split = {k: tuple(v) for k, v in raw.get("split", {"train": names}).items()}
-    for part, members in split.items():
-        for m in members:
-            if m not in names:
-                raise ConfigError(f"{path}: [split] {part} names unknown subject {m!r}")
+    _check_split(split, names, path)
     model = _model(session.get("model", DEFAULT_MODEL), path)
     markerset = _markerset(session.get("markerset"), path)
     _check_model(model, markerset, path)
