@@ -107,7 +107,11 @@ def _cross_model(session, out_dir: Path, truth_h5: dict, *, workers: int, progre
     """Scale and IK of the session's trials with the default model (no export, no report)."""
     import dataclasses
 
-    other = dataclasses.replace(session, model=DEFAULT_MODEL)
+    # the session's refine_iterations are the URDF generator model's: an OpenSim model
+    # scales as its ScaleTool measurements say and has no use for them
+    scale = dataclasses.replace(session.settings.scale, refine_iterations=0)
+    settings = dataclasses.replace(session.settings, scale=scale)
+    other = dataclasses.replace(session, model=DEFAULT_MODEL, settings=settings)
     run = run_session(
         other, out_dir / f"run_{DEFAULT_MODEL}", workers=workers, progress=progress, export=False
     )

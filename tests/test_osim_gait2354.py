@@ -165,6 +165,10 @@ def test_scale_and_ik_without_arms(imported, tmp_path, capsys):
         (line,) = capsys.readouterr().err.strip().splitlines()
         assert unused in line and "applies to the built-in URDF models" in line
         assert not (tmp_path / "refused").exists()
+    config = tmp_path / "settings.toml"  # a session file's setting: said, then gone on
+    config.write_text("[settings.scale]\nrefine_iterations = 2\n")
+    with pytest.warns(UserWarning, match=r"refine_iterations applies to the built-in URDF"):
+        assert main([*args, "--config", str(config), "-o", str(tmp_path / "warned")]) == 0
     assert main([*args, "-o", str(subject)]) == 0
     factors = json.loads((subject / "scale_report.json").read_text())["scale_factors"]
     assert set(factors) >= {"pelvis", "femur_r", "tibia_l"}

@@ -100,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     # The file gives the base; the flags that were given override it. Checked first.
     settings = PipelineSettings() if args.config is None else load_settings(args.config)
     generic = build_human_model(load_model_definition(args.model or DEFAULT_MODEL))
+    _refuse_unused_flags(args, generic.definition)
     markerset = markerset_for(args.markerset, generic)
     static = read_markers(args.static, subject=args.subject, lab_up=args.lab_up, units=args.units)
     options = ScaleOptions(
@@ -119,6 +120,22 @@ def run(args: argparse.Namespace) -> int:
     model_file = MODEL_FILES[generic.definition.kind]
     print(f"wrote {args.output}/ ({model_file}, model.toml, markerset.toml, scale_report.json)")
     return 0
+
+
+def _refuse_unused_flags(args: argparse.Namespace, definition) -> None:
+    """ConfigError for a flag an OpenSim model's scaling would not use (asked for, so not
+    ignored): it scales as its ScaleTool measurements say, sides apart when they are."""
+    from roofing_pipeline.errors import ConfigError
+
+    if definition.kind != "osim":
+        return
+    for flag, given in (("--separate-sides", args.separate_sides),
+                        ("--refine-factors", args.refine_factors)):  # fmt: skip
+        if given:
+            raise ConfigError(
+                f"{definition.name}: {flag} applies to the built-in URDF models; an OpenSim "
+                "model scales as its ScaleTool measurements say (markerset.toml)"
+            )
 
 
 def format_scale_summary(report: dict) -> str:

@@ -6,12 +6,13 @@ URDF models here; imported OpenSim models in subject/osim.py (OpenSim's ScaleToo
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from roofing_pipeline.errors import ConfigError, MarkerError
+from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.time_range import enclosing_rows
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
 from roofing_pipeline.markers.up_axis import settle_up, up_evidence
@@ -69,17 +70,19 @@ def scale_subject(
 
 
 def _check_osim_options(options: ScaleOptions, generic: HumanModel) -> None:
-    """ConfigError for the options an OpenSim model's scaling has no use for (it scales
-    as its ScaleTool measurements say, sides apart when they are), rather than ignoring them."""
+    """A warning for the options an OpenSim model's scaling has no use for (it scales as its
+    ScaleTool measurements say, sides apart when they are): they do nothing there. The CLI
+    refuses them as flags (cli.scale); a session file's settings may serve several models."""
     unused = (
-        ("--separate-sides ([settings.scale] pooled = false)", not options.pooled),
-        ("--refine-factors ([settings.scale] refine_iterations)", options.refine_iterations),
+        ("[settings.scale] pooled = false", not options.pooled),
+        ("[settings.scale] refine_iterations", options.refine_iterations),
     )
     for what, given in unused:
         if given:
-            raise ConfigError(
-                f"{generic.definition.name}: {what} applies to the built-in URDF models; an "
-                "OpenSim model scales as its ScaleTool measurements say (markerset.toml)"
+            warnings.warn(
+                f"{generic.definition.name}: {what} applies to the built-in URDF models and "
+                "is not used: an OpenSim model scales as its ScaleTool measurements say",
+                stacklevel=3,
             )
 
 

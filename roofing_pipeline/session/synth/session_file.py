@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roofing_pipeline.atomic import atomic_path
-from roofing_pipeline.model.definition import GENERATOR_MODEL
+from roofing_pipeline.model.definition import GENERATOR_MODEL, load_model_definition
 
 SESSION_NAME = "synthetic_roofing"
 MARKERSET = "hamner2010"
@@ -96,12 +96,15 @@ def session_toml(subjects: Sequence[SubjectEntry], *, solve_model: str = GENERAT
         "[split]",
         f"train = {_names(split['train'])}",
         f"test = {_names(split['test'])}",
-        "",
-        "# Synthetic subjects are the model scaled segment by segment, exactly: iterate the",
-        "# ratios of marker pairs spanning two segments (ASIS-knee) to their fixed point.",
-        "[settings.scale]",
-        "refine_iterations = 6",
     ]
+    if load_model_definition(solve_model).kind == "urdf":  # an OpenSim model has no use for it
+        lines += [
+            "",
+            "# Synthetic subjects are the model scaled segment by segment, exactly: iterate the",
+            "# ratios of marker pairs spanning two segments (ASIS-knee) to their fixed point.",
+            "[settings.scale]",
+            "refine_iterations = 6",
+        ]
     for subject in subjects:
         lines += [
             "",
