@@ -14,7 +14,10 @@ The Plug-in Gait set follows OpenSim's best practice (docs/markersets.md, plug_i
 pose2sim): bony landmarks weigh 10 in the IK, wands, clusters and the head band 5, the markers
 the model cannot follow (acromia and scapula: no shoulder girdle) 1; in marker placement the
 landmarks weigh 10 and set the static pose, the others 1 or 0 (the acromia and the scapula
-must not set the trunk's pose: with the arms abducted in a static their girdle is raised); the
+must not set the trunk's pose: with the arms abducted in a static their girdle is raised; nor
+the leg wands and the PSIS, whose generic locations are guesses 54-135 mm off a real static's:
+weighing 1 they carried more of the static fit than the fixed landmarks and tilted the pelvis
+on which the PSIS are then placed); the
 coordinates no fixed marker tells (subtalar, mtp, neck, wrist) are held at their neutral
 values, as OpenSim's own setups hold subtalar and mtp.
 """
@@ -39,10 +42,10 @@ FOLDER = Path(__file__).resolve().parents[1] / "models" / "pose2sim"
 # A (anatomical: fixed) or T (placed)[:kind], what it is
 PLUG_IN_GAIT = """
 RASI LASI pelvis r.ASIS_study 10/10 A:landmark anterior superior iliac spine
-RPSI LPSI pelvis r.PSIS_study 10/1 T:landmark posterior superior iliac spine
-RTHI LTHI femur_r 0.055,-0.25,0.085 5/1 T:technical thigh wand, lateral, lower third
+RPSI LPSI pelvis r.PSIS_study 10/0 T:landmark posterior superior iliac spine
+RTHI LTHI femur_r 0.055,-0.25,0.085 5/0 T:technical thigh wand, lateral, lower third
 RKNE LKNE femur_r r_knee_study 10/10 A:landmark lateral femoral epicondyle
-RTIB LTIB tibia_r 0.0,-0.23,0.075 5/1 T:technical shank wand, lateral, lower third
+RTIB LTIB tibia_r 0.0,-0.23,0.075 5/0 T:technical shank wand, lateral, lower third
 RANK LANK tibia_r r_ankle_study 10/10 A:landmark lateral malleolus
 RHEE LHEE calcn_r r_calc_study 10/1 T:landmark posterior calcaneus
 RTOE LTOE calcn_r r_toe_study 10/1 T:landmark second metatarsal head, dorsum

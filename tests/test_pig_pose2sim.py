@@ -28,7 +28,7 @@ PIG = REPO / "models" / "pose2sim" / "markersets" / "plug_in_gait.toml"
 def test_plug_in_gait_on_pose2sim_names_every_class_and_why():
     """OpenSim's practice: bony landmarks heavy, wands and the head band lighter, the markers
     the model cannot follow (no shoulder girdle) light and saying why; in placement the
-    acromia and the scapula do not set the static pose."""
+    acromia, the scapula, the leg wands and the PSIS do not set the static pose."""
     ms = load_markerset(PIG)
     kinds = marker_kinds(ms)
     assert len(kinds) == 39 and all(m.kind is not None for m in ms.markers)
@@ -42,6 +42,8 @@ def test_plug_in_gait_on_pose2sim_names_every_class_and_why():
     assert by_kind == {"landmark": {10.0}, "technical": {5.0}, "unfollowed": {1.0}}
     assert {ms.marker(n).static_weight for n in unfollowed} == {0.0}
     assert {ms.marker(n).static_weight for n in ("C7", "CLAV", "STRN", "T10", "RASI")} == {10.0}
+    # the leg wands and the PSIS sit at guessed locations until placed: they do not pose it
+    assert {ms.marker(n).static_weight for n in ("RTHI", "LTIB", "RPSI", "LPSI")} == {0.0}
     held = {t.coordinate for t in ms.placement_tasks}
     assert {"subtalar_angle_r", "mtp_angle_l", "neck_flexion", "wrist_dev_r"} <= held
     assert all(t.value is None and t.weight == 1000.0 for t in ms.placement_tasks)
@@ -89,20 +91,24 @@ def _report(folder: Path) -> dict:
 
 def test_real_recordings_fit_as_measured(cases):
     """Marker RMS on the shared recordings (issue 27; before it: pycgm 27.8 mm, ktk 25.6 mm),
-    measured 21.2 and 23.1 mm; bounds about 5 % above. The trunk no longer sinks towards the
-    arms: C7, CLAV, STRN were 42, 38, 45 mm on pycgm (now 20, 15, 24), the PSIS 40 and 32
-    (now 35, 28), the elbows 48 and 46 (now 38, 30)."""
+    measured 19.7 and 23.1 mm; bounds about 5 % above. The trunk no longer sinks towards the
+    arms: C7, CLAV, STRN were 42, 38, 45 mm on pycgm (now 19, 14, 20); the pelvis, no longer
+    tilted in the static by the guessed leg-wand and PSIS locations: ASIS 24, 25 (now 19, 19),
+    PSIS 40 and 32 (35, 28 before that, now 28, 20); the elbows 48 and 46 (now 32, 23)."""
     pycgm, ktk = _report(cases["pycgm movement"][0]), _report(cases["ktk serve"][0])
-    assert pycgm["marker_rms_mean_m"] < 0.0222 and ktk["marker_rms_mean_m"] < 0.0243
+    assert pycgm["marker_rms_mean_m"] < 0.0207 and ktk["marker_rms_mean_m"] < 0.0243
     per = pycgm["per_marker_rms_m"]
-    assert max(per[n] for n in ("C7", "CLAV", "STRN")) < 0.026
-    assert max(per[n] for n in ("RPSI", "LPSI")) < 0.037
-    assert max(per[n] for n in ("RELB", "LELB")) < 0.040
+    assert max(per[n] for n in ("C7", "CLAV", "STRN")) < 0.0215
+    assert max(per[n] for n in ("RASI", "LASI")) < 0.0215
+    assert max(per[n] for n in ("RPSI", "LPSI")) < 0.030
+    assert max(per[n] for n in ("RELB", "LELB")) < 0.034
 
 
 def test_the_placer_settles_on_a_plausible_standing_pose(cases):
     """Subtalar, mtp, neck and wrist neutral, as the placer assumes (they were on their
-    clamped limits: subtalar 20, neck 28.6 deg); pelvis and lumbar within 15 deg."""
+    clamped limits: subtalar 20, neck 28.6 deg); pelvis and lumbar within 15 deg; the hips
+    9 and 11 deg flexed (13 and 15 while the guessed leg-wand and PSIS locations tilted the
+    pelvis)."""
     subject = cases["pycgm movement"][1]
     lines = (subject / "static_pose.mot").read_text().splitlines()
     end = next(i for i, line in enumerate(lines) if line.strip() == "endheader")
@@ -111,6 +117,7 @@ def test_the_placer_settles_on_a_plausible_standing_pose(cases):
     held = [n for n in pose if n.startswith(("subtalar", "mtp", "neck", "wrist"))]
     assert len(held) == 11 and all(abs(pose[n]) < 0.1 for n in held)
     assert all(abs(pose[n]) < 15 for n in ("pelvis_tilt", "pelvis_list", "L5_S1_Flex_Ext"))
+    assert all(abs(pose[n]) < 12.5 for n in ("hip_flexion_r", "hip_flexion_l"))
 
 
 def test_verdicts_pass_real_trials_and_fail_each_planted_fault_naming_it(cases):
