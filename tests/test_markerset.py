@@ -123,6 +123,18 @@ def test_write_then_load_gives_the_same_set(name, tmp_path):
     assert out.read_text().startswith("# a header\n# over two lines\n")
 
 
+def test_the_settled_pose_placement_choice_reads_back_and_defaults_to_opensims(tmp_path):
+    """Only a set that asks for it places its unweighted markers on the settled static pose;
+    every other set keeps OpenSim's MarkerPlacer (all on the first solve)."""
+    assert load_markerset(_write(tmp_path, MINIMAL)).place_unweighted_on_settled_pose is False
+    path = _write(tmp_path, MINIMAL.replace('name = "tiny"', 'name = "tiny"\n'
+                  "place_unweighted_on_settled_pose = true", 1))  # fmt: skip
+    ms = load_markerset(path)
+    assert ms.place_unweighted_on_settled_pose is True
+    write_markerset(ms.with_markers(ms.markers), tmp_path / "back.toml")
+    assert load_markerset(tmp_path / "back.toml") == ms
+
+
 def test_round_trip_is_exact_for_awkward_floats_and_names(tmp_path):
     markers = (
         MarkerDef('q"uote\\d', "middle_pelvis", (0.1 + 0.2, -1e-7, 1 / 3), 1e-300, True),
@@ -170,6 +182,12 @@ def test_unknown_body_is_an_error_naming_marker_and_body(tmp_path, human):
         ),
         ("[clusters]", "[cluster]", "unknown table 'cluster'"),
         ("[[markers]]", "[[markers]]\nx = 1", "unknown field 'x'"),
+        ('name = "tiny"', 'name = "tiny"\nplace_all = true', "[markerset] must hold name and at"),
+        (
+            'name = "tiny"',
+            'name = "tiny"\nplace_unweighted_on_settled_pose = 1',
+            "place_unweighted_on_settled_pose must be true or false",
+        ),
     ],
 )
 def test_malformed_files_raise_one_line_errors(tmp_path, old, new, message):

@@ -13,6 +13,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from roofing_pipeline.cli import main
@@ -44,6 +45,7 @@ def test_plug_in_gait_on_pose2sim_names_every_class_and_why():
     assert {ms.marker(n).static_weight for n in ("C7", "CLAV", "STRN", "T10", "RASI")} == {10.0}
     # the leg wands and the PSIS sit at guessed locations until placed: they do not pose it
     assert {ms.marker(n).static_weight for n in ("RTHI", "LTIB", "RPSI", "LPSI")} == {0.0}
+    assert ms.place_unweighted_on_settled_pose
     held = {t.coordinate for t in ms.placement_tasks}
     assert {"subtalar_angle_r", "mtp_angle_l", "neck_flexion", "wrist_dev_r"} <= held
     assert all(t.value is None and t.weight == 1000.0 for t in ms.placement_tasks)
@@ -91,17 +93,32 @@ def _report(folder: Path) -> dict:
 
 def test_real_recordings_fit_as_measured(cases):
     """Marker RMS on the shared recordings (issue 27; before it: pycgm 27.8 mm, ktk 25.6 mm),
-    measured 19.7 and 23.1 mm; bounds about 5 % above. The trunk no longer sinks towards the
-    arms: C7, CLAV, STRN were 42, 38, 45 mm on pycgm (now 19, 14, 20); the pelvis, no longer
-    tilted in the static by the guessed leg-wand and PSIS locations: ASIS 24, 25 (now 19, 19),
-    PSIS 40 and 32 (35, 28 before that, now 28, 20); the elbows 48 and 46 (now 32, 23)."""
+    measured 17.9 and 23.0 mm; bounds about 5 % above. The trunk no longer sinks towards the
+    arms: C7, CLAV, STRN were 42, 38, 45 mm on pycgm (now 18, 14, 24); the pelvis, no longer
+    tilted in the static by the guessed leg-wand and PSIS locations: ASIS 24, 25 (now 13, 12),
+    PSIS 40 and 32 (35, 28 before that, now 24, 15); the thigh wands, placed on the settled
+    static pose, 26, 29 (now 26, 28); the elbows 48 and 46 (now 31, 22)."""
     pycgm, ktk = _report(cases["pycgm movement"][0]), _report(cases["ktk serve"][0])
-    assert pycgm["marker_rms_mean_m"] < 0.0207 and ktk["marker_rms_mean_m"] < 0.0243
+    assert pycgm["marker_rms_mean_m"] < 0.0188 and ktk["marker_rms_mean_m"] < 0.0242
     per = pycgm["per_marker_rms_m"]
-    assert max(per[n] for n in ("C7", "CLAV", "STRN")) < 0.0215
-    assert max(per[n] for n in ("RASI", "LASI")) < 0.0215
-    assert max(per[n] for n in ("RPSI", "LPSI")) < 0.030
-    assert max(per[n] for n in ("RELB", "LELB")) < 0.034
+    assert max(per[n] for n in ("C7", "CLAV", "STRN")) < 0.025
+    assert max(per[n] for n in ("RASI", "LASI")) < 0.014
+    assert max(per[n] for n in ("RPSI", "LPSI")) < 0.025
+    assert max(per[n] for n in ("RTHI", "LTHI")) < 0.029
+    assert max(per[n] for n in ("RELB", "LELB")) < 0.033
+
+
+def test_unweighted_markers_are_placed_on_the_settled_static_pose(cases):
+    """The leg wands, PSIS, acromia and scapula take no part in the static fit: placed on the
+    pose it settles on, they sit on their measured positions there (on the first solve's pose
+    they were 18-23 mm off it), while the fixed landmarks fit as well as before (8.6 mm)."""
+    subject = cases["pycgm movement"][1]
+    scale = json.loads((subject / "scale_report.json").read_text())
+    after = scale["static_fit_after_placement"]["marker_errors_m"]
+    unweighted = ("RTHI", "LTHI", "RTIB", "LTIB", "RPSI", "LPSI", "RSHO", "LSHO", "RBAK")
+    assert max(after[n] for n in unweighted) < 1e-4
+    fixed = [after[m.name] for m in load_markerset(PIG).markers if m.anatomical]
+    assert np.sqrt(np.mean(np.square(fixed))) < 0.009
 
 
 def test_the_placer_settles_on_a_plausible_standing_pose(cases):

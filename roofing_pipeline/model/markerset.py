@@ -102,6 +102,9 @@ class MarkerSet:
     fallbacks: segment -> segment whose factor it takes when it has no usable measurement.
     ik_tasks / placement_tasks: coordinate tasks of the trial IK and of marker placement's
         static fit (the rest of OpenSim's IKTaskSets: the weights are the markers').
+    place_unweighted_on_settled_pose: the placed markers of placement weight 0 are placed
+        on the static pose the fit settles on once the others are placed, not on its first
+        solve (OpenSim's MarkerPlacer places every marker on that one; False keeps it so).
     source: the file it was read from (not compared: two sets with equal content are equal).
     Construction checks the content (MarkerSetError): unique names, finite offsets, weights
     >= 0, pairs and clusters naming known markers, no segment in two measurements, no loop in
@@ -116,6 +119,7 @@ class MarkerSet:
     source: Path | None = field(default=None, compare=False)
     ik_tasks: tuple[CoordinateTask, ...] = ()
     placement_tasks: tuple[CoordinateTask, ...] = ()
+    place_unweighted_on_settled_pose: bool = False
 
     def __post_init__(self) -> None:
         _check_content(self)

@@ -41,6 +41,7 @@ _TOP_KEYS = frozenset(
     }
 )
 _TASK_KEYS = frozenset({"coordinate", "weight"})
+_HEAD_KEYS = frozenset({"name", "place_unweighted_on_settled_pose"})
 _MEASUREMENTS_NOTE = (
     "# Scale measurements: each factor is the mean over its pairs of (static-trial distance /\n"
     "# model distance in the neutral pose); it scales the listed segments (models/*.toml)."
@@ -55,7 +56,10 @@ def to_toml(
     out = [f"# {line}".rstrip() for line in header.splitlines()]
     if out:
         out.append("")
-    out += ["[markerset]", f"name = {_str(markerset.name)}", ""]
+    out += ["[markerset]", f"name = {_str(markerset.name)}"]
+    if markerset.place_unweighted_on_settled_pose:
+        out.append("place_unweighted_on_settled_pose = true")
+    out.append("")
     for m in markerset.markers:
         out += [f"# {line}".rstrip() for line in comments.get(m.name, "").splitlines()]
         out += [
@@ -136,8 +140,15 @@ def parse_markerset(raw: dict[str, Any], path: Path) -> MarkerSet:
     for key in sorted(set(raw) - _TOP_KEYS):
         raise MarkerSetError(f"{path}: unknown table {key!r}")
     head = raw.get("markerset")
-    if not isinstance(head, dict) or set(head) != {"name"}:
-        raise MarkerSetError(f"{path}: [markerset] must hold exactly one field, name")
+    if not isinstance(head, dict) or "name" not in head or set(head) - _HEAD_KEYS:
+        raise MarkerSetError(
+            f"{path}: [markerset] must hold name and at most place_unweighted_on_settled_pose"
+        )
+    settled = head.get("place_unweighted_on_settled_pose", False)
+    if not isinstance(settled, bool):
+        raise MarkerSetError(
+            f"{path}: markerset.place_unweighted_on_settled_pose must be true or false"
+        )
     entries = _get(raw, "markers", list, path)
     if not entries:
         raise MarkerSetError(f"{path}: no [[markers]] entries")
@@ -162,6 +173,7 @@ def parse_markerset(raw: dict[str, Any], path: Path) -> MarkerSet:
         clusters=clusters,
         fallbacks=fallbacks,
         source=path,
+        place_unweighted_on_settled_pose=settled,
     )
 
 

@@ -6,6 +6,8 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
@@ -65,4 +67,32 @@ def fit_and_place(
     problem = build_ik_problem(human, placed, settings, cache_dir=cache_dir, placement_weights=True)
     # From the placement pose: the placed markers fit it, a cold start could miss it.
     after = fit_static_pose(problem, targets, source=source, start=before.pose)
+    if markerset.place_unweighted_on_settled_pose:
+        placed, after = _place_unweighted(
+            human, placed, after, targets, settings, source=source, cache_dir=cache_dir
+        )
     return StaticPlacement(before, placed, after)
+
+
+def _place_unweighted(
+    human: HumanModel,
+    placed: MarkerSet,
+    after: StaticFit,
+    targets: np.ndarray,
+    settings: IKSettings,
+    *,
+    source: str,
+    cache_dir: Path | None,
+) -> tuple[MarkerSet, StaticFit]:
+    """The placed markers of placement weight 0 moved onto the settled pose `after`: the first
+    solve still felt the other placed markers at their generic guesses, the settled pose does
+    not, and these markers take no part in either (the pose stays; the fit is solved again
+    from it for their errors)."""
+    again = place_markers(human, placed, after, targets)
+    moved = tuple(
+        new if m.static_weight == 0.0 else m
+        for m, new in zip(placed.markers, again.markers, strict=True)
+    )
+    placed = placed.with_markers(moved)
+    problem = build_ik_problem(human, placed, settings, cache_dir=cache_dir, placement_weights=True)
+    return placed, fit_static_pose(problem, targets, source=source, start=after.pose)
