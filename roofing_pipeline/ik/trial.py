@@ -136,12 +136,10 @@ def solve_chunks_then(
     """solve_chunks' (first frame, result), plus then(chunk input, result), computed by the
     process that solved the chunk (a picklable callable; None gives None): a chunk's outputs
     made in the workers leave this process, which writes them, less to do."""
-    workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     chunk_frames = problem.settings.chunk_frames
     bounds = chunk_bounds(markers.n_frames, chunk_frames)
     n_chunks = len(bounds) - 1
-    single = workers <= 1 or n_chunks <= 1
-    if single or markers.n_frames < problem.settings.min_parallel_frames:
+    if in_process(problem, markers, workers=workers, pool=pool):
         inputs = _in_memory(problem, markers)
         with one_blas_thread():
             solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in range(n_chunks))
@@ -156,6 +154,21 @@ def solve_chunks_then(
         fill = functools.partial(fill_inputs, problem, markers)
         solved = solve_in_pool(used, problem, then, shape, fill, window=window)
         yield from _handed_on(solved, bounds, on_frames)
+
+
+def in_process(
+    problem: IKProblem,
+    markers: MarkerTrajectories,
+    *,
+    workers: int | None = None,
+    pool: ChunkPool | None = None,
+) -> bool:
+    """Whether solve_chunks_then solves the trial in this process: one worker asked for, one
+    chunk, or fewer frames than settings.min_parallel_frames (a pool's start costs more)."""
+    workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
+    n_chunks = len(chunk_bounds(markers.n_frames, problem.settings.chunk_frames)) - 1
+    single = workers <= 1 or n_chunks <= 1
+    return single or markers.n_frames < problem.settings.min_parallel_frames
 
 
 # Chunks past the last one written that may be solved, by any process: this process holds

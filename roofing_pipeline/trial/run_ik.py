@@ -34,6 +34,7 @@ from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.ik.trial import (
     ChunkPool,
     batched,
+    in_process,
     no_frame_solved_reason,
     solve_chunks_then,
     trial_arrays,
@@ -173,13 +174,16 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     problem = build_ik_problem(subject.human, ms, options.ik, cache_dir=cache_dir)
     maker = pose_maker(subject.human, cache_dir=cache_dir)  # compiled before the clock starts
     rotational = coordinate_rotational(subject.human)
-    # A chunk's outputs are made where it was solved (in the workers too, when that needs
-    # no Pinocchio): this process writes them.
+    # A chunk's outputs are made where it was solved in the workers (when that needs no
+    # Pinocchio), which this process writes. Solved here, they are made here by batches of
+    # OUTPUT_BATCH_FRAMES: a call per chunk cost more than the outputs of its frames (the
+    # output Jacobians' straight-line code, evicted by each chunk's solve, ran 2.5x slower).
     hinge = np.array([k.hinge for k in subject.human.definition.keypoints], bool)
     bars = uncertainty_maker(subject.human, problem, cache_dir=cache_dir) if (
         options.ik.uncertainty) else None  # fmt: skip
     make = ChunkOutputMaker(maker, rotational, hinge, bars)
-    then = make if maker.worker_safe else None
+    here = in_process(problem, markers, pool=pool)
+    then = make if maker.worker_safe and not here else None
     if pool:
         pool.prepare(problem, then)  # the workers load it while this process reads on
     masks = _masks(problem.marker_names, raw)
