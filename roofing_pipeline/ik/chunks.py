@@ -74,6 +74,14 @@ class TrialInputs:
     def n_chunks(self) -> int:
         return len(self.bounds) - 1
 
+    def frames(self, start: int, count: int) -> ChunkInput:
+        """Frames start .. start + count - 1 as a ChunkInput of views (not copies: for
+        outputs made in this process from its own inputs)."""
+        rows = slice(start, start + count)
+        return ChunkInput(
+            start, self.targets_m[rows], self.sqrt_w[rows], self.filled[rows], self.time_s[rows]
+        )
+
     def chunk(self, k: int) -> ChunkInput:
         """Chunk k (0-based), its arrays copied (inputs may be read-only file maps)."""
         bounds = self.bounds

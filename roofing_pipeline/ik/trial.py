@@ -31,7 +31,7 @@ def trial_arrays(problem: IKProblem, markers: MarkerTrajectories):
 
     Markers of the set that the trial lacks are missing in every frame (weight 0).
     """
-    inputs = _in_memory(problem, markers)
+    inputs = trial_inputs(problem, markers)
     return inputs.targets_m, inputs.sqrt_w, inputs.filled
 
 
@@ -67,7 +67,8 @@ def fill_inputs(
     out.time_s[frames] = markers.time_s[frames]
 
 
-def _in_memory(problem: IKProblem, markers: MarkerTrajectories) -> TrialInputs:
+def trial_inputs(problem: IKProblem, markers: MarkerTrajectories) -> TrialInputs:
+    """The trial's solver inputs in memory (SolverError for a trial the set cannot solve)."""
     check_trial(problem, markers)
     F, M = markers.n_frames, problem.n_markers
     inputs = TrialInputs(
@@ -100,7 +101,7 @@ def no_frame_solved_reason(problem: IKProblem, markers: MarkerTrajectories) -> s
 
 def iter_chunks(problem: IKProblem, markers: MarkerTrajectories) -> Iterator[ChunkInput]:
     """The trial cut into chunks of `settings.chunk_frames` frames (chunks.chunk_bounds)."""
-    inputs = _in_memory(problem, markers)
+    inputs = trial_inputs(problem, markers)
     return (inputs.chunk(k) for k in range(inputs.n_chunks))
 
 
@@ -132,15 +133,18 @@ def solve_chunks_then(
     workers: int | None = None,
     on_frames: Callable[[int], None] | None = None,
     pool: ChunkPool | None = None,
+    inputs: TrialInputs | None = None,
 ) -> Iterator[tuple[int, ChunkResult, object]]:
     """solve_chunks' (first frame, result), plus then(chunk input, result), computed by the
     process that solved the chunk (a picklable callable; None gives None): a chunk's outputs
-    made in the workers leave this process, which writes them, less to do."""
+    made in the workers leave this process, which writes them, less to do. inputs: the
+    trial's trial_inputs, when the caller has them (solved in this process: not made again).
+    """
     chunk_frames = problem.settings.chunk_frames
     bounds = chunk_bounds(markers.n_frames, chunk_frames)
     n_chunks = len(bounds) - 1
     if in_process(problem, markers, workers=workers, pool=pool):
-        inputs = _in_memory(problem, markers)
+        inputs = inputs or trial_inputs(problem, markers)
         with one_blas_thread():
             solved = ((k, solve_then(problem, then, inputs.chunk(k))) for k in range(n_chunks))
             yield from _handed_on(solved, bounds, on_frames)

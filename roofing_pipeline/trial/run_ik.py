@@ -37,7 +37,7 @@ from roofing_pipeline.ik.trial import (
     in_process,
     no_frame_solved_reason,
     solve_chunks_then,
-    trial_arrays,
+    trial_inputs,
 )
 from roofing_pipeline.ik.uncertainty_io import write_uncertainty
 from roofing_pipeline.ik.uncertainty_jacobians import uncertainty_maker
@@ -184,6 +184,9 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     make = ChunkOutputMaker(maker, rotational, hinge, bars)
     here = in_process(problem, markers, pool=pool)
     then = make if maker.worker_safe and not here else None
+    # the solver's inputs, made once: the solve here reads them, and so do the error bars
+    # of outputs made here
+    inputs = trial_inputs(problem, markers) if here or (then is None and bars) else None
     if pool:
         pool.prepare(problem, then)  # the workers load it while this process reads on
     masks = _masks(problem.marker_names, raw)
@@ -235,7 +238,10 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             ) as bar,
         ):
             angles, last = root_angle_columns(subject.human), None
-            chunks = solve_chunks_then(problem, markers, then, on_frames=bar.update, pool=pool)
+            chunks = solve_chunks_then(
+                problem, markers, then, on_frames=bar.update, pool=pool,
+                inputs=inputs if here else None,
+            )  # fmt: skip
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint);
             # in parallel, the last chunks alone (batched)
             bounds = chunk_bounds(markers.n_frames, options.ik.chunk_frames)
@@ -247,12 +253,10 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             writer = _h5_writer(h5, subject, problem, hinge, attrs)
             mot.write(ik_text.mot_header(trial_path.stem, markers.n_frames, names))
             sto.write(ik_text.marker_errors_header(trial_path.stem, markers.n_frames))
-            inputs = None  # the solver inputs, for outputs made here (no compiled kinematics)
             for start, chunk, made in itertools.chain([first] if first else [], batches):
                 t = time_s[start : start + len(chunk.flags)]
                 if made is None:
-                    inputs = inputs or _chunk_inputs(problem, markers) if bars else None
-                    made = make.outputs(t, chunk, inputs and inputs(start, len(t)))
+                    made = make.outputs(t, chunk, inputs.frames(start, len(t)) if bars else None)
                 pose, mot_lines, last = _unwrapped(made, angles, last, t, rotational)
                 writer.append(t, pose, chunk, made.rotations)
                 mot.write("".join(mot_lines))
@@ -302,20 +306,6 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         clean = report_dict(clean_report, fill.markers, source=str(trial_path))
         write_report(clean, tmp / CLEAN_REPORT)
     return report
-
-
-def _chunk_inputs(problem, markers):
-    """(start, frames) -> the ChunkInput of those frames (the outputs made in this process,
-    without compiled kinematics, need the solver inputs for their uncertainty)."""
-    from roofing_pipeline.ik.chunks import ChunkInput
-
-    targets, sqrt_w, filled = trial_arrays(problem, markers)
-
-    def inputs(start: int, frames: int) -> ChunkInput:
-        rows = slice(start, start + frames)
-        return ChunkInput(start, targets[rows], sqrt_w[rows], filled[rows], markers.time_s[rows])
-
-    return inputs
 
 
 def _uncertainty_attrs(options: IKOptions, lowpass_hz: float | None, rate_hz: float) -> dict:
