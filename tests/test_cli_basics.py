@@ -31,6 +31,19 @@ def test_version_and_help(capsys):
         assert command in text
 
 
+def test_every_command_prints_its_help(capsys):
+    """argparse formats help text with %: a bare percent sign breaks one command's --help."""
+    from roofing_pipeline.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.choices and "ik" in a.choices).choices
+    for command in commands:
+        with pytest.raises(SystemExit) as done:
+            main([command, "--help"])
+        assert done.value.code == 0, command
+        assert "usage:" in capsys.readouterr().out, command
+
+
 def test_info_names_versions_and_the_urdf(capsys):
     assert main(["info"]) == 0
     out = capsys.readouterr().out

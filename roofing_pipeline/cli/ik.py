@@ -55,7 +55,7 @@ def register(subparsers) -> None:
         "--uncertainty",
         action="store_true",
         help="write every frame's error bars to ik.h5 uncertainty/ (settings.ik.uncertainty; "
-        "off by default: about a fifth more time)",
+        "off by default: 10-14 %% more time)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_lab_up(p)

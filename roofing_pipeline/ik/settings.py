@@ -49,7 +49,7 @@ class IKSettings:
     model_fill_min_segment_markers: present weighted markers of the marker's segment that
         such a frame needs besides the missing one.
     uncertainty: write every frame's error bars (ik.h5 uncertainty/, ik.uncertainty); off
-        by default: they cost about a fifth of the IK time (README, Measured figures).
+        by default: they cost 10-14 % of the IK time (README, Measured figures).
     noise_floor_m: the least marker noise (m per axis) the error bars assume, whatever the
         residuals say: a calibrated optical system reconstructs markers to 0.1-0.3 mm, and
         a fit with more freedom than its markers (or noise-free synthetic markers) leaves
