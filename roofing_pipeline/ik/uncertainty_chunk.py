@@ -1,4 +1,4 @@
-"""A solved chunk's uncertainty at its anchor frames, in the process that solved it.
+"""A solved chunk's (or batch's) uncertainty at its anchor frames, where its outputs are made.
 
 The covariance changes with the pose (lever arms) and with which markers a frame has. It is
 computed at anchor frames and interpolated linearly between them (ik.uncertainty_trial):
