@@ -55,6 +55,19 @@ def test_a_nexus_session_is_written_and_loads(tmp_path, capsys):
         assert line[:60] in " ".join(text.replace("#", " ").split())
 
 
+def test_the_session_file_holds_no_absolute_path_of_this_machine(tmp_path, capsys):
+    """It travels to collaborators: its paths are relative to it, its header too."""
+    nexus_subject(tmp_path / "lab" / "S1")
+    elsewhere = tmp_path / "sessions" / "lab.toml"
+    assert _init(capsys, tmp_path / "lab")[0] == 0
+    assert _init(capsys, tmp_path / "lab", "-o", str(elsewhere))[0] == 0
+    inside = (tmp_path / "lab" / "session.toml").read_text()
+    assert str(tmp_path) not in inside and "from this folder (" in inside
+    outside = elsewhere.read_text()
+    assert str(tmp_path) not in outside and "from ../lab (" in outside
+    assert load_session(elsewhere).subjects[0].static == tmp_path / "lab/S1/static.c3d"
+
+
 def test_statics_by_trial_type_before_their_names(tmp_path, capsys):
     folder = tmp_path / "lab"
     nexus_trial(folder, "static_old", kind="Motion", sway_mm=1.0)  # named static, typed Motion

@@ -102,9 +102,13 @@ def _without_static(doc, subject: CaptureSubject, base: Path) -> None:
         doc.add(tomlkit.comment(f"task trial {trial.name}: {relative_posix(trial.c3d, base)}"))
 
 
-def _header(doc, plan: CapturePlan, choices: SessionChoices) -> None:
+def _header(doc, plan: CapturePlan, choices: SessionChoices, base: Path) -> None:
+    # the capture folder as the file's own paths name it: no absolute path of this machine
+    # in a file that travels to collaborators
+    where = relative_posix(plan.folder, base)
+    where = "this folder" if where == "." else where
     text = (
-        f"roofing-pipeline session written by `roofing-pipeline init` from {plan.folder} "
+        f"roofing-pipeline session written by `roofing-pipeline init` from {where} "
         f"({plan.layout}). Every choice init made is a comment in the table it concerns; init "
         "again adds new trials and subjects and keeps your edits. The format: "
         "docs/session_file.md; what init reads and assumes: docs/init.md."
@@ -124,7 +128,7 @@ def new_document(plan: CapturePlan, session_path: Path, choices: SessionChoices)
     """The whole session document of `plan` (tomlkit), written to be at `session_path`."""
     base = session_path.parent
     doc = tomlkit.document()
-    _header(doc, plan, choices)
+    _header(doc, plan, choices, base)
     with_static = [s for s in plan.subjects if s.static is not None]
     split = tomlkit.table()
     split.add("train", [s.name for s in with_static])
