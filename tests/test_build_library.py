@@ -7,7 +7,7 @@ import subprocess
 import pytest
 
 from roofing_pipeline.errors import SolverError
-from roofing_pipeline.ik import compiled
+from roofing_pipeline.ik import c_build
 
 SOURCE = "double twice(double x) { return 2.0 * x; }\n"
 REJECTED = "-O2 -fno-such-flag-at-all"
@@ -21,29 +21,29 @@ def _count_compiles(monkeypatch) -> list[list[str]]:
         calls.append(list(cmd))
         return run(cmd, **kwargs)
 
-    monkeypatch.setattr(compiled.subprocess, "run", counting)
+    monkeypatch.setattr(c_build.subprocess, "run", counting)
     return calls
 
 
 def test_a_rejected_flag_set_falls_through_and_is_not_retried(tmp_path, monkeypatch):
     calls = _count_compiles(monkeypatch)
     flags = (REJECTED, "-O1")
-    library = compiled.build_first_library("twice", SOURCE, tmp_path, flags)
+    library = c_build.build_first_library("twice", SOURCE, tmp_path, flags)
     assert library.is_file() and len(calls) == 2  # the rejected set, then -O1
-    assert library == compiled._library_path("twice", SOURCE, tmp_path, "-O1")
-    again = compiled.build_first_library("twice", SOURCE, tmp_path, flags)
+    assert library == c_build._library_path("twice", SOURCE, tmp_path, "-O1")
+    again = c_build.build_first_library("twice", SOURCE, tmp_path, flags)
     assert again == library and len(calls) == 2  # found in the cache: nothing compiled
 
 
 def test_the_last_flag_set_rejected_is_an_error(tmp_path):
     with pytest.raises(SolverError, match="compiling twice failed"):
-        compiled.build_first_library("twice", SOURCE, tmp_path, ("-O1 -fno-x", REJECTED))
+        c_build.build_first_library("twice", SOURCE, tmp_path, ("-O1 -fno-x", REJECTED))
 
 
 def test_native_code_is_kept_per_kind_of_cpu(tmp_path, monkeypatch):
-    native = compiled._library_path("twice", SOURCE, tmp_path, "-O3 -march=native")
-    monkeypatch.setattr(compiled, "_cpu_signature", lambda: "another cpu")
-    assert compiled._library_path("twice", SOURCE, tmp_path, "-O3 -march=native") != native
-    plain = compiled._library_path("twice", SOURCE, tmp_path, "-O3")
-    monkeypatch.setattr(compiled, "_cpu_signature", lambda: "a third cpu")
-    assert compiled._library_path("twice", SOURCE, tmp_path, "-O3") == plain
+    native = c_build._library_path("twice", SOURCE, tmp_path, "-O3 -march=native")
+    monkeypatch.setattr(c_build, "_cpu_signature", lambda: "another cpu")
+    assert c_build._library_path("twice", SOURCE, tmp_path, "-O3 -march=native") != native
+    plain = c_build._library_path("twice", SOURCE, tmp_path, "-O3")
+    monkeypatch.setattr(c_build, "_cpu_signature", lambda: "a third cpu")
+    assert c_build._library_path("twice", SOURCE, tmp_path, "-O3") == plain

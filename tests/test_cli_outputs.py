@@ -89,7 +89,7 @@ def test_os_error_without_a_check_is_still_one_line(tmp_path, trial_c3d, capsys,
 
 
 def test_unwritable_cache_falls_back_to_a_temporary_cache(tmp_path, monkeypatch):
-    from roofing_pipeline.ik.compiled import build_library
+    from roofing_pipeline.ik.c_build import build_library
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()

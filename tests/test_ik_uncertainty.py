@@ -223,7 +223,7 @@ def test_the_c_anchor_rule_is_the_python_one():
     from pathlib import Path
     from types import SimpleNamespace
 
-    from roofing_pipeline.ik.compiled import default_cache_dir
+    from roofing_pipeline.ik.c_build import default_cache_dir
     from roofing_pipeline.ik.uncertainty_chunk import _runs, choose_anchors
     from roofing_pipeline.ik.uncertainty_native import kernel_library, native_anchors
     from roofing_pipeline.rotations import exp_so3

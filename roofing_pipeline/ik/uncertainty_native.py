@@ -35,7 +35,7 @@ _LIBRARIES: dict[Path, ctypes.CDLL] = {}
 
 
 def kernel_source() -> str:
-    from roofing_pipeline.ik.compiled import package_c_source
+    from roofing_pipeline.ik.c_build import package_c_source
 
     return package_c_source("cholesky.c") + package_c_source("uncertainty_kernel.c")
 
@@ -44,7 +44,7 @@ def kernel_library(cache_dir: Path) -> ctypes.CDLL:
     """The kernel's library, built once per machine into `cache_dir`, loaded once per
     process (SolverError without a compiler)."""
     if cache_dir not in _LIBRARIES:
-        from roofing_pipeline.ik.compiled import build_first_library
+        from roofing_pipeline.ik.c_build import build_first_library
 
         library = build_first_library(NAME, kernel_source(), cache_dir, KERNEL_FLAGS)
         lib = ctypes.CDLL(str(library))
