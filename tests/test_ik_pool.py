@@ -71,9 +71,12 @@ def slow_here(monkeypatch):
     return here
 
 
-@pytest.mark.parametrize("workers", [2, 3])
+@pytest.mark.parametrize("workers", [2, 3, None])
 def test_pool_gives_what_one_process_gives(trial, workers, slow_here):
+    """None: the settings' workers (2 here), no pool given: the pool is made for the trial."""
     problem, markers = trial
+    problem = dataclasses.replace(problem, settings=dataclasses.replace(problem.settings,
+                                                                        workers=2))  # fmt: skip
     one = solve_trial(problem, markers, workers=1).result
     slow_here.clear()
     many = solve_trial(problem, markers, workers=workers).result

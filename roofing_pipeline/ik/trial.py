@@ -140,6 +140,7 @@ def solve_chunks_then(
     made in the workers leave this process, which writes them, less to do. inputs: the
     trial's trial_inputs, when the caller has them (solved in this process: not made again).
     """
+    workers = _workers(problem, workers, pool)
     chunk_frames = problem.settings.chunk_frames
     bounds = chunk_bounds(markers.n_frames, chunk_frames)
     n_chunks = len(bounds) - 1
@@ -169,10 +170,14 @@ def in_process(
 ) -> bool:
     """Whether solve_chunks_then solves the trial in this process: one worker asked for, one
     chunk, or fewer frames than settings.min_parallel_frames (a pool's start costs more)."""
-    workers = pool.size + 1 if pool else problem.settings.workers if workers is None else workers
     n_chunks = len(chunk_bounds(markers.n_frames, problem.settings.chunk_frames)) - 1
-    single = workers <= 1 or n_chunks <= 1
+    single = _workers(problem, workers, pool) <= 1 or n_chunks <= 1
     return single or markers.n_frames < problem.settings.min_parallel_frames
+
+
+def _workers(problem: IKProblem, workers: int | None, pool: ChunkPool | None) -> int:
+    """Processes that may solve: a pool's and this one, else `workers` or the settings'."""
+    return pool.size + 1 if pool else problem.settings.workers if workers is None else workers
 
 
 # Chunks past the last one written that may be solved, by any process: this process holds
