@@ -221,10 +221,9 @@ def test_the_c_kernel_gives_what_the_numpy_path_gives(small):
 
 def test_the_c_anchor_rule_is_the_python_one():
     from pathlib import Path
-    from types import SimpleNamespace
 
     from roofing_pipeline.ik.c_build import default_cache_dir
-    from roofing_pipeline.ik.uncertainty_chunk import _runs, choose_anchors
+    from roofing_pipeline.ik.uncertainty_chunk import choose_anchors, runs
     from roofing_pipeline.ik.uncertainty_native import kernel_library, native_anchors
     from roofing_pipeline.rotations import exp_so3
 
@@ -239,12 +238,11 @@ def test_the_c_anchor_rule_is_the_python_one():
     filled[300:310, 2] = True
     held = np.zeros((F, n), bool)
     held[50:90, 0] = True
-    result = SimpleNamespace(coordinates=x, R_lab_root=R)  # what _runs reads of a result
     lib = kernel_library(Path(default_cache_dir()))
     for stride, deg in ((24, 20.0), (1, 0.0), (1000, 5.0)):
         rad = np.deg2rad(deg)
         python = choose_anchors(x, R, sqrt_w, filled, held, stride=stride, anchor_rad=rad)
-        native = native_anchors(lib, x, R, *_runs(result, sqrt_w, filled, held), stride=stride,
+        native = native_anchors(lib, x, R, *runs(x, R, sqrt_w, filled, held), stride=stride,
                                 anchor_rad=rad)  # fmt: skip
         np.testing.assert_array_equal(native, python)
 

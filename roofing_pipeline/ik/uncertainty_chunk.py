@@ -69,13 +69,8 @@ def choose_anchors(
 ) -> np.ndarray:
     """(A,) the anchor frames of a chunk (module docstring); coordinates (F, n) NaN where not
     solved, R_lab_root (F, 3, 3), sqrt_w and filled (F, M), held (F, n) on a bound."""
-    solved = np.isfinite(coordinates[:, 0]) if coordinates.shape[1] else np.isfinite(
-        R_lab_root[:, 0, 0]
-    )  # fmt: skip
+    solved, changed = runs(coordinates, R_lab_root, sqrt_w, filled, held)
     F = len(solved)
-    pattern = np.concatenate([sqrt_w, filled, held], axis=1)
-    changed = np.ones(F, bool)
-    changed[1:] = np.any(pattern[1:] != pattern[:-1], axis=1) | (solved[1:] != solved[:-1])
     anchors: list[int] = []
     last = -1
 
@@ -161,7 +156,8 @@ class UncertaintyMaker:
             )  # fmt: skip
         else:
             frames = native_anchors(
-                lib, result.coordinates, result.R_lab_root, *_runs(result, sqrt_w, filled, held),
+                lib, result.coordinates, result.R_lab_root,
+                *runs(result.coordinates, result.R_lab_root, sqrt_w, filled, held),
                 stride=self.stride, anchor_rad=self.anchor_rad,
             )  # fmt: skip
         parts, noise = [], NoiseSums.zero()
@@ -251,10 +247,12 @@ class UncertaintyMaker:
         return np.array(Js)
 
 
-def _runs(result, sqrt_w, filled, held):
-    """(solved (F,), changed (F,)) as choose_anchors makes them."""
-    x = result.coordinates
-    solved = np.isfinite(x[:, 0]) if x.shape[1] else np.isfinite(result.R_lab_root[:, 0, 0])
+def runs(coordinates, R_lab_root, sqrt_w, filled, held):
+    """(solved (F,), changed (F,)): the frames solved, and those whose markers (weights,
+    fills), bound states or solved state differ from the frame before (the first: True);
+    choose_anchors' runs, for it and for the C kernel's."""
+    x = coordinates
+    solved = np.isfinite(x[:, 0]) if x.shape[1] else np.isfinite(R_lab_root[:, 0, 0])
     pattern = np.concatenate([sqrt_w, filled, held], axis=1)
     changed = np.ones(len(solved), bool)
     changed[1:] = np.any(pattern[1:] != pattern[:-1], axis=1) | (solved[1:] != solved[:-1])
