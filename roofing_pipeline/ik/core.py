@@ -88,15 +88,20 @@ class IKProblem:
         for name in _READ_ONLY:
             getattr(self, name).setflags(write=False)
 
-    def pulls(self, total_marker_weight: float) -> tuple[np.ndarray, ...]:
+    def pulls(self, total_marker_weight) -> tuple[np.ndarray, ...]:
         """(sqrt_reg, reg_target, root_sqrt_w, root_target) inputs of the residual for a frame
-        whose present markers weigh `total_marker_weight` in all (sum of w_i)."""
-        task = self.task_weights * total_marker_weight
+        whose present markers weigh `total_marker_weight` in all (sum of w_i); given (A, 1)
+        totals of A frames, the first three have a row per frame."""
+        total = np.asarray(total_marker_weight, dtype=float)
+        task = self.task_weights * total
         weight = self.regularization + task
         moment = self.regularization * self.start + task * self.task_targets
-        target = np.divide(moment, weight, out=self.start.copy(), where=weight > 0)
-        sqrt_reg = np.concatenate([np.sqrt(weight), self.coupling_sqrt])
-        root = np.sqrt(self.root_task_weights * total_marker_weight)
+        target = np.where(weight > 0, moment / np.where(weight > 0, weight, 1.0), self.start)
+        coupling = np.broadcast_to(
+            self.coupling_sqrt, (*weight.shape[:-1], self.coupling_sqrt.size)
+        )
+        sqrt_reg = np.concatenate([np.sqrt(weight), coupling], axis=-1)
+        root = np.sqrt(self.root_task_weights * total)
         return sqrt_reg, target, root, self.root_task_targets
 
     @property

@@ -192,15 +192,8 @@ class UncertaintyMaker:
     def _pulls(self, sqrt_w: np.ndarray):
         """IKProblem.pulls of A frames at once: (sqrt_reg, reg_target, root_sqrt_w) (A, ...)
         and the prior's variance per pull row (A, R - 3M), cost units."""
-        prob = self.problem
         total = np.sum(sqrt_w**2, axis=1)[:, None]
-        task = prob.task_weights * total
-        weight = prob.regularization + task
-        moment = prob.regularization * prob.start + task * prob.task_targets
-        target = np.where(weight > 0, moment / np.where(weight > 0, weight, 1.0), prob.start)
-        coupling = np.broadcast_to(prob.coupling_sqrt, (len(total), len(prob.coupling_sqrt)))
-        sqrt_reg = np.concatenate([np.sqrt(weight), coupling], axis=1)
-        root = np.sqrt(prob.root_task_weights * total)
+        sqrt_reg, target, root, _ = self.problem.pulls(total)
         sqrt_pull = np.concatenate([sqrt_reg, root], axis=1)
         return sqrt_reg, target, root, sqrt_pull**2 * self.prior_sd**2
 
