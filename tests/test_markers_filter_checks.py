@@ -72,6 +72,20 @@ def test_lowpass_false_cleans_as_no_cutoff_does():
     assert not np.allclose(on.markers.positions_m, off.markers.positions_m)
 
 
+def test_a_lowpass_flag_overrides_a_session_files_lowpass_false():
+    import argparse
+
+    from roofing_pipeline.cli.arguments import clean_from_flags
+    from roofing_pipeline.markers.cleaning import CleanSettings, clean_markers
+
+    m, _ = _signal()
+    session = CleanSettings(lowpass=False)
+    flags = argparse.Namespace(max_gap_s=None, no_lowpass=False, lowpass_hz=30.0)
+    clean, origins = clean_from_flags(session, flags, {})
+    assert clean_markers(m, settings=clean).report.settings.lowpass_hz == 30.0
+    assert origins == {"clean.lowpass_hz": "--lowpass-hz"}
+
+
 def _record(labels, xyz, rate=100.0):
     return MarkerTrajectories(tuple(labels), xyz, rate, first_frame=11)
 

@@ -80,7 +80,8 @@ def clean_from_flags(clean, args: argparse.Namespace, origins: dict[str, str]):
         origins["clean.max_gap_s"] = "--max-gap-s"
     if args.no_lowpass or args.lowpass_hz is not None:
         lowpass = None if args.no_lowpass else args.lowpass_hz
-        clean = with_flag(clean, "--lowpass-hz", lowpass_hz=lowpass)
+        # the flag decides, a session file's `lowpass = false` included
+        clean = with_flag(clean, "--lowpass-hz", lowpass_hz=lowpass, lowpass=True)
         origins["clean.lowpass_hz"] = "--no-lowpass" if args.no_lowpass else "--lowpass-hz"
     return clean, origins
 
