@@ -59,10 +59,9 @@ def scale_subject(
     if not static.valid.any():
         raise MarkerError(f"{static.metadata.source_file}: every marker is missing in every frame")
     generic = generic or build_human_model(load_model_definition())
-    if generic.definition.kind == "osim":
-        _check_osim_options(options, generic)
     static, lab_up = settled_static(static, options)
     if generic.definition.kind == "osim":
+        _check_osim_options(options, generic)
         subject = scale_osim_subject(static, markerset, options, generic, cache_dir=cache_dir)
     else:
         subject = _scale_urdf_subject(static, markerset, options, generic, subject_dir, cache_dir)

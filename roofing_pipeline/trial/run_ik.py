@@ -239,9 +239,8 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
         ):
             angles, last = root_angle_columns(subject.human), None
             chunks = solve_chunks_then(
-                problem, markers, then, on_frames=bar.update, pool=pool,
-                inputs=inputs if here else None,
-            )  # fmt: skip
+                problem, markers, then, on_frames=bar.update, pool=pool, inputs=inputs
+            )
             # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint);
             # in parallel, the last chunks alone (batched)
             bounds = chunk_bounds(markers.n_frames, options.ik.chunk_frames)
