@@ -182,9 +182,9 @@ def to_kinematicnet(
         with atomic_dir(out_dir) as tmp:
             np.save(tmp / "annotations.npy", np.array(labels, dtype=object), allow_pickle=True)
             (tmp / SUBJECT_MAP_FILE).write_text(_subject_map_json(plan, labels) + "\n")
+            # the table's rows, for a loss that weighs by them
             bars = uncertainty_table(h5, views.visible.any(axis=1), rotations=rotations)
-            if bars is not None:  # the table's rows, for a loss that weighs by them
-                np.save(tmp / UNCERTAINTY_FILE, bars)
+            np.save(tmp / UNCERTAINTY_FILE, bars)
             subjects = labels["subject_names"]
             if frames == "full":
                 n_images = write_full(

@@ -28,12 +28,11 @@ def uncertainty_dtype() -> np.dtype:
     ])  # fmt: skip
 
 
-def uncertainty_table(h5: h5py.File, kept: np.ndarray, *, rotations: str) -> np.ndarray | None:
+def uncertainty_table(h5: h5py.File, kept: np.ndarray, *, rotations: str) -> np.ndarray:
     """The rows of uncertainty.npy for the samples `kept` ((N,) bool, as the table keeps
-    them); None when the dataset has no samples/uncertainty/ (a file written before it)."""
-    group = h5.get("samples/uncertainty")
-    if group is None:
-        return None
+    them), from a dataset that follows the layout (samples/uncertainty/ is one of its
+    datasets: NaN where the IK wrote no error bars)."""
+    group = h5["samples/uncertainty"]
     rows = np.flatnonzero(kept)
     out = np.empty(len(rows), uncertainty_dtype())
     out["keypoints_cov_mm2"] = group["keypoints_cov_m2"][()][rows] * _MM2_PER_M2
