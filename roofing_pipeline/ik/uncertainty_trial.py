@@ -64,7 +64,6 @@ class TrialUncertainty:
 
     def __init__(self, n_frames: int) -> None:
         self.noise = NoiseSums.zero()
-        self._frames: list[np.ndarray] = []
         self._parts: list[AnchorCovariances] = []
         self.solved = np.zeros(n_frames, bool)
 
@@ -72,18 +71,16 @@ class TrialUncertainty:
         """A batch's ChunkUncertainty (anchor frames: the trial's) whose first frame is
         `start`; solved: its (F,) mask."""
         self.noise = self.noise + chunk.noise.total()
-        self._frames.append(chunk.anchors.frames)
         self._parts.append(chunk.anchors)
         self.solved[start : start + len(solved)] = solved
 
     def anchors(self) -> tuple[np.ndarray, AnchorCovariances]:
         """(global anchor frames (A,), their AnchorCovariances joined)."""
-        frames = np.concatenate(self._frames) if self._frames else np.zeros(0, int)
         parts = self._parts
         if not parts:
-            return frames, None
-        names = ("keypoints", "rotations", "coordinates")
-        joined = [np.concatenate([getattr(p, n) for p in parts]) for n in names]
+            return np.zeros(0, int), None
+        names = ("frames", "keypoints", "rotations", "coordinates")
+        frames, *joined = [np.concatenate([getattr(p, n) for p in parts]) for n in names]
         return frames, AnchorCovariances(frames, *joined)
 
 
