@@ -34,11 +34,6 @@ GUIDE_HEX = ("#ff7f0e", "#d62728")  # GUIDE_COLOURS (tab:orange, tab:red) for pl
 Guides = Sequence[tuple[float, str]]
 
 
-def _first_time(trial) -> float:
-    """The first sample's time on the trial's clock (ik.h5 time_s[0]; s)."""
-    return float(trial.time_s[0]) if len(trial.time_s) else 0.0
-
-
 def trial_guides(t: Thresholds) -> Guides:
     """The guideline lines of trial errors: (value in m, label): the verdict's landmark RMS
     limit and its gross-error line."""
@@ -81,7 +76,7 @@ def marker_error_figure(trial: TrialData, thresholds: Thresholds) -> Interactive
         traces.append({"type": "scatter", "mode": "lines", "name": label, "x": [None],
                        "y": [None], "line": {"dash": "dash", "color": colour}})  # fmt: skip
         labels.append(label)
-    dt, t0 = 1.0 / trial.rate_hz, _first_time(trial)  # the trial's clock, as the lines
+    dt, t0 = 1.0 / trial.rate_hz, trial.start_time_s  # the trial's clock, as the lines
     for a, b in runs(~trial.solved):
         shapes.append({"type": "rect", "yref": "paper", "x0": t0 + a * dt - dt / 2,
                        "x1": t0 + (b - 1) * dt + dt / 2, "y0": 0, "y1": 1, "line": {"width": 0},
@@ -147,7 +142,7 @@ def gap_map_figure(trial: TrialData) -> FigureImage | None:
     norm = BoundaryNorm(np.arange(len(GAP_CLASSES) + 1) - 0.5, colours.N)
     fig = new_figure(width_in=11, height_in=1.6 + 0.2 * len(rows))
     ax = fig.subplots()
-    dt, t0 = 1.0 / trial.rate_hz, _first_time(trial)
+    dt, t0 = 1.0 / trial.rate_hz, trial.start_time_s
     extent = (t0 - dt / 2, t0 + (trial.n_frames - 0.5) * dt, len(rows) - 0.5, -0.5)
     ax.imshow(codes[:, rows].T, cmap=colours, norm=norm, aspect="auto", extent=extent,
               interpolation="nearest")  # fmt: skip

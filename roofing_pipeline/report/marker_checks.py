@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roofing_pipeline.report.ranges import FrameRange, marker_ranges, runs
-from roofing_pipeline.report.trial_data import TrialData
+from roofing_pipeline.report.trial_data import TrialData, nan_rms
 
 LANDMARK, TECHNICAL, UNFOLLOWED = "landmark", "technical", "unfollowed"
 
@@ -95,16 +95,14 @@ def landmark_rms_check(trial: TrialData, limit_m: float, culprit_fraction: float
     culprit_fraction of the worst one's RMS, and the frames above it."""
     cols = _columns(trial, (LANDMARK,)) or _columns(trial, (TECHNICAL,))
     e = trial.errors_m[:, cols]
-    seen = np.isfinite(e)
-    n = seen.sum(axis=1)
-    rms = np.where(n > 0, np.sqrt((np.where(seen, e, 0.0) ** 2).sum(axis=1) / np.maximum(n, 1)),
-                   np.nan)  # fmt: skip
+    rms = nan_rms(e, axis=1)
+    per_marker = np.nan_to_num(nan_rms(e, axis=0))  # a landmark never seen: 0
     value = float(np.nanmean(rms)) if np.isfinite(rms).any() else None
     passed = value is not None and value <= limit_m
     markers: tuple[str, ...] = ()
     ranges: tuple[FrameRange, ...] = ()
     if not passed and value is not None:
-        per = {trial.marker_names[c]: v for c, v in zip(cols, _rms(e), strict=True)}
+        per = {trial.marker_names[c]: v for c, v in zip(cols, per_marker, strict=True)}
         worst = sorted(per, key=per.get, reverse=True)
         floor = max(limit_m, culprit_fraction * per[worst[0]])
         markers = tuple(m for m in worst if per[m] >= floor) or (worst[0],)
@@ -112,23 +110,17 @@ def landmark_rms_check(trial: TrialData, limit_m: float, culprit_fraction: float
         ranges = tuple(FrameRange(a, b, "", float(np.nanmax(rms[a:b])))
                        for a, b in runs(high, merge_frames=merge))  # fmt: skip
     summary = f"landmark RMS, mean over frames {mm(value)} (limit {mm(limit_m)})"
-    if not passed and value is not None and _most_off(e, limit_m, ranges, len(rms)):
+    if not passed and value is not None and _most_off(per_marker, limit_m, ranges, len(rms)):
         summary += (": most landmarks are off in most frames, as when the subject folder is "
                     "not this trial's subject's (another subject, or a wrong static)")  # fmt: skip
     return Check("landmark_rms", passed, value, limit_m, "m", summary, markers, ranges)
 
 
-def _most_off(e: np.ndarray, limit_m: float, ranges, frames: int) -> bool:
-    """Half the landmarks above the limit over the trial and the limit passed in half the
-    frames: the whole body misfits, not a marker or a moment."""
+def _most_off(per_marker_m: np.ndarray, limit_m: float, ranges, frames: int) -> bool:
+    """Half the landmarks above the limit over the trial (per_marker_m: their RMS) and the
+    limit passed in half the frames: the whole body misfits, not a marker or a moment."""
     above = sum(r.frames for r in ranges) >= frames / 2
-    return above and float(np.mean(_rms(e) > limit_m)) >= 0.5
-
-
-def _rms(e: np.ndarray) -> np.ndarray:
-    seen = np.isfinite(e)
-    n = np.maximum(seen.sum(axis=0), 1)
-    return np.sqrt((np.where(seen, e, 0.0) ** 2).sum(axis=0) / n)
+    return above and float(np.mean(per_marker_m > limit_m)) >= 0.5
 
 
 def marker_rms_check(judged: tuple[MarkerJudgement, ...], limit_m: float) -> Check:

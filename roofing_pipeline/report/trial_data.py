@@ -70,12 +70,14 @@ class TrialData:
         return np.isfinite(self.coordinates).all(axis=1)
 
     @property
+    def start_time_s(self) -> float:
+        """The first sample's time on the trial's clock (ik.h5 time_s[0]; s), 0 for none."""
+        return float(self.time_s[0]) if len(self.time_s) else 0.0
+
+    @property
     def frame_rms_m(self) -> np.ndarray:
         """(F,) RMS over the markers present in each frame (m), NaN where none is."""
-        present = np.isfinite(self.errors_m)
-        sq = np.where(present, self.errors_m, 0.0) ** 2
-        n = present.sum(axis=1)
-        return np.where(n > 0, np.sqrt(sq.sum(axis=1) / np.maximum(n, 1)), np.nan)
+        return nan_rms(self.errors_m, axis=1)
 
     @property
     def frame_max_m(self) -> np.ndarray:
@@ -96,14 +98,18 @@ class TrialData:
 
     def per_marker_rms_m(self) -> dict[str, float]:
         """RMS of each marker over the frames it is present (m); markers never present left out."""
-        present = np.isfinite(self.errors_m)
-        n = present.sum(axis=0)
-        sq = (np.where(present, self.errors_m, 0.0) ** 2).sum(axis=0)
+        rms = nan_rms(self.errors_m, axis=0)
         return {
-            name: float(np.sqrt(sq[k] / n[k]))
-            for k, name in enumerate(self.marker_names)
-            if n[k] > 0
+            name: float(rms[k]) for k, name in enumerate(self.marker_names) if np.isfinite(rms[k])
         }
+
+
+def nan_rms(errors_m: np.ndarray, *, axis: int) -> np.ndarray:
+    """RMS of the present (finite) errors along `axis` (m), NaN where none is present."""
+    present = np.isfinite(errors_m)
+    n = present.sum(axis=axis)
+    sq = (np.where(present, errors_m, 0.0) ** 2).sum(axis=axis)
+    return np.where(n > 0, np.sqrt(sq / np.maximum(n, 1)), np.nan)
 
 
 def _strings(values) -> tuple[str, ...]:

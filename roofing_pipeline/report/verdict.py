@@ -182,10 +182,9 @@ def evaluate(trial: TrialData, thresholds: Thresholds | None = None) -> Verdict:
     uncertain = uncertainty_check(trial, t)  # with error bars only
     checks += (uncertain,) if uncertain is not None else ()
     model = int(trial.clean.get("gap_summary", {}).get("model_filled_samples", 0))
-    start = float(trial.time_s[0]) if len(trial.time_s) else 0.0
     return Verdict(
-        trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model, start,
-        judged,
+        trial.subject, trial.name, checks, t, trial.rate_hz, trial.first_frame, model,
+        trial.start_time_s, judged,
     )  # fmt: skip
 
 
