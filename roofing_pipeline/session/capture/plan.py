@@ -118,14 +118,8 @@ def _subject(group: SubjectGroup, peeks, calibrations: Calibrations, root: Path)
         task, said = _task(trial, calibrations, rate_hz=rate_hz, root=root, subject=group.name)
         tasks.append(task)
         notes += said
-    subject = CaptureSubject(
-        group.name,
-        choice.static.c3d if choice.static else None,
-        found.mass_kg,
-        found.height_m,
-        tuple(tasks),
-        found.source,
-    )
+    static = choice.static.c3d if choice.static else None
+    subject = CaptureSubject(group.name, static, found.mass_kg, tuple(tasks))
     return subject, notes
 
 

@@ -131,9 +131,7 @@ class CaptureSubject:
     name: str
     static: Path | None
     mass_kg: float | None
-    height_m: float | None
     trials: tuple[CaptureTrial, ...]
-    parameters_file: Path | None = None
 
 
 @dataclass(frozen=True)

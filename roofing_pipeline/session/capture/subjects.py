@@ -143,11 +143,10 @@ def _trial_names(
 
 @dataclass(frozen=True)
 class Measurements:
-    """A subject's mass (kg) and height (m) and the file they come from, with the notes."""
+    """A subject's mass (kg), with the notes of where it and the height come from (the
+    height is said, not used)."""
 
     mass_kg: float | None
-    height_m: float | None
-    source: Path | None
     notes: tuple[Note, ...]
 
 
@@ -210,9 +209,4 @@ def measurements(name: str, sources: Sequence[SubjectParameters], root: Path) ->
                 name,
             )
         )
-    return Measurements(
-        mass.mass_kg if mass else None,
-        height.height_m if height else None,
-        mass.path if mass else None,
-        tuple(notes),
-    )
+    return Measurements(mass.mass_kg if mass else None, tuple(notes))
