@@ -14,7 +14,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 
-from roofing_pipeline.dataset.kinematicnet_labels import SEED_IDENTITY_KEYPOINTS
+from roofing_pipeline.dataset.kinematicnet_labels import label_rotations
 
 FILE = "uncertainty.npy"
 _MM2_PER_M2 = 1e6
@@ -37,9 +37,8 @@ def uncertainty_table(h5: h5py.File, kept: np.ndarray, *, rotations: str) -> np.
     out = np.empty(len(rows), uncertainty_dtype())
     out["keypoints_cov_mm2"] = group["keypoints_cov_m2"][()][rows] * _MM2_PER_M2
     out["keypoints_sd_mm"] = group["keypoints_sd_m"][()][rows] * 1e3
+    # as the table's rotations are written: a rotation written as identity has sd 0
+    names = list(h5["keypoint_names"].asstr()[()])
     sd = group["rotations_zxy_sd_deg"][()][rows]
-    if rotations == "seed":
-        names = list(h5["keypoint_names"].asstr()[()])
-        sd[:, [names.index(n) for n in SEED_IDENTITY_KEYPOINTS]] = 0.0
-    out["rotations_zxy_sd_deg"] = sd
+    out["rotations_zxy_sd_deg"] = label_rotations(sd, names, mode=rotations)
     return out
