@@ -97,6 +97,7 @@ class CompiledFunction:
             self._res[i] = buf.ctypes.data_as(_PTR)
         self._wp = self._w.ctypes.data_as(_PTR)
         self._native: tuple | None = None  # NativeLM's library and layout, made once
+        self._layout: np.ndarray | None = None  # jacobian_layout's, made once
 
     def __call__(self, *inputs: np.ndarray | None) -> list[np.ndarray]:
         """Evaluate; an input given as None, or as the very array object of the previous
@@ -183,7 +184,7 @@ class NativeLM:
         if function._native is None:  # a tracker makes two solvers per chunk: once will do
             lib = native_library(function._library.parent)
             solve, track = lib.ik_lm_solve, lib.ik_track_warm
-            function._native = (solve, track, _jacobian_layout(function))
+            function._native = (solve, track, jacobian_layout(function))
         self._solve, self._track, layout = function._native
         self.function = function
         self.pose = [function._in[:3], [np.zeros_like(b) for b in function._in[:3]]]
@@ -235,22 +236,31 @@ class NativeLM:
         return slot
 
 
-def _jacobian_layout(function: CompiledFunction) -> np.ndarray:
-    """[rows, columns, 0 (iteration limit), then the nonzeros of output 1 row by row: rowptr,
-    column, position among the output's values; then the columns in elimination order] (the
-    layout ik_lm_solve reads)."""
-    nr, nx = function._shapes_out[1]
-    flat = function.patterns[1]
-    flat = np.arange(nr * nx) if flat is None else flat
-    rows, cols = flat % nr, flat // nr
-    order = np.lexsort((cols, rows))
-    rowptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=nr))])
-    coupled = np.zeros((nx, nx), dtype=bool)
-    for k in range(nr):
-        c = cols[order[rowptr[k] : rowptr[k + 1]]]
-        coupled[np.ix_(c, c)] = True
-    layout = [[nr, nx, 0], rowptr, cols[order], order, _minimum_degree(coupled)]
-    return np.concatenate(layout).astype(np.int64)
+def row_layout(rows: int, cols: int, pattern: np.ndarray | None) -> np.ndarray:
+    """The nonzeros of a (rows, cols) output row by row, as the compiled code writes them
+    (column-major flat `pattern`; None: dense): [rowptr (rows + 1), column, position among
+    the written values], columns ascending within a row (int64)."""
+    flat = np.arange(rows * cols) if pattern is None else np.asarray(pattern)
+    r, c = flat % rows, flat // rows
+    order = np.lexsort((c, r))
+    rowptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=rows))])
+    return np.concatenate([rowptr, c[order], order]).astype(np.int64)
+
+
+def jacobian_layout(function: CompiledFunction) -> np.ndarray:
+    """[rows, columns, 0 (iteration limit), then row_layout of output 1, then the columns in
+    elimination order] (the layout ik_lm_solve reads), made once per function."""
+    if function._layout is None:
+        nr, nx = function._shapes_out[1]
+        rows = row_layout(nr, nx, function.patterns[1])
+        rowptr, col = rows[: nr + 1], rows[nr + 1 : nr + 1 + rows[nr]]
+        coupled = np.zeros((nx, nx), dtype=bool)
+        for k in range(nr):
+            c = col[rowptr[k] : rowptr[k + 1]]
+            coupled[np.ix_(c, c)] = True
+        layout = [[nr, nx, 0], rows, _minimum_degree(coupled)]
+        function._layout = np.concatenate(layout).astype(np.int64)
+    return function._layout
 
 
 def _minimum_degree(coupled: np.ndarray) -> np.ndarray:

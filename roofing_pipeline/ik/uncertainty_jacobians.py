@@ -191,7 +191,7 @@ def _kernel_shape(problem, jacobians: OutputJacobians):
     """The C kernel's KernelShape of a compiled problem (None: the NumPy path: no compiled
     code, or a model too large for the kernel's buffers)."""
     from roofing_pipeline.errors import SolverError
-    from roofing_pipeline.ik.compiled import _jacobian_layout
+    from roofing_pipeline.ik.compiled import jacobian_layout
     from roofing_pipeline.ik.uncertainty_native import (
         MAX_UNKNOWNS,
         SparseLayout,
@@ -210,5 +210,5 @@ def _kernel_shape(problem, jacobians: OutputJacobians):
         return None
     rows, nx = residual._shapes_out[1]
     J = SparseLayout.of(rows, nx, residual.patterns[1])
-    order = _jacobian_layout(residual)[-nx:]
+    order = jacobian_layout(residual)[-nx:]
     return kernel_shape(J, jacobians.layouts(), order, problem.n_markers)

@@ -71,12 +71,10 @@ class SparseLayout:
 
     @staticmethod
     def of(rows: int, cols: int, pattern: np.ndarray | None) -> SparseLayout:
-        flat = np.arange(rows * cols) if pattern is None else np.asarray(pattern)
-        r, c = flat % rows, flat // rows
-        order = np.lexsort((c, r))
-        rowptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=rows))])
-        layout = np.concatenate([rowptr, c[order], order]).astype(np.int64)
-        return SparseLayout(rows, cols, len(flat), layout)
+        from roofing_pipeline.ik.compiled import row_layout
+
+        nnz = rows * cols if pattern is None else len(pattern)
+        return SparseLayout(rows, cols, nnz, row_layout(rows, cols, pattern))
 
     def support(self) -> list[np.ndarray]:
         """Per row, its nonzero columns."""
