@@ -82,17 +82,19 @@ def document_from_tree(tree: ET.ElementTree, version: int, path: Path) -> OsimDo
 
 
 def read_marker_file(
-    path: str | Path, doc: OsimDocument, *, note: bool = False
+    path: str | Path, doc: OsimDocument, *, note: bool = False, model: ET.Element | None = None
 ) -> tuple[MarkerRecord, ...]:
-    """The markers of a MarkerSet document (OpenSim's --markers file) on the bodies of `doc`.
+    """The markers of a MarkerSet document (OpenSim's --markers file) on the bodies of `doc`;
+    model: doc's parsed <Model> when the caller has it (else doc.path is parsed again).
 
     Markers on offset frames of the model are placed on the frames' bodies; a version 2 or 3
     marker names its body (<body>), a version 4 one its frame (socket_parent_frame)."""
     path = Path(path)
     holder = parse_document(path, expect=("MarkerSet",), note=note).object
     bodies = {b.name for b in doc.bodies} | {GROUND}
-    model_doc = parse_document(doc.path, expect=("Model",))
-    reader = V4Reader(doc.path, model_doc.object)
+    if model is None:
+        model = parse_document(doc.path, expect=("Model",)).object
+    reader = V4Reader(doc.path, model)
     out = []
     for m in holder.findall("objects/Marker"):
         where = f"{path}: marker {m.get('name')}"

@@ -24,8 +24,10 @@ from roofing_pipeline.model.markerset import CoordinateTask, MarkerDef, MarkerSe
 from roofing_pipeline.model.markerset_io import to_toml
 from roofing_pipeline.model.osim_tree import build_osim_model, weld_segments
 from roofing_pipeline.osim.document import (
+    Document,
     MarkerRecord,
     OsimDocument,
+    document_from_tree,
     parse_document,
     read_marker_file,
     read_osim,
@@ -119,10 +121,9 @@ def _tasks(tasks) -> tuple[CoordinateTask, ...]:
     return tuple(CoordinateTask(t.coordinate, t.weight, t.value) for t in tasks)
 
 
-def _merged_osim(doc: OsimDocument, records: tuple[MarkerRecord, ...], merged: bool):
-    """The model document (wrapped and upgraded as read) with `records` as its MarkerSet
+def _merged_osim(document: Document, records: tuple[MarkerRecord, ...], merged: bool):
+    """The model `document` (wrapped and upgraded as read) with `records` as its MarkerSet
     when a marker file was merged in, in the layout of the model's version."""
-    document = parse_document(doc.path, expect=("Model",))
     return with_markers(document.tree, document.version, records) if merged else document.tree
 
 
@@ -174,10 +175,12 @@ def import_osim(
     setup = read_scale_setup(scale_setup, note=True) if scale_setup is not None else None
     ik = read_ik_setup(ik_setup, note=True) if ik_setup is not None else None
     sources = _sources(model_path, markers, setup, ik)
-    doc = read_osim(sources.model, note=True)
+    # parsed once: its records, the marker file's frames and the written copy read it
+    parsed = parse_document(sources.model, expect=("Model",), note=True)
+    doc = document_from_tree(parsed.tree, parsed.version, sources.model)
     records = doc.markers
     if sources.markers is not None:
-        given = read_marker_file(sources.markers, doc, note=True)
+        given = read_marker_file(sources.markers, doc, note=True, model=parsed.object)
         records = merged_markers(doc.markers, given)
     if not records:
         raise ModelError(f"{sources.model}: the model has no markers; give --markers FILE")
@@ -204,7 +207,7 @@ def import_osim(
         },
     )  # fmt: skip
     with atomic_dir(out_dir) as tmp:
-        _merged_osim(doc, records, sources.markers is not None).write(
+        _merged_osim(parsed, records, sources.markers is not None).write(
             tmp / MODEL_OSIM, encoding="UTF-8", xml_declaration=True
         )
         (tmp / DEFINITION_FILE).write_text(text, encoding="utf-8")
