@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         print(f"dry run: {output} not written")
         return 0
-    if output.is_file() and output.read_text(encoding="utf-8") == text.text:
+    if text.unchanged:
         print(f"{output}: nothing new, left as it was")
         return 0
     write_session(output, text.text)

@@ -41,10 +41,12 @@ class SessionChoices:
 
 @dataclass(frozen=True)
 class SessionText:
-    """The session file's text, and the notes of a re-run (what it added, what it kept)."""
+    """The session file's text, and the notes of a re-run (what it added, what it kept);
+    unchanged: the file is there already with this very text."""
 
     text: str
     notes: tuple[Note, ...]
+    unchanged: bool = False
 
 
 def _comments(container, notes) -> None:
@@ -251,7 +253,8 @@ def session_text(plan: CapturePlan, session_path: Path, choices: SessionChoices)
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{session_path}: cannot be read ({exc})") from None
         doc, notes = merged_document(existing, plan, session_path, session_path)
-        return SessionText(tomlkit.dumps(doc), notes)
+        text = tomlkit.dumps(doc)
+        return SessionText(text, notes, unchanged=text == existing)
     return SessionText(tomlkit.dumps(new_document(plan, session_path, choices)), ())
 
 
