@@ -80,6 +80,14 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
+def write_text(path: str | Path, text: str) -> Path:
+    """`text` written to `path` as UTF-8 through atomic_path: the old file or the new one,
+    never half of one. Returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
 @contextlib.contextmanager
 def atomic_files(*paths: str | Path) -> Iterator[tuple[Path, ...]]:
     """Temporary paths for files that belong together (markers and their report); on

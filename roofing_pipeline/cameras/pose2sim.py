@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.cameras.rig import Camera, CameraRig
 from roofing_pipeline.cameras.toml_io import (
     float_array,
@@ -107,6 +107,5 @@ def write_pose2sim(path: str | Path, rig: CameraRig) -> Path:
     path = Path(path)
     text = "".join(f"{_section(c)}\n\n" for c in rig)
     text += "[metadata]\nadjusted = false\nerror = 0.0\n"
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    write_text(path, text)
     return path

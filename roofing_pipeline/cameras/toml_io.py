@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from roofing_pipeline import toml_compat as tomllib
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.cameras.rig import Camera, CameraRig
 from roofing_pipeline.errors import CalibrationError, InputFileError
 
@@ -129,8 +129,7 @@ def rig_to_toml(rig: CameraRig) -> str:
 def write_rig_toml(path: str | Path, rig: CameraRig) -> Path:
     """Write `rig` in our TOML format, atomically; returns the path."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(rig_to_toml(rig), encoding="utf-8")
+    write_text(path, rig_to_toml(rig))
     return path
 
 

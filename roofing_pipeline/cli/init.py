@@ -92,12 +92,8 @@ def _with_markerset(plan, choices, definition):
 
 
 def run(args: argparse.Namespace) -> int:
-    from roofing_pipeline.session.capture import (
-        build_plan,
-        session_text,
-        summary_lines,
-        write_session,
-    )
+    from roofing_pipeline.atomic import write_text
+    from roofing_pipeline.session.capture import build_plan, session_text, summary_lines
     from roofing_pipeline.session.capture.conventions import SESSION_FILE
 
     output = args.output if args.output is not None else args.capture / SESSION_FILE
@@ -120,6 +116,6 @@ def run(args: argparse.Namespace) -> int:
     if text.unchanged:
         print(f"{output}: nothing new, left as it was")
         return 0
-    write_session(output, text.text)
+    write_text(output, text.text)  # the old file or the new, never half of one
     print(f"wrote {output}")
     return 0

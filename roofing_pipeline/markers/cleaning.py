@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.errors import MarkerError
 from roofing_pipeline.markers.checks import DataWarning, check_markers
 from roofing_pipeline.markers.clusters import PLUG_IN_GAIT_CLUSTERS
@@ -242,6 +242,5 @@ def report_text(data: dict) -> str:
 def write_report(data: dict, path: str | Path) -> Path:
     """Write report data (from report_dict) as JSON, atomically."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text(report_text(data), encoding="utf-8")
+    write_text(path, report_text(data))
     return path

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.errors import InputFileError, MarkerError
 from roofing_pipeline.markers.labels import RAISE, select_markers
 from roofing_pipeline.markers.trajectories import (
@@ -333,6 +333,5 @@ def write_trc(
         "",
         *_format_rows(markers, units),
     ]
-    with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_text(path, "\n".join(lines) + "\n")
     return path

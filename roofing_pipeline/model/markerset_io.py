@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from roofing_pipeline import toml_compat as tomllib
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.errors import ConfigError, MarkerSetError
 from roofing_pipeline.model.markerset import (
     CoordinateTask,
@@ -116,8 +116,7 @@ def write_markerset(
 ) -> None:
     """Write `markerset` as TOML that load_markerset reads back equal (atomic replace)."""
     text = to_toml(markerset, header=header, comments=comments)
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    write_text(path, text)
 
 
 def _str(value: str) -> str:

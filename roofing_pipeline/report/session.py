@@ -13,7 +13,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.config.session import SessionConfig, TrialConfig, load_session
 from roofing_pipeline.errors import ConfigError, InputFileError
 from roofing_pipeline.report.index_page import TrialRow, index_html
@@ -216,10 +216,8 @@ def write_run_report(
         for j, p in zip(jobs, pages, strict=True)
     ]
     verdicts = [{"page": r.href, **verdict_dict(r.verdict)} for r in rows]
-    with atomic_path(out / VERDICTS_FILE) as tmp:
-        tmp.write_text(json.dumps(verdicts, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    with atomic_path(out / INDEX_FILE) as tmp:
-        tmp.write_text(index_html(run_dir, rows, config), encoding="utf-8")
+    write_text(out / VERDICTS_FILE, json.dumps(verdicts, indent=2, allow_nan=False) + "\n")
+    write_text(out / INDEX_FILE, index_html(run_dir, rows, config))
     return out / INDEX_FILE
 
 

@@ -12,7 +12,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_dir, atomic_path
+from roofing_pipeline.atomic import atomic_dir, write_text
 from roofing_pipeline.errors import InputFileError
 from roofing_pipeline.report import fig_markers, fig_subject, fig_trajectories, sections
 from roofing_pipeline.report.html import badge, esc, page, section
@@ -186,12 +186,9 @@ def write_page(page_: TrialPage, out_dir: Path) -> Path:
                 target.write_bytes(data)
     elif (out_dir / MEDIA_DIR).is_dir():  # an earlier page's: this one names none
         shutil.rmtree(out_dir / MEDIA_DIR)
-    with atomic_path(out_dir / VERDICT_FILE) as tmp:
-        text = json.dumps(verdict_dict(page_.verdict), indent=2, allow_nan=False)
-        tmp.write_text(text + "\n", encoding="utf-8")
-    with atomic_path(out_dir / PAGE_FILE) as tmp:
-        tmp.write_text(page_.html, encoding="utf-8")
-    return out_dir / PAGE_FILE
+    verdict = json.dumps(verdict_dict(page_.verdict), indent=2, allow_nan=False)
+    write_text(out_dir / VERDICT_FILE, verdict + "\n")
+    return write_text(out_dir / PAGE_FILE, page_.html)
 
 
 def _metres(trial) -> frozenset[str]:

@@ -2,13 +2,14 @@
 
 build_plan finds the layout's trials and decides subjects, statics, masses, cameras and sync
 (records.CapturePlan, with a note for every choice, guess and gap); session_text writes the
-plan as TOML, or adds what is new to the session file already there; write_session writes it.
+plan as TOML, or adds what is new to the session file already there (written with
+atomic.write_text).
 """
 
 from roofing_pipeline.session.capture.plan import build_plan
 from roofing_pipeline.session.capture.records import CapturePlan, CaptureSubject, CaptureTrial, Note
 from roofing_pipeline.session.capture.summary import summary_lines
-from roofing_pipeline.session.capture.writer import SessionChoices, session_text, write_session
+from roofing_pipeline.session.capture.writer import SessionChoices, session_text
 
 __all__ = [
     "CapturePlan",
@@ -19,5 +20,4 @@ __all__ = [
     "build_plan",
     "session_text",
     "summary_lines",
-    "write_session",
 ]

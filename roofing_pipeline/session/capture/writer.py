@@ -12,7 +12,6 @@ from pathlib import Path
 import tomlkit
 from tomlkit.items import AoT, Comment, Table, Whitespace
 
-from roofing_pipeline.atomic import atomic_path
 from roofing_pipeline.config.schema import MASS_PLACEHOLDER
 from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.model.definition import DEFAULT_MODEL
@@ -256,10 +255,3 @@ def session_text(plan: CapturePlan, session_path: Path, choices: SessionChoices)
         text = tomlkit.dumps(doc)
         return SessionText(text, notes, unchanged=text == existing)
     return SessionText(tomlkit.dumps(new_document(plan, session_path, choices)), ())
-
-
-def write_session(path: Path, text: str) -> Path:
-    """Write the session file atomically: the old file or the new, never half of one."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return path

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.errors import ConfigError
@@ -271,8 +271,7 @@ def _write_session_json(options: _Options, path: Path, n_subjects: int, n_trials
         "calibration": relative_posix(o.layout.calibration(), o.out_dir),
         "cameras_toml": "cameras.toml",
     }
-    with atomic_path(path) as tmp:
-        tmp.write_text(json_text(data), encoding="utf-8")
+    write_text(path, json_text(data))
 
 
 def generate_session(

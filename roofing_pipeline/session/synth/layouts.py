@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.cameras.io import write_rig
 from roofing_pipeline.cameras.pose2sim import write_pose2sim
 from roofing_pipeline.cameras.rig import CameraRig
@@ -103,12 +103,6 @@ class CaptureLayout:
         return write_pose2sim(path, rig) if self.name == "pose2sim" else write_rig(path, rig)
 
 
-def _write_text(path: Path, text: str) -> Path:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return path
-
-
 def _enf(trial: str, kind: str, sync: tuple[float, float] | None) -> str:
     lines = [
         "[Node Information]",
@@ -127,8 +121,8 @@ def _enf(trial: str, kind: str, sync: tuple[float, float] | None) -> str:
 def _subject_file(path: Path, *, mass_kg: float, height_m: float) -> Path:
     height_mm = round(height_m * _MM_PER_M, 1)
     if path.suffix == ".mp":
-        return _write_text(path, f"$Bodymass = {mass_kg!r}\n$Height = {height_mm!r}\n")
-    return _write_text(
+        return write_text(path, f"$Bodymass = {mass_kg!r}\n$Height = {height_mm!r}\n")
+    return write_text(
         path,
         (
             '<?xml version="1.0" encoding="UTF-8" standalone="no" ?>\n'
@@ -162,14 +156,14 @@ def write_nexus_files(layout: CaptureLayout, rig: CameraRig, subjects) -> tuple[
         ]
         for trial, kind, sync in trials:
             written.append(write_xcp(folder / f"{trial}.xcp", rig, device_ids=ids))
-            written.append(_write_text(folder / f"{trial}.Trial.enf", _enf(trial, kind, sync)))
+            written.append(write_text(folder / f"{trial}.Trial.enf", _enf(trial, kind, sync)))
     return tuple(written)
 
 
 def write_pose2sim_files(layout: CaptureLayout, subjects) -> tuple[Path, ...]:
     """Each participant's Config.toml: the [project] mass (kg) and height (m) Pose2Sim reads."""
     return tuple(
-        _write_text(
+        write_text(
             layout.out_dir / s.name / "Config.toml",
             (
                 "# Pose2Sim settings of this participant (those init reads)\n[project]\n"

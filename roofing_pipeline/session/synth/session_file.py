@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import write_text
 from roofing_pipeline.model.definition import GENERATOR_MODEL, load_model_definition
 
 SESSION_NAME = "synthetic_roofing"
@@ -122,6 +122,5 @@ def write_session_toml(
     path: Path, subjects: Sequence[SubjectEntry], *, solve_model: str = GENERATOR_MODEL
 ) -> Path:
     """Write session.toml atomically; returns the path."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(session_toml(subjects, solve_model=solve_model), encoding="utf-8")
+    write_text(path, session_toml(subjects, solve_model=solve_model))
     return path

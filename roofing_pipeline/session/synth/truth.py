@@ -17,7 +17,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from roofing_pipeline.atomic import atomic_path
+from roofing_pipeline.atomic import atomic_path, write_text
 from roofing_pipeline.cameras.projection import project_points
 from roofing_pipeline.cameras.rig import CameraRig
 from roofing_pipeline.cameras.sync import VideoSync
@@ -90,10 +90,8 @@ def write_subject_truth(
 ) -> Path:
     """Write truth/<subject>.json and truth/<subject>.urdf; returns the JSON path."""
     path = Path(folder) / f"{subject.name}.json"
-    with atomic_path(Path(folder) / f"{subject.name}.urdf") as tmp:
-        tmp.write_text(urdf_xml, encoding="utf-8")
-    with atomic_path(path) as tmp:
-        tmp.write_text(json_text(subject_dict(subject, markerset, placed)), encoding="utf-8")
+    write_text(Path(folder) / f"{subject.name}.urdf", urdf_xml)
+    write_text(path, json_text(subject_dict(subject, markerset, placed)))
     return path
 
 
