@@ -50,6 +50,23 @@ class Placements:
     R_relative: np.ndarray
 
 
+def frame_constants(human, frame_ids) -> tuple[np.ndarray, ...]:
+    """The subject's own numbers that a compiled function of its frames reads (it serves
+    every model of the structure): joint translations (3, njoints) m, the frames' positions
+    (3, F) m and rotations (9, F, column-major 3 x 3 each) in their joints, and R_lab_world
+    (9,) column-major."""
+    from roofing_pipeline.model.kinematics import joint_translations
+
+    model = human.model
+    local = [model.frames[i].placement for i in frame_ids]
+    return (
+        joint_translations(model),
+        np.stack([m.translation for m in local], axis=1),
+        np.stack([m.rotation.T.reshape(-1) for m in local], axis=1),
+        human.definition.R_model_lab.reshape(-1),  # R_lab_world column-major: R_model_lab's rows
+    )
+
+
 class FramePlacements:
     """Lab placements of a list of Pinocchio frames of one model, for F configurations.
 
@@ -58,19 +75,11 @@ class FramePlacements:
     """
 
     def __init__(self, human, frame_ids, pairs, function) -> None:
-        from roofing_pipeline.model.kinematics import joint_translations
-
         model = human.model
         local = [model.frames[i].placement for i in frame_ids]
         R_lab_world = human.definition.R_model_lab.T  # the model world seen from the lab
         self._function, self._K, self._P = function, len(frame_ids), len(pairs)
-        # the subject's own numbers: the compiled function serves every model of its structure
-        self._constants = (
-            joint_translations(model),
-            np.stack([m.translation for m in local], axis=1),
-            np.stack([m.rotation.T.reshape(-1) for m in local], axis=1),
-            R_lab_world.T.reshape(-1),
-        )
+        self._constants = frame_constants(human, frame_ids)
         parents = [int(model.frames[i].parentJoint) for i in frame_ids]
         self._numpy = None if self.compiled else (model, parents, local, pairs, R_lab_world)
 

@@ -140,8 +140,8 @@ def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> Out
     """The output Jacobians of `human` (its keypoints, their rotations, its coordinates),
     compiled once per model structure (cached on disk like the IK residual)."""
     from roofing_pipeline.ik.pose import keypoint_frames
+    from roofing_pipeline.ik.pose_maker import frame_constants
     from roofing_pipeline.ik.problem import structure_key
-    from roofing_pipeline.model.kinematics import joint_translations
 
     frame_ids, pairs = keypoint_frames(human)
     model, K = human.model, len(human.definition.keypoints)
@@ -151,14 +151,9 @@ def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> Out
         function = build_output_jacobians_function(human, parents, pairs, K)
         # their nonzeros only: an output reads its own chain (uncertainty_kernel.c)
         _COMPILED[key] = compile_or_fallback(function, cache_dir)
-    local = [model.frames[i].placement for i in frame_ids]
-    constants = (
-        joint_translations(model),
-        np.array([d.scale for d in human.drives], dtype=float),
-        np.stack([m.translation for m in local], axis=1),
-        np.stack([m.rotation.T.reshape(-1) for m in local], axis=1),
-        human.definition.R_model_lab.reshape(-1),  # R_lab_world^T, column-major
-    )
+    translations, positions, rotations, R_lab_world = frame_constants(human, frame_ids)
+    scales = np.array([d.scale for d in human.drives], dtype=float)
+    constants = (translations, scales, positions, rotations, R_lab_world)
     for value in constants:
         value.setflags(write=False)
     n = len(human.coordinate_map.free_indices)
