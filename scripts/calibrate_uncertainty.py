@@ -175,6 +175,7 @@ def coverage(model: dict, ours: dict) -> dict:
         "noise_mm": 1000 * ours["levels"]["measured"]["sd_m"],
         "filled_mm": 1000 * ours["levels"]["filled"]["sd_m"],
         "kp_error": kp_error,
+        "angle_error": angle_error,
     }
 
 

@@ -157,18 +157,9 @@ def _truth_errors(model: dict, markers: np.ndarray, markerset, label: str):
     (subject_dir / "markerset.toml").write_text(to_toml(markerset))
     case = dict(model, subject=subject_dir)
     ours = cu.solve(case, markers, subject_dir.name, lowpass=True)
-    kp_mm = 1000 * np.linalg.norm(cu.coverage(case, ours)["kp_error"], axis=2)
-    truth = model["trial"].coordinates
-    angles = [
-        n
-        for n in ours["names"]
-        if model["rotational"].get(n)
-        and n in truth
-        and n not in ours["undetermined"]
-        and not n.endswith("_beta")
-    ]
-    errors = [cu._wrap(ours["coordinates"][:, ours["names"].index(n)] - truth[n]) for n in angles]
-    return kp_mm, np.rad2deg(np.abs(np.stack(errors, axis=1)))
+    errors = cu.coverage(case, ours)
+    kp_mm = 1000 * np.linalg.norm(errors["kp_error"], axis=2)
+    return kp_mm, np.rad2deg(np.abs(errors["angle_error"]))
 
 
 def main(argv: list[str] | None = None) -> int:
