@@ -10,7 +10,8 @@ from roofing_pipeline.errors import ConfigError
 from roofing_pipeline.markers.units import METRES_PER_UNIT
 
 
-def _number(text: str) -> float:
+def finite(text: str) -> float:
+    """A finite number (nan, inf and 1e400 refused)."""
     try:
         value = float(text)
     except ValueError:
@@ -20,14 +21,9 @@ def _number(text: str) -> float:
     return value
 
 
-def finite(text: str) -> float:
-    """A finite number (nan, inf and 1e400 refused)."""
-    return _number(text)
-
-
 def positive(text: str) -> float:
     """A number > 0."""
-    value = _number(text)
+    value = finite(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
     return value
@@ -35,7 +31,7 @@ def positive(text: str) -> float:
 
 def non_negative(text: str) -> float:
     """A number >= 0."""
-    value = _number(text)
+    value = finite(text)
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"must be zero or positive, got {text}")
     return value

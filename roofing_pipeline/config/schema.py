@@ -29,10 +29,6 @@ from roofing_pipeline.rules import Rule, rule_of
 Check = Callable[[Any], "str | None"]  # None when the value is right, else "must be ..."
 
 
-def _rule(rule: Rule) -> Check:
-    return rule.problem
-
-
 def _text(value: Any) -> str | None:
     if isinstance(value, str) and value.strip():
         return None
@@ -144,9 +140,9 @@ TRIAL_KEYS: dict[str, Key] = {
     "calibration": Key(_text, "path", "its cameras (.xcp, .toml, ...)"),
     "videos": Key(_videos, "{ camera = path, ... }, cameras named as names",
                   "one video per camera"),
-    "sync_offset_s": Key(_rule(Rule("number")), "a number", "time of video frame 0 on the "
+    "sync_offset_s": Key(Rule("number").problem, "a number", "time of video frame 0 on the "
                          "mocap clock (s; default 0)"),
-    "rate_ratio": Key(_rule(Rule("number", above=0)), "a number > 0", "mocap samples per "
+    "rate_ratio": Key(Rule("number", above=0).problem, "a number > 0", "mocap samples per "
                       "video frame (default 1)"),
     "lab_up": _AXIS,
     "units": _UNITS,
