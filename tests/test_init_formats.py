@@ -20,7 +20,7 @@ from roofing_pipeline.cameras.io import camera_keys
 from roofing_pipeline.cameras.pose2sim import write_pose2sim
 from roofing_pipeline.cli import main
 from roofing_pipeline.config.session import load_session
-from roofing_pipeline.errors import InputFileError
+from roofing_pipeline.errors import InputFileError, RoofingError
 from roofing_pipeline.markers.peek import peek_c3d
 from roofing_pipeline.session.capture import build_plan
 from roofing_pipeline.session.capture.vicon_files import read_enf, read_mp, read_vsk
@@ -128,6 +128,25 @@ def test_a_pose2sim_project_by_participant_and_trial(tmp_path):
     (trial,) = subject.trials
     assert {c: v.name for c, v in trial.videos.items()} == {
         "cam_1": "cam1.mp4", "cam_2": "cam_2.mp4", "cam_3": "CAM-3.mp4"}  # fmt: skip
+
+
+def test_a_pose2sim_calibration_folder_of_two_takes_the_last_by_name(tmp_path):
+    """Its calibration/ holds calibrations only: the last by name, said as ambiguous; one
+    there that cannot be read is an error naming it, not a file passed over."""
+    project = tmp_path / "project"
+    rig = RIG.subset(RIG.names)
+    for name in ("Calib_a.toml", "Calib_b.toml"):
+        write_pose2sim(project / "calibration" / name, rig)
+    write_trial_c3d(project / "P1" / "jump" / "jump.c3d", "P1", sway_mm=90.0)
+    write_video(project / "P1" / "jump" / "videos" / "cam1.mp4")
+    plan = build_plan(project)
+    (trial,) = plan.subjects[0].trials
+    assert trial.calibration.name == "Calib_b.toml"
+    said = [n.line() for n in plan.notes if "2 calibrations" in n.line()]
+    assert said and "calibration/Calib_b.toml, the last by name" in said[0]
+    (project / "calibration" / "Calib_b.toml").write_text("[not_a_camera]\nx = 1\n")
+    with pytest.raises(RoofingError, match=r"Calib_b\.toml"):
+        build_plan(project)
 
 
 def test_device_ids_from_the_xcp_name_its_cameras(tmp_path):

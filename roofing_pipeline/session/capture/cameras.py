@@ -5,7 +5,7 @@ name (NAME_cam_0.avi, Pose2Sim videos/cam_0.avi); never by their order."""
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,12 +55,18 @@ def nearest_calibration(
     calibrations: Calibrations,
     *,
     exclude: Iterable[Path] = (),
+    within: Callable[[Path], Path | None] = lambda here: here,
+    strict: bool = False,
 ) -> tuple[Path | None, tuple[Note, ...]]:
     """The calibration in `folder` or the nearest folder above it, up to `root`; of several
-    in one folder, the last by name (QTM and Nexus name them by date), said as ambiguous."""
+    in one folder, the last by name (QTM and Nexus name them by date), said as ambiguous.
+    within: where a folder keeps its calibrations (Pose2Sim: its calibration/ sub-folder;
+    None: nowhere); strict: every file there is read as a calibration (Calibrations.get)."""
     exclude = tuple(exclude)
     for here in (folder, *folder.parents):
-        found = [p for p in calibrations_in(here, files, exclude=exclude) if calibrations.get(p)]
+        where = within(here)
+        candidates = calibrations_in(where, files, exclude=exclude) if where else []
+        found = [p for p in candidates if calibrations.get(p, strict=strict)]
         if len(found) > 1:
             names = ", ".join(relative(p, root) for p in found)
             note = Note(

@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from roofing_pipeline.errors import ConfigError
-from roofing_pipeline.session.capture.cameras import Calibrations
+from roofing_pipeline.session.capture.cameras import Calibrations, nearest_calibration
 from roofing_pipeline.session.capture.conventions import C3D_SUFFIXES, VIDEO_SUFFIXES
-from roofing_pipeline.session.capture.files import calibrations_in, of_kind, relative
+from roofing_pipeline.session.capture.files import of_kind, relative
 from roofing_pipeline.session.capture.records import (
     AMBIGUOUS,
     FoundCapture,
@@ -45,29 +45,6 @@ def looks_like_pose2sim(root: Path, files: Sequence[Path]) -> bool:
     """A calibration/ folder in the project folder and a videos/ folder somewhere."""
     has_videos = any(f.parent.name.lower() == VIDEOS_DIR for f in of_kind(files, VIDEO_SUFFIXES))
     return _child(root, CALIBRATION_DIR) is not None and has_videos
-
-
-def _calibration(folder: Path, root: Path, files: Sequence[Path], calibrations: Calibrations):
-    """(calibration, notes) of the calibration/ folder nearest above a trial folder."""
-    for here in (folder, *folder.parents):
-        where = _child(here, CALIBRATION_DIR)
-        # What Pose2Sim's calibration/ folder holds is a calibration: a broken one is said.
-        candidates = calibrations_in(where, files) if where else []
-        found = [p for p in candidates if calibrations.get(p, strict=True)]
-        if len(found) > 1:
-            names = ", ".join(relative(p, root) for p in found)
-            return found[-1], (
-                Note(
-                    AMBIGUOUS,
-                    f"{len(found)} calibrations in {relative(where, root)}"
-                    f" ({names}): took the last by name",
-                ),
-            )
-        if found:
-            return found[0], ()
-        if here == root:
-            break
-    return None, ()
 
 
 def _number(value) -> float | None:
@@ -121,7 +98,11 @@ def _trial(folder: Path, root: Path, files: Sequence[Path], calibrations: Calibr
     videos = tuple(
         f for f in of_kind(files, VIDEO_SUFFIXES) if videos_dir and f.parent == videos_dir
     )
-    calibration, found = _calibration(folder, root, files, calibrations)
+    # What Pose2Sim's calibration/ folder holds is a calibration: a broken one is said.
+    calibration, found = nearest_calibration(
+        folder, root, files, calibrations, within=lambda here: _child(here, CALIBRATION_DIR),
+        strict=True,
+    )  # fmt: skip
     name = folder.name if folder != root else c3d.stem
     # The trial's subject is its participant folder: the one holding the trial folder.
     group = folder.parent if folder != root else root
