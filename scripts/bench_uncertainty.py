@@ -5,7 +5,9 @@ moved by OpenSim along the pycgm movement played to --frames at 120 Hz, 56 marke
 noise, 8 mm soft tissue, 40 gaps). Rounds of `ik` on one process with settings.ik.uncertainty
 false and true, in turn first (this machine's speed drifts); prints ik_report.json's
 frames/s (solve and outputs, the uncertainty's included) as median (min-max) and the paired
-ratio of the rounds, then the same on the real pycgm movement (pose2sim, Plug-in Gait).
+ratio of the rounds, and the error bars' own time within the runs with them (ik_report.json
+uncertainty_seconds, against the rest of solve_seconds: free of the drift between runs);
+then the same on the real pycgm movement (pose2sim, Plug-in Gait).
 Usage: .venv/bin/python scripts/bench_uncertainty.py [--frames 6000] [--rounds 7] [--work DIR]
 """
 
@@ -22,7 +24,8 @@ import numpy as np
 from bench_vs_opensim import REAL, _cli, _ratios, _spread, make_trial
 
 
-def _fps(trc: Path, subject: Path, work: Path, uncertainty: bool) -> float:
+def _run(trc: Path, subject: Path, work: Path, uncertainty: bool) -> dict:
+    """ik_report.json of one `ik` run (one process)."""
     out = work / f"ours_{uncertainty}"
     if out.exists():
         shutil.rmtree(out)
@@ -30,23 +33,28 @@ def _fps(trc: Path, subject: Path, work: Path, uncertainty: bool) -> float:
     config.write_text(f"[settings.ik]\nworkers = 1\nuncertainty = {str(uncertainty).lower()}\n")
     _cli("ik", str(trc), "--subject", str(subject), "-o", str(out), "--no-progress",
          "--config", str(config))  # fmt: skip
-    return json.loads((out / "ik_report.json").read_text())["frames_per_second"]
+    return json.loads((out / "ik_report.json").read_text())
 
 
-def rounds(trc: Path, subject: Path, work: Path, n: int) -> dict[bool, list[float]]:
-    fps: dict[bool, list[float]] = {False: [], True: []}
+def rounds(trc: Path, subject: Path, work: Path, n: int) -> dict[bool, list[dict]]:
+    reports: dict[bool, list[dict]] = {False: [], True: []}
     for r in range(n):
         for flag in (False, True) if r % 2 == 0 else (True, False):
-            fps[flag].append(_fps(trc, subject, work, flag))
-    return fps
+            reports[flag].append(_run(trc, subject, work, flag))
+    return reports
 
 
-def _print(label: str, fps: dict[bool, list[float]]) -> None:
-    off, on = (np.asarray(fps[f]) for f in (False, True))
+def _print(label: str, reports: dict[bool, list[dict]]) -> None:
+    off, on = (np.asarray([r["frames_per_second"] for r in reports[f]]) for f in (False, True))
     cost = 100 * (np.median(off / on) - 1)
-    print(f"{label}: without {_spread(off)} frames/s, with {_spread(on)}; without / with "
-          f"{_ratios(off, on)} paired by round: the error bars cost {cost:.1f} % of the IK "
-          "time (median)")  # fmt: skip
+    own = np.asarray([r["uncertainty_seconds"] for r in reports[True]])
+    share = 100 * own / (np.asarray([r["solve_seconds"] for r in reports[True]]) - own)
+    print(
+        f"{label}: without {_spread(off)} frames/s, with {_spread(on)}; without / with "
+        f"{_ratios(off, on)} paired by round: the error bars cost {cost:.1f} % of the IK "
+        f"time (median); their own time in the runs with them {1000 * np.median(own):.1f} "
+        f"ms, {np.median(share):.1f} % ({share.min():.1f}-{share.max():.1f}) of the rest"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from roofing_pipeline.ik.uncertainty_trial import (
     TrialUncertainty,
     estimate_noise,
     frame_uncertainty,
+    weighted_anchors,
 )
 
 
@@ -123,10 +124,10 @@ def test_undetermined_coordinates_come_out_large(small):
     _, _, trial = _bars(human, problem, solution, sqrt_w, filled)
     levels = NoiseLevels(np.array([0.003, 0.003]), np.array([0.003, 0.003]), np.array([1, 1]))
     frames = np.arange(len(sqrt_w))
-    anchor_frames, anchors = trial.anchors()
-    K = anchors.keypoints.shape[2]
-    bars = frame_uncertainty(frames, anchor_frames, anchors, trial.solved, levels,
-                             np.zeros((len(frames), K, 3)), np.zeros(K, bool))  # fmt: skip
+    K, C = trial.parts[0].keypoints.shape[2], trial.parts[0].coordinates.shape[2]
+    weighted = weighted_anchors(trial.parts, levels, n_keypoints=K, n_coordinates=C)
+    bars = frame_uncertainty(frames, weighted, trial.solved, np.zeros((len(frames), K, 3)),
+                             np.zeros(K, bool))  # fmt: skip
     columns = human.root.names + tuple(c.name for c in human.coordinates)
     sd_deg = np.rad2deg(np.nanmedian(bars.coordinates_sd, axis=0))
     for name in undetermined:
@@ -185,6 +186,7 @@ def test_ik_h5_uncertainty_fields(tmp_path, real_data):
         assert 0.002 < levels["measured"]["sd_m"] < 0.05
     report = json.loads((out / "ik_report.json").read_text())
     assert report["uncertainty_noise_levels"]["measured"]["samples"] > 0
+    assert 0 < report["uncertainty_seconds"] < report["solve_seconds"]
 
 
 def test_the_c_kernel_gives_what_the_numpy_path_gives(small):
@@ -220,11 +222,17 @@ def test_the_c_kernel_gives_what_the_numpy_path_gives(small):
 
 
 def test_the_c_anchor_rule_is_the_python_one():
+    """uncertainty_kernel.c's unc_pattern (settled, runs) and unc_anchors (choose_anchors)
+    against the Python rules: a gap, a fill, an unsolved spell, flickers onto a bound."""
     from pathlib import Path
 
     from roofing_pipeline.ik.c_build import default_cache_dir
-    from roofing_pipeline.ik.uncertainty_chunk import choose_anchors, runs
-    from roofing_pipeline.ik.uncertainty_native import kernel_library, native_anchors
+    from roofing_pipeline.ik.uncertainty_chunk import choose_anchors, runs, settled
+    from roofing_pipeline.ik.uncertainty_native import (
+        kernel_library,
+        native_anchors,
+        native_pattern,
+    )
     from roofing_pipeline.rotations import exp_so3
 
     rng = np.random.default_rng(3)
@@ -238,12 +246,24 @@ def test_the_c_anchor_rule_is_the_python_one():
     filled[300:310, 2] = True
     held = np.zeros((F, n), bool)
     held[50:90, 0] = True
+    held[:3, 1] = held[120:122, 1] = held[130:170, 1] = held[140:141, 1] = True  # flickers
+    held[::3, 2] = True  # runs of 1 and 2 frames only: no long run, kept as it is
+    held[250:255, 3] = True  # exactly 5 frames: long for settle=5
     lib = kernel_library(Path(default_cache_dir()))
+    solved = np.isfinite(x[:, 0])
+    for settle in (1, 5, 24):
+        ours, flags = native_pattern(lib, sqrt_w, filled, held, solved, settle=settle)
+        theirs = settled(held, frames=settle)
+        np.testing.assert_array_equal(ours, theirs)
+        np.testing.assert_array_equal(flags[:, 0], solved)
+        np.testing.assert_array_equal(flags[:, 1], runs(x, R, sqrt_w, filled, theirs)[1])
+    assert not np.array_equal(settled(held, frames=5), held)  # the flickers were settled
     for stride, deg in ((24, 20.0), (1, 0.0), (1000, 5.0)):
         rad = np.deg2rad(deg)
-        python = choose_anchors(x, R, sqrt_w, filled, held, stride=stride, anchor_rad=rad)
-        native = native_anchors(lib, x, R, *runs(x, R, sqrt_w, filled, held), stride=stride,
-                                anchor_rad=rad)  # fmt: skip
+        _, flags = native_pattern(lib, sqrt_w, filled, held, solved, settle=5)
+        theirs = settled(held, frames=5)
+        python = choose_anchors(x, R, sqrt_w, filled, theirs, stride=stride, anchor_rad=rad)
+        native = native_anchors(lib, x, R, flags, stride=stride, anchor_rad=rad)
         np.testing.assert_array_equal(native, python)
 
 
@@ -272,13 +292,13 @@ def test_every_frames_error_bars_in_c_are_numpys(small):
     solved = trial.solved.copy()
     solved[5:8] = False
     levels = NoiseLevels(np.array([0.002, 0.004]), np.array([0.002, 0.004]), np.array([1, 1]))
-    anchor_frames, anchors = trial.anchors()
-    K = anchors.keypoints.shape[2]
+    K, C = trial.parts[0].keypoints.shape[2], trial.parts[0].coordinates.shape[2]
+    weighted = weighted_anchors(trial.parts, levels, n_keypoints=K, n_coordinates=C)
     frames = np.arange(len(sqrt_w))
     zxy = np.random.default_rng(2).uniform(-80.0, 80.0, (len(frames), K, 3))
     zxy[3, 2] = np.nan
     hinge = np.arange(K) % 3 == 0
-    args = (frames, anchor_frames, anchors, solved, levels, zxy, hinge)
+    args = (frames, weighted, solved, zxy, hinge)
     fast = frame_uncertainty(*args, library=maker.library())
     slow = frame_uncertainty(*args)
     for name in ("keypoints_cov_m2", "keypoints_sd_m", "rotations_zxy_sd_deg",

@@ -12,6 +12,7 @@ Covariances that turn by theta between two anchors are off by O(theta^2) in betw
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,11 @@ import numpy as np
 from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.uncertainty import AnchorCovariances, AnchorInputs, NoiseSums, covariances
 from roofing_pipeline.ik.uncertainty_jacobians import OutputJacobians
-from roofing_pipeline.ik.uncertainty_native import native_anchors, native_covariances
+from roofing_pipeline.ik.uncertainty_native import (
+    native_anchors,
+    native_covariances,
+    native_pattern,
+)
 
 # Anchors computed together: the batch's arrays stay within a few MB (NumPy's dense ones;
 # the kernel's: its inputs and outputs, ~30 kB an anchor).
@@ -36,10 +41,12 @@ NOISE_EVERY = 8
 
 @dataclass(frozen=True)
 class ChunkUncertainty:
-    """A chunk's AnchorCovariances and its NoiseSums (ik.uncertainty)."""
+    """A chunk's AnchorCovariances and its NoiseSums (ik.uncertainty); seconds: the time
+    they took (s, wall clock of the process that made them)."""
 
     anchors: AnchorCovariances
     noise: NoiseSums
+    seconds: float = 0.0
 
 
 def prior_sd(problem: IKProblem, coupled: np.ndarray) -> np.ndarray:
@@ -147,19 +154,20 @@ class UncertaintyMaker:
     ) -> ChunkUncertainty:
         """result: the chunk's ChunkResult; sqrt_w, filled: (F, M) its solver inputs; start:
         its first frame in the trial (the anchors' frames are the trial's)."""
-        held = settled(self._held(result.coordinates), frames=self.settle)
+        t0 = time.perf_counter()
+        held = self._held(result.coordinates)
         lib = self.library()
         if lib is None:
+            held = settled(held, frames=self.settle)
             frames = choose_anchors(
                 result.coordinates, result.R_lab_root, sqrt_w, filled, held,
                 stride=self.stride, anchor_rad=self.anchor_rad,
             )  # fmt: skip
         else:
-            frames = native_anchors(
-                lib, result.coordinates, result.R_lab_root,
-                *runs(result.coordinates, result.R_lab_root, sqrt_w, filled, held),
-                stride=self.stride, anchor_rad=self.anchor_rad,
-            )  # fmt: skip
+            solved = _solved(result.coordinates, result.R_lab_root)
+            held, flags = native_pattern(lib, sqrt_w, filled, held, solved, settle=self.settle)
+            frames = native_anchors(lib, result.coordinates, result.R_lab_root, flags,
+                                    stride=self.stride, anchor_rad=self.anchor_rad)  # fmt: skip
         parts, noise = [], NoiseSums.zero()
         batch_size = BATCH if lib is None else NATIVE_BATCH
         for first in range(0, len(frames), batch_size):
@@ -170,11 +178,13 @@ class UncertaintyMaker:
             parts.append((kp, rot, coords))
             noise = noise + sums
         if parts:
-            kp, rot, coords = (np.concatenate(p) for p in zip(*parts, strict=True))
+            kp, rot, coords = (p[0] if len(p) == 1 else np.concatenate(p)
+                               for p in zip(*parts, strict=True))  # fmt: skip
         else:
             kp = rot = np.zeros((0, 3, self.jacobians.n_keypoints, 3, 3))
             coords = np.zeros((0, 3, self.jacobians.n_coordinates))
-        return ChunkUncertainty(AnchorCovariances(start + frames, kp, rot, coords), noise)
+        anchors = AnchorCovariances(start + frames, kp, rot, coords)
+        return ChunkUncertainty(anchors, noise, time.perf_counter() - t0)
 
     def library(self):
         """The C kernel's library (None: the NumPy path)."""
@@ -243,13 +253,19 @@ class UncertaintyMaker:
 def runs(coordinates, R_lab_root, sqrt_w, filled, held):
     """(solved (F,), changed (F,)): the frames solved, and those whose markers (weights,
     fills), bound states or solved state differ from the frame before (the first: True);
-    choose_anchors' runs, for it and for the C kernel's."""
-    x = coordinates
-    solved = np.isfinite(x[:, 0]) if x.shape[1] else np.isfinite(R_lab_root[:, 0, 0])
+    choose_anchors' runs (uncertainty_kernel.c's unc_pattern: the same in C)."""
+    solved = _solved(coordinates, R_lab_root)
     pattern = np.concatenate([sqrt_w, filled, held], axis=1)
     changed = np.ones(len(solved), bool)
     changed[1:] = np.any(pattern[1:] != pattern[:-1], axis=1) | (solved[1:] != solved[:-1])
     return solved, changed
+
+
+def _solved(coordinates: np.ndarray, R_lab_root: np.ndarray) -> np.ndarray:
+    """(F,) the frames solved (their coordinates, or without any, their rotation, finite)."""
+    if coordinates.shape[1]:
+        return np.isfinite(coordinates[:, 0])
+    return np.isfinite(R_lab_root[:, 0, 0])
 
 
 def separate_residual(residual):

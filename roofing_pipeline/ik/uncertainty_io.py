@@ -12,10 +12,12 @@ from roofing_pipeline.ik.uncertainty_trial import (
     TrialUncertainty,
     estimate_noise,
     frame_uncertainty,
+    weighted_anchors,
 )
 
-# Frames converted and written at a time (the interpolation's arrays: ~4 kB a frame).
-BLOCK_FRAMES = 4096
+# Frames converted and written at a time (the NumPy path's interpolation arrays: ~4 kB a
+# frame; one block for most trials: each costs 0.3 ms of HDF5 and NumPy calls).
+BLOCK_FRAMES = 8192
 
 NOISE_MODEL = (
     "marker noise isotropic, independent between markers, one level per trial and class "
@@ -43,7 +45,6 @@ def write_uncertainty(
     the trial's noise levels. attrs: more group attributes (the low-pass, the anchors);
     library: the C kernel's (UncertaintyMaker.library), None: NumPy."""
     levels = estimate_noise(trial.noise, floor_m=floor_m)
-    anchor_frames, anchors = trial.anchors()
     zxy = h5["rotations/zxy_deg"]
     F, K = zxy.shape[:2]
     C = h5["coordinates"].shape[1]
@@ -57,20 +58,20 @@ def write_uncertainty(
         datasets[name] = ds
     datasets["coordinates_sd"].attrs["names"] = h5["coordinates"].attrs["names"]
     datasets["coordinates_sd"].attrs["units"] = h5["coordinates"].attrs["units"]
+    weighted = weighted_anchors(trial.parts, levels, n_keypoints=K, n_coordinates=C)
     for start in range(0, F, BLOCK_FRAMES):
         frames = np.arange(start, min(F, start + BLOCK_FRAMES))
-        bars = frame_uncertainty(
-            frames, anchor_frames, anchors, trial.solved, levels, zxy[frames[0] : frames[-1] + 1],
-            hinge, library=library,
-        )  # fmt: skip
+        block = slice(frames[0], frames[-1] + 1)
+        bars = frame_uncertainty(frames, weighted, trial.solved, zxy[block], hinge,
+                                 library=library)  # fmt: skip
         for name, ds in datasets.items():
-            ds[frames[0] : frames[-1] + 1] = getattr(bars, name).astype(np.float32)
+            ds[block] = np.asarray(getattr(bars, name), dtype=np.float32)
     group.attrs["noise_model"] = NOISE_MODEL
     group.attrs["noise_levels"] = json.dumps(levels.as_dict())
     group.attrs["noise_sd_m"] = levels.sd_m
     group.attrs["noise_classes"] = json.dumps(list(levels.as_dict()))
     group.attrs["noise_floor_m"] = floor_m
-    group.attrs["anchor_frames"] = len(anchor_frames)
+    group.attrs["anchor_frames"] = len(weighted.frames)
     for key, value in attrs.items():
         group.attrs[key] = value if isinstance(value, str | int | float) else json.dumps(value)
     return levels

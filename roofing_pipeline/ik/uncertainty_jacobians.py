@@ -6,9 +6,12 @@ coordinates (n)], carried to the outputs by their Jacobians at the solution: the
 (lab, m per unit of x), the keypoints' parent-to-child rotations (the rotation increment
 delta_theta of R_parent_child, R -> exp([delta_theta]x) R, in the parent body's frame: rad per
 unit of x) and every output coordinate (the six root coordinates, then all model coordinates,
-ik.h5/coordinates' columns). They are CasADi derivatives of the same forward kinematics as
-ik.pose_frames, compiled like it (their nonzeros) and evaluated row by row in C; a worker
-process evaluates them without CasADi or Pinocchio.
+ik.h5/coordinates' columns). The keypoints' and rotations' are geometric Jacobians of the
+forward kinematics of ik.pose_frames (each joint's lab axis, _JointColumns) chained with the
+drives' derivatives, 8k operations where CasADi's derivative of the whole kinematics took 61k
+(and kept the common ancestors of a relative turn as nonzeros: 351 where 90 are); compiled
+like the IK residual (their nonzeros) and evaluated row by row in C; a worker process
+evaluates them without CasADi or Pinocchio.
 """
 
 from __future__ import annotations
@@ -25,13 +28,6 @@ if TYPE_CHECKING:  # a worker unpickles OutputJacobians without Pinocchio
     from roofing_pipeline.model.human import HumanModel
 
 
-def _vee(S):
-    """The axial vector of the skew part of a 3 x 3 CasADi matrix."""
-    import casadi as ca
-
-    return 0.5 * ca.vertcat(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1])
-
-
 def build_output_jacobians_function(
     human: HumanModel, parent_joints: tuple[int, ...], pairs: tuple[tuple[int, int], ...], K: int
 ):
@@ -40,8 +36,8 @@ def build_output_jacobians_function(
     Inputs: p (3) m, R0 (3, 3), x (n), joint translations (3, njoints) m, drive scales
     (n_drives), the frames' placements in their joints (3, F) m and (9, F) (column-major
     3 x 3 per column), R_lab_world (3, 3); frames 0..K-1 are the keypoints' joint frames.
-    Outputs (dense): J_keypoints (3K, 6 + n), J_rotations (3P, 6 + n), J_coordinates
-    (6 + n_coordinates, 6 + n).
+    Outputs: J_keypoints (3K, 6 + n), J_rotations (3P, 6 + n), J_coordinates
+    (6 + n_coordinates, 6 + n), sparse.
     """
     import casadi as ca
 
@@ -50,34 +46,107 @@ def build_output_jacobians_function(
     model, cmap = human.model, human.coordinate_map
     n, nf = len(cmap.free_indices), len(parent_joints)
     p, R0, x = ca.SX.sym("p", 3), ca.SX.sym("R0", 3, 3), ca.SX.sym("x", n)
-    omega = ca.SX.sym("omega", 3)
     translations = ca.SX.sym("T", 3, model.njoints)
     scales = ca.SX.sym("scales", len(human.drives))
     local_p, local_R = ca.SX.sym("local_p", 3, nf), ca.SX.sym("local_R", 9, nf)
     R_lab_world = ca.SX.sym("R_lab_world", 3, 3)
-    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
-    unknowns = ca.vertcat(p, omega, x)
-    placements = joint_placements_sx(model, p, R, cmap.joint_values_sx(x, scales), translations)
-    positions, rotations = [], []
-    for k, j in enumerate(parent_joints):
-        R_joint, p_joint = placements[j]
-        positions.append(p_joint + R_joint @ local_p[:, k])
-        rotations.append(R_joint @ ca.reshape(local_R[:, k], 3, 3))
-    J_keypoints = ca.jacobian(ca.vertcat(*positions[:K]), unknowns)
+    values = cmap.joint_values_sx(x, scales)
+    placements = joint_placements_sx(model, p, R0, values, translations)
+    tree = _JointColumns(model, placements, ca.jacobian(ca.vertcat(*values), x))
+    positions = [placements[j][1] + placements[j][0] @ local_p[:, k]
+                 for k, j in enumerate(parent_joints)]  # fmt: skip
+    J_keypoints = ca.vertcat(*[
+        ca.horzcat(ca.SX.eye(3), -skew_sx(positions[k] - p) @ R0, tree.point(positions[k], j))
+        for k, j in enumerate(parent_joints[:K])
+    ])  # fmt: skip
     rows = []
     for a, b in pairs:
-        R_rel = (R_lab_world if a < 0 else rotations[a]).T @ rotations[b]
-        dR = ca.jacobian(ca.vec(R_rel), unknowns)
-        columns = [_vee(ca.reshape(dR[:, c], 3, 3) @ R_rel.T) for c in range(unknowns.shape[0])]
-        rows.append(ca.horzcat(*columns))
-    J_rotations = ca.vertcat(*rows) if rows else ca.SX(0, unknowns.shape[0])
-    coordinates = human.root.coordinates_sx(p, R, human.definition.R_model_lab)
-    coordinates += cmap.full_sx(x)
-    J_coordinates = ca.jacobian(ca.vertcat(*coordinates), unknowns)
-    outputs = [ca.substitute(J, omega, ca.SX.zeros(3)) for J in (J_keypoints, J_rotations,
-                                                                  J_coordinates)]  # fmt: skip
+        chain_b = tree.chain(parent_joints[b])
+        if a < 0:  # the lab's rotation is fixed: the root's turn and the whole chain's
+            J = ca.horzcat(ca.SX(3, 3), R0, tree.turn(chain_b, []))
+            rows.append(R_lab_world.T @ J)
+            continue
+        chain_a = tree.chain(parent_joints[a])
+        plus = [j for j in chain_b if j not in chain_a]
+        minus = [j for j in chain_a if j not in chain_b]
+        R_a = placements[parent_joints[a]][0] @ ca.reshape(local_R[:, a], 3, 3)
+        rows.append(R_a.T @ ca.horzcat(ca.SX(3, 6), tree.turn(plus, minus)))
+    J_rotations = ca.vertcat(*rows) if rows else ca.SX(0, 6 + n)
     inputs = [p, R0, x, translations, scales, local_p, local_R, R_lab_world]
+    outputs = [J_keypoints, J_rotations, _coordinates_jacobian(human, p, R0, x)]
     return ca.Function(f"output_jacobians_k{K}_f{nf}_p{len(pairs)}", inputs, outputs)
+
+
+class _JointColumns:
+    """The geometric Jacobian's columns of a joint tree at one pose, chained to the free
+    coordinates: a revolute joint's column is its lab axis (a body's turn) or that axis x
+    (point - joint origin) (a point's motion), a prismatic joint's its lab axis (a point's
+    motion only); times dq/dx, the drives' and couplings' derivatives (CasADi's). Only the
+    joints between two bodies enter a relative turn, so common ancestors' columns are zero
+    by structure, not by cancellation."""
+
+    def __init__(self, model, placements, dq_dx) -> None:
+        import casadi as ca
+
+        from roofing_pipeline.model.kinematics import is_prismatic, joint_axis
+
+        self.model, self.placements, self.dq_dx = model, placements, dq_dx
+        self.nq = model.njoints - 2
+        self.prismatic = {j: is_prismatic(model, j) for j in range(2, model.njoints)}
+        self.axes = {j: placements[j][0] @ ca.DM(joint_axis(model, j))
+                     for j in range(2, model.njoints)}  # fmt: skip
+
+    def chain(self, joint: int) -> list[int]:
+        """The 1-DoF joints from `joint` up to the root (the free flyer excluded)."""
+        out = []
+        while joint > 1:
+            out.append(joint)
+            joint = self.model.parents[joint]
+        return out
+
+    def _column(self, joint: int) -> int:
+        return self.model.joints[joint].idx_q - 7
+
+    def point(self, point, joint: int):
+        """(3, n) d point / dx for a point moved by `joint`'s chain."""
+        import casadi as ca
+
+        Jq = ca.SX(3, self.nq)
+        for j in self.chain(joint):
+            axis = self.axes[j]
+            origin = self.placements[j][1]
+            Jq[:, self._column(j)] = axis if self.prismatic[j] else ca.cross(axis, point - origin)
+        return Jq @ self.dq_dx
+
+    def turn(self, plus: list[int], minus: list[int]):
+        """(3, n) d theta / dx (lab frame) of the turn of `plus` joints less `minus` ones."""
+        import casadi as ca
+
+        Jq = ca.SX(3, self.nq)
+        for sign, joints in ((1.0, plus), (-1.0, minus)):
+            for j in joints:
+                if not self.prismatic[j]:
+                    Jq[:, self._column(j)] = sign * self.axes[j]
+        return Jq @ self.dq_dx
+
+
+def _coordinates_jacobian(human: HumanModel, p, R0, x):
+    """(6 + n_coordinates, 6 + n): the root coordinates' derivatives (CasADi's, of their
+    angles from R = R0 (I + [omega]x) at omega = 0) and the model coordinates' (couplings)."""
+    import casadi as ca
+
+    from roofing_pipeline.model.kinematics import skew_sx
+
+    omega = ca.SX.sym("omega", 3)
+    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
+    root = ca.vertcat(*human.root.coordinates_sx(p, R, human.definition.R_model_lab))
+    J_root = ca.substitute(ca.jacobian(root, ca.vertcat(p, omega)), omega, ca.SX.zeros(3))
+    n = x.shape[0]
+    J_model = ca.jacobian(ca.vertcat(*human.coordinate_map.full_sx(x)), x)
+    return ca.vertcat(
+        ca.horzcat(J_root, ca.SX(J_root.shape[0], n)),
+        ca.horzcat(ca.SX(J_model.shape[0], 6), J_model),
+    )
 
 
 @dataclass(frozen=True)

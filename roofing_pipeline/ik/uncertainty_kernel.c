@@ -37,6 +37,12 @@ static void triangular_inverse(const double *U, ll n, double *X) {
     }
 }
 
+/* Each block's (3 rows') columns, once per call (block_supports): start (blocks + 1) into
+   cols, and per nonzero e its column's place in its block's list, place[e]. */
+typedef struct {
+    const ll *start, *cols, *place;
+} supports;
+
 /* Everything one call reads and writes (the Python side fills it: uncertainty_native). */
 typedef struct {
     ll A, nx, R, M, K, P, C, nJ, nK, nP, nC, nN;
@@ -47,54 +53,84 @@ typedef struct {
     const unsigned char *filled, *free_, *noise;
     double *kp, *rot, *coords, *sums;
     double *work;
-    ll *iwork;
+    ll *free_list;
+    supports Js, Ks, Ps; /* the markers' (J's first 3M rows), keypoints', rotations' blocks */
 } inputs;
 
-/* Each block's (3 rows') columns, once per call: bstart (blocks + 1) into bcols, and per
-   nonzero e its column's place in its block's list, at (e). mark: nx ints, all -1. */
-static void block_supports(const ll *layout, ll rows, ll blocks, ll *bstart, ll *bcols,
-                           ll *place, ll *mark) {
+/* The supports of `blocks` blocks of 3 rows (into bstart, bcols, place: blocks + 1, nnz,
+   nnz). mark: nx ints, all -1, left so. */
+static supports block_supports(const ll *layout, ll rows, ll blocks, ll *bstart, ll *bcols,
+                               ll *place, ll *mark) {
     const ll *rowptr = layout, *col = rowptr + rows + 1;
     ll n = 0;
     for (ll b = 0; b < blocks; b++) {
-        bstart[b] = n;
-        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++) {
-            if (mark[col[e]] < bstart[b]) mark[col[e]] = n, bcols[n++] = col[e];
-            place[e] = mark[col[e]] - bstart[b];
-        }
+        ll first = bstart[b] = n;
+        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++)
+            if (mark[col[e]] < first) mark[col[e]] = n, bcols[n++] = col[e];
+        for (ll i = first + 1; i < n; i++) /* ascending: the lower triangle is j <= i */
+            for (ll j = i; j > first && bcols[j - 1] > bcols[j]; j--) {
+                ll t = bcols[j];
+                bcols[j] = bcols[j - 1], bcols[j - 1] = t;
+            }
+        for (ll i = first; i < n; i++) mark[bcols[i]] = i;
+        for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++) place[e] = mark[col[e]] - first;
     }
     bstart[blocks] = n;
     for (ll i = 0; i < n; i++) mark[bcols[i]] = -1;
+    return (supports){bstart, bcols, place};
 }
 
-/* The 3 x 3 blocks (rows 3b .. 3b + 2) of a sparse output Jacobian times Cov times its
-   transpose, for `blocks` blocks (their supports: block_supports); Cov symmetric, nx x nx,
-   the entries the blocks read filled; out: blocks x 9 row-major. */
-static void output_blocks(const ll *layout, ll rows, const double *v, const double *cov,
-                          ll nx, ll blocks, const ll *bstart, const ll *bcols, const ll *place,
-                          double *out) {
-    const ll *rowptr = layout, *col = rowptr + rows + 1, *pos = col + rowptr[rows];
-    for (ll b = 0; b < blocks; b++) {
-        const ll *support = bcols + bstart[b];
-        ll ns = bstart[b + 1] - bstart[b];
-        double u[3][64], J3[3][64]; /* u_a = J_a Cov on the block's columns; its rows there */
+#define MAXS 64 /* a block's support, at most (nx <= 64) */
+
+/* Block b's 3 rows (rows 3b .. 3b + 2 of a sparse matrix, nonzeros v) dense over its
+   support, J3[a][s]; returns the support's size. */
+static ll block_rows(const ll *layout, ll rows, const double *v, const supports *sp, ll b,
+                     double J3[3][MAXS]) {
+    const ll *rowptr = layout, *pos = rowptr + rows + 1 + rowptr[rows];
+    ll ns = sp->start[b + 1] - sp->start[b];
+    for (int a = 0; a < 3; a++) {
+        for (ll s = 0; s < ns; s++) J3[a][s] = 0.0;
+        for (ll e = rowptr[3 * b + a]; e < rowptr[3 * b + a + 1]; e++) J3[a][sp->place[e]] = v[pos[e]];
+    }
+    return ns;
+}
+
+/* J3 X J3^T (3 x 3, row-major into out) for X symmetric nx x nx, read on the support. */
+static void sandwich(double J3[3][MAXS], const ll *support, ll ns, const double *X, ll nx,
+                     double *out) {
+    double u[3][MAXS]; /* u_a = J3_a X on the support */
+    for (int a = 0; a < 3; a++)
+        for (ll s = 0; s < ns; s++) u[a][s] = 0.0;
+    for (ll r = 0; r < ns; r++) {
+        const double *row = X + support[r] * nx;
+        double sub[MAXS];
+        for (ll s = 0; s < ns; s++) sub[s] = row[support[s]];
         for (int a = 0; a < 3; a++) {
-            ll r = 3 * b + a;
-            for (ll s = 0; s < ns; s++) u[a][s] = J3[a][s] = 0.0;
-            for (ll e = rowptr[r]; e < rowptr[r + 1]; e++) {
-                double j = v[pos[e]];
-                J3[a][place[e]] = j;
-                if (j == 0.0) continue;
-                const double *row = cov + col[e] * nx;
-                for (ll s = 0; s < ns; s++) u[a][s] += j * row[support[s]];
-            }
+            double j = J3[a][r];
+            if (j == 0.0) continue;
+            for (ll s = 0; s < ns; s++) u[a][s] += j * sub[s];
         }
-        for (int a = 0; a < 3; a++)
-            for (int c = 0; c < 3; c++) {
-                double t = 0.0;
-                for (ll s = 0; s < ns; s++) t += u[a][s] * J3[c][s];
-                out[9 * b + 3 * a + c] = t;
-            }
+    }
+    for (int a = 0; a < 3; a++)
+        for (int c = 0; c < 3; c++) {
+            double t = 0.0;
+            for (ll s = 0; s < ns; s++) t += u[a][s] * J3[c][s];
+            out[3 * a + c] = t;
+        }
+}
+
+/* The 3 x 3 blocks of a sparse output Jacobian times Cov_g times its transpose, for each
+   component g that has rows (any[g]; the others' stay as they are); out_g: blocks x 9. */
+static void output_blocks(const ll *layout, ll rows, const double *v, const double *cov,
+                          const int *any, ll nx, ll blocks, const supports *sp, double *out,
+                          ll stride) {
+    double J3[3][MAXS];
+    for (ll b = 0; b < blocks; b++) {
+        ll ns = block_rows(layout, rows, v, sp, b, J3);
+        for (int g = 0; g < G; g++)
+            if (any[g])
+                sandwich(J3, sp->cols + sp->start[b], ns, cov + g * nx * nx, nx,
+                         out + g * stride + 9 * b);
     }
 }
 
@@ -111,54 +147,42 @@ static void output_diagonal(const ll *layout, ll rows, const double *v, const do
     }
 }
 
-/* a X a^T for a sparse row (nonzeros v[pos[e]] at col[e], e in [e0, e1)), X full. */
-static double quadratic(const double *v, const ll *col, const ll *pos, ll e0, ll e1,
-                        const double *X, ll nx) {
-    double s = 0.0;
-    for (ll e = e0; e < e1; e++) {
-        double ve = v[pos[e]];
-        if (ve == 0.0) continue;
-        const double *row = X + col[e] * nx;
-        double t = 0.0;
-        for (ll f = e0; f < e1; f++) t += row[col[f]] * v[pos[f]];
-        s += ve * t;
-    }
-    return s;
-}
-
-/* One anchor; returns 1 when H is not positive definite (its outputs: NaN). */
-static int anchor(const inputs *in, ll a) {
+/* H and the components' M_g (lower triangles, row >= column): a marker's 3 rows at once on
+   their support (one scatter of their sum J3^T J3, weighted by w_m into M_g), then the
+   pull rows one by one. any[g]: the component has a nonzero row. */
+static void normal_matrices(const inputs *in, ll a, double *H, double *Mg, int *any) {
     ll nx = in->nx, R = in->R, M = in->M, nn = nx * nx;
     const ll *rowptr = in->J_layout, *col = rowptr + R + 1, *pos = col + rowptr[R];
     const double *Jv = in->Jv + a * in->nJ, *sqrt_w = in->sqrt_w + a * M;
     const double *prior_var = in->prior_var + a * (R - 3 * M);
-    const unsigned char *filled = in->filled + a * M, *free_ = in->free_ + a * nx;
-    double *H = in->work, *Mg = H + nn, *Uf = Mg + G * nn, *X = Uf + nn, *W = X + nn;
-    double *S = W + nn, *ST = S + nn, *cov = ST + nn, *val = cov + G * nn;
-    ll *free_list = in->iwork;
-    int any[G] = {0, 0, 0}, used[G] = {1, 0, 1};
-    for (ll m = 0; m < M; m++) used[1] |= filled[m] && sqrt_w[m] != 0.0;
-    /* only the components this anchor has rows of are summed (and so zeroed) */
-    memset(H, 0, (size_t)(2 * nn) * sizeof(double));
-    if (used[1]) memset(Mg + nn, 0, (size_t)nn * sizeof(double));
-    memset(Mg + 2 * nn, 0, (size_t)nn * sizeof(double));
-    /* H and the M_g, lower triangles (columns ascend within a row) */
-    for (ll k = 0; k < R; k++) {
-        double d;
-        int g;
-        if (k < 3 * M) {
-            double s = sqrt_w[k / 3];
-            if (s == 0.0) continue; /* a missing marker: its rows are zero */
-            g = filled[k / 3] ? 1 : 0;
-            d = s * s;
-        } else {
-            g = 2;
-            d = prior_var[k - 3 * M];
+    const unsigned char *filled = in->filled + a * M;
+    double J3[3][MAXS];
+    for (ll m = 0; m < M; m++) {
+        double s = sqrt_w[m];
+        if (s == 0.0) continue; /* a missing marker: its rows are zero */
+        int g = filled[m] ? 1 : 0;
+        double d = s * s, *Mk = Mg + g * nn;
+        ll ns = block_rows(in->J_layout, R, Jv, &in->Js, m, J3);
+        const ll *support = in->Js.cols + in->Js.start[m];
+        for (ll i = 0; i < ns; i++) {
+            ll si = support[i];
+            double *Hrow = H + si * nx, *Mrow = Mk + si * nx;
+            for (ll j = 0; j <= i; j++) {
+                ll sj = support[j];
+                double t = J3[0][i] * J3[0][j] + J3[1][i] * J3[1][j] + J3[2][i] * J3[2][j];
+                Hrow[sj] += t;
+                Mrow[sj] += d * t;
+                any[g] |= t != 0.0;
+            }
         }
+    }
+    double val[MAXS];
+    for (ll k = 3 * M; k < R; k++) {
+        double d = prior_var[k - 3 * M];
         ll e0 = rowptr[k], nz = rowptr[k + 1] - e0;
         const ll *c = col + e0;
         for (ll e = 0; e < nz; e++) val[e] = Jv[pos[e0 + e]];
-        double *Mk = Mg + g * nn;
+        double *Mk = Mg + 2 * nn;
         for (ll e = 0; e < nz; e++) {
             double ve = val[e];
             if (ve == 0.0) continue;
@@ -168,9 +192,62 @@ static int anchor(const inputs *in, ll a) {
                 Hrow[c[f]] += t;
                 Mrow[c[f]] += d * t;
             }
-            any[g] |= d != 0.0;
+            any[2] |= d != 0.0;
         }
     }
+}
+
+/* The noise sums of an anchor: per fitted marker, the leverage h_i = tr(Jw_i W Jw_i^T) and
+   the fitted marker's variance tr(J_i Cov_g J_i^T) = tr(Jw_i Cov_g Jw_i^T) / w_i, by
+   class. */
+static void noise_sums(const inputs *in, ll a, const double *W, const double *cov,
+                       const int *any) {
+    ll nx = in->nx, M = in->M, nn = nx * nx;
+    const double *Jv = in->Jv + a * in->nJ, *sqrt_w = in->sqrt_w + a * M;
+    const double *errors = in->errors + a * M;
+    const unsigned char *filled = in->filled + a * M;
+    double *residual = in->sums, *design = residual + 2, *prior = design + 4;
+    double *samples = prior + 2;
+    double J3[3][MAXS], out[9];
+    for (ll m = 0; m < M; m++) {
+        double s = sqrt_w[m];
+        if (!(s > 0.0)) continue;
+        int c = filled[m] ? 1 : 0;
+        ll ns = block_rows(in->J_layout, in->R, Jv, &in->Js, m, J3);
+        const ll *support = in->Js.cols + in->Js.start[m];
+        double fitted[G] = {0.0, 0.0, 0.0};
+        sandwich(J3, support, ns, W, nx, out);
+        double h = out[0] + out[4] + out[8];
+        for (int g = 0; g < G; g++)
+            if (any[g]) {
+                sandwich(J3, support, ns, cov + g * nn, nx, out);
+                fitted[g] = out[0] + out[4] + out[8];
+            }
+        double w = s * s;
+        residual[c] += errors[m] * errors[m];
+        samples[c] += 1.0;
+        design[2 * c + c] += 3.0 - 2.0 * h;
+        design[2 * c + 0] += fitted[0] / w;
+        design[2 * c + 1] += fitted[1] / w;
+        prior[c] += fitted[2] / w;
+    }
+}
+
+/* One anchor; returns 1 when H is not positive definite (its outputs: NaN). */
+static int anchor(const inputs *in, ll a) {
+    ll nx = in->nx, M = in->M, nn = nx * nx;
+    const double *sqrt_w = in->sqrt_w + a * M;
+    const unsigned char *filled = in->filled + a * M, *free_ = in->free_ + a * nx;
+    double *H = in->work, *Mg = H + nn, *Uf = Mg + G * nn, *X = Uf + nn, *W = X + nn;
+    double *S = W + nn, *ST = S + nn, *cov = ST + nn;
+    ll *free_list = in->free_list;
+    int any[G] = {0, 0, 0}, used[G] = {1, 0, 1};
+    for (ll m = 0; m < M; m++) used[1] |= filled[m] && sqrt_w[m] != 0.0;
+    /* only the components this anchor has rows of are summed (and so zeroed) */
+    memset(H, 0, (size_t)(2 * nn) * sizeof(double));
+    if (used[1]) memset(Mg + nn, 0, (size_t)nn * sizeof(double));
+    memset(Mg + 2 * nn, 0, (size_t)nn * sizeof(double));
+    normal_matrices(in, a, H, Mg, any);
     for (ll i = 0; i < nx; i++)
         for (ll j = 0; j < i; j++) {
             H[j * nx + i] = H[i * nx + j];
@@ -200,74 +277,46 @@ static int anchor(const inputs *in, ll a) {
     double *coords = in->coords + a * G * in->C;
     for (int g = 0; g < G; g++) {
         double *Cg = cov + g * nn; /* written on the pairs only: the outputs read no other */
-        if (any[g]) {
-            const double *Mk = Mg + g * nn;
-            memset(S, 0, (size_t)nn * sizeof(double));
-            for (ll k = 0; k < nx; k++) {
-                if (!free_[k]) continue; /* W's row k is zero: Cov never reads S's */
-                double *Sk = S + k * nx;
-                const double *Mrow = Mk + k * nx;
-                for (ll j = 0; j < nx; j++) {
-                    double m = Mrow[j];
-                    if (m == 0.0 || !free_[j]) continue;
-                    const double *Wj = W + j * nx;
-                    for (ll q = 0; q < nx; q++) Sk[q] += m * Wj[q];
-                }
-            }
-            for (ll i = 0; i < nx; i++)
-                for (ll j = 0; j < nx; j++) ST[j * nx + i] = S[i * nx + j];
-            for (ll e = 0; e < in->nN; e++) {
-                ll p = in->pairs[2 * e], q = in->pairs[2 * e + 1];
-                const double *Sp = ST + p * nx, *Wq = W + q * nx;
-                double s = 0.0;
-                if (free_[p] && free_[q])
-                    for (ll k = 0; k < nx; k++) s += Sp[k] * Wq[k];
-                Cg[p * nx + q] = s;
-                Cg[q * nx + p] = s;
-            }
-        }
         if (!any[g]) { /* no row of this component (no filled marker): all zero */
             memset(kp + g * in->K * 9, 0, (size_t)(in->K * 9) * sizeof(double));
             memset(rot + g * in->P * 9, 0, (size_t)(in->P * 9) * sizeof(double));
             memset(coords + g * in->C, 0, (size_t)in->C * sizeof(double));
             continue;
         }
+        const double *Mk = Mg + g * nn;
+        memset(S, 0, (size_t)nn * sizeof(double));
+        for (ll k = 0; k < nx; k++) {
+            if (!free_[k]) continue; /* W's row k is zero: Cov never reads S's */
+            double *Sk = S + k * nx;
+            const double *Mrow = Mk + k * nx;
+            for (ll j = 0; j < nx; j++) {
+                double m = Mrow[j];
+                if (m == 0.0 || !free_[j]) continue;
+                const double *Wj = W + j * nx;
+                for (ll q = 0; q < nx; q++) Sk[q] += m * Wj[q];
+            }
+        }
+        for (ll i = 0; i < nx; i++)
+            for (ll j = 0; j < nx; j++) ST[j * nx + i] = S[i * nx + j];
+        for (ll e = 0; e < in->nN; e++) {
+            ll p = in->pairs[2 * e], q = in->pairs[2 * e + 1];
+            const double *Sp = ST + p * nx, *Wq = W + q * nx;
+            double s = 0.0;
+            if (free_[p] && free_[q])
+                for (ll k = 0; k < nx; k++) s += Sp[k] * Wq[k];
+            Cg[p * nx + q] = s;
+            Cg[q * nx + p] = s;
+        }
         /* a held coordinate's own conditional variance: M_jj / H_jj^2 */
         for (ll j = 0; j < nx; j++)
-            if (!free_[j]) Cg[j * nx + j] = Mg[g * nn + j * nx + j] / (H[j * nx + j] * H[j * nx + j]);
-        const ll *Kb = in->iwork + 2 * nx, *Pb = Kb + in->K + 1 + 2 * in->nK;
-        output_blocks(in->K_layout, 3 * in->K, in->Kv + a * in->nK, Cg, nx, in->K, Kb,
-                      Kb + in->K + 1, Kb + in->K + 1 + in->nK, kp + g * in->K * 9);
-        output_blocks(in->P_layout, 3 * in->P, in->Pv + a * in->nP, Cg, nx, in->P, Pb,
-                      Pb + in->P + 1, Pb + in->P + 1 + in->nP, rot + g * in->P * 9);
+            if (!free_[j]) Cg[j * nx + j] = Mk[j * nx + j] / (H[j * nx + j] * H[j * nx + j]);
         output_diagonal(in->C_layout, in->C, in->Cv + a * in->nC, Cg, nx, coords + g * in->C);
     }
-    if (!in->noise[a]) return 0;
-    /* the noise sums: leverage h_i = tr(Jw_i W Jw_i^T) and the fitted marker's variance
-       tr(J_i Cov_g J_i^T) = tr(Jw_i Cov_g Jw_i^T) / w_i, by class */
-    const double *errors = in->errors + a * M;
-    double *residual = in->sums, *design = residual + 2, *prior = design + 4;
-    double *samples = prior + 2;
-    for (ll m = 0; m < M; m++) {
-        double s = sqrt_w[m];
-        if (!(s > 0.0)) continue;
-        int c = filled[m] ? 1 : 0;
-        double h = 0.0, fitted[G] = {0.0, 0.0, 0.0};
-        for (ll k = 3 * m; k < 3 * m + 3; k++) {
-            h += quadratic(Jv, col, pos, rowptr[k], rowptr[k + 1], W, nx);
-            for (int g = 0; g < G; g++)
-                if (any[g])
-                    fitted[g] += quadratic(Jv, col, pos, rowptr[k], rowptr[k + 1], cov + g * nn,
-                                           nx);
-        }
-        double w = s * s;
-        residual[c] += errors[m] * errors[m];
-        samples[c] += 1.0;
-        design[2 * c + c] += 3.0 - 2.0 * h;
-        design[2 * c + 0] += fitted[0] / w;
-        design[2 * c + 1] += fitted[1] / w;
-        prior[c] += fitted[2] / w;
-    }
+    output_blocks(in->K_layout, 3 * in->K, in->Kv + a * in->nK, cov, any, nx, in->K, &in->Ks,
+                  kp, in->K * 9);
+    output_blocks(in->P_layout, 3 * in->P, in->Pv + a * in->nP, cov, any, nx, in->P, &in->Ps,
+                  rot, in->P * 9);
+    if (in->noise[a]) noise_sums(in, a, W, cov, any);
     return 0;
 }
 
@@ -284,14 +333,21 @@ int unc_covariances(const ll *ints, void *const *ptr) {
     in.sqrt_w = ptr[10], in.prior_var = ptr[11], in.errors = ptr[12];
     in.filled = ptr[13], in.free_ = ptr[14], in.noise = ptr[15];
     in.kp = ptr[16], in.rot = ptr[17], in.coords = ptr[18], in.sums = ptr[19];
-    in.work = ptr[20], in.iwork = ptr[21];
-    if (in.nx > 64) return -1;
-    /* iwork: the free list (nx), marks (nx), then the keypoints' and rotations' block
-       supports (blocks + 1 + 2 nnz each) */
-    ll *mark = in.iwork + in.nx, *Kb = in.iwork + 2 * in.nx, *Pb = Kb + in.K + 1 + 2 * in.nK;
+    in.work = ptr[20];
+    if (in.nx > MAXS) return -1;
+    /* iwork (ptr[21]): the free list (nx), marks (nx), then the markers', keypoints' and
+       rotations' block supports (blocks + 1 + 2 nnz each) */
+    ll *iwork = ptr[21], *mark = iwork + in.nx, *next = iwork + 2 * in.nx;
+    in.free_list = iwork;
     for (ll i = 0; i < in.nx; i++) mark[i] = -1;
-    block_supports(in.K_layout, 3 * in.K, in.K, Kb, Kb + in.K + 1, Kb + in.K + 1 + in.nK, mark);
-    block_supports(in.P_layout, 3 * in.P, in.P, Pb, Pb + in.P + 1, Pb + in.P + 1 + in.nP, mark);
+    in.Js = block_supports(in.J_layout, in.R, in.M, next, next + in.M + 1, next + in.M + 1 + in.nJ,
+                           mark);
+    next += in.M + 1 + 2 * in.nJ;
+    in.Ks = block_supports(in.K_layout, 3 * in.K, in.K, next, next + in.K + 1,
+                           next + in.K + 1 + in.nK, mark);
+    next += in.K + 1 + 2 * in.nK;
+    in.Ps = block_supports(in.P_layout, 3 * in.P, in.P, next, next + in.P + 1,
+                           next + in.P + 1 + in.nP, mark);
     int failed = 0;
     for (ll a = 0; a < in.A; a++) {
         if (anchor(&in, a)) {
@@ -303,6 +359,45 @@ int unc_covariances(const ll *ints, void *const *ptr) {
         }
     }
     return failed;
+}
+
+/* settled's rule on one coordinate's column h (F frames, `stride` apart): a run of frames on,
+   or off, a bound shorter than `frames` takes the state of the long run before it (before
+   the first long run: that run's). runs: scratch, 2 F. */
+static void settle_column(unsigned char *h, ll F, ll stride, ll frames, ll *runs) {
+    ll R = 0, first_long = -1;
+    for (ll f = 0; f < F; f++) {
+        if (f == 0 || h[f * stride] != h[(f - 1) * stride]) runs[2 * R] = f, runs[2 * R + 1] = 0, R++;
+        runs[2 * R - 1]++;
+    }
+    for (ll r = 0; r < R && first_long < 0; r++)
+        if (runs[2 * r + 1] >= frames) first_long = r;
+    if (R < 2 || first_long < 0) return; /* one state throughout, or no long run: as it is */
+    unsigned char state = h[runs[2 * first_long] * stride];
+    for (ll r = 0; r < R; r++) {
+        ll start = runs[2 * r], length = runs[2 * r + 1];
+        if (length >= frames) state = h[start * stride];
+        for (ll f = start; f < start + length; f++) h[f * stride] = state;
+    }
+}
+
+/* ik.uncertainty_chunk.settled and runs, rule for rule: ints [F, M, n, frames]; sqrt_w,
+   filled (F, M); held (F, n) the coordinates on a bound, settled in place; flags (F, 2):
+   solved (read) and changed (written: the markers' weights or fills, the bound states or the
+   solved state differ from the frame before; the first frame's: 1). runs: scratch, 2 F. */
+void unc_pattern(const ll *ints, const double *sqrt_w, const unsigned char *filled,
+                 unsigned char *held, unsigned char *flags, ll *runs) {
+    ll F = ints[0], M = ints[1], n = ints[2], frames = ints[3];
+    if (frames > 1)
+        for (ll j = 0; j < n; j++) settle_column(held + j, F, n, frames, runs);
+    for (ll f = 0; f < F; f++) {
+        int c = f == 0 || flags[2 * f] != flags[2 * (f - 1)];
+        const double *w = sqrt_w + f * M;
+        const unsigned char *fi = filled + f * M, *h = held + f * n;
+        for (ll m = 0; m < M && !c; m++) c = w[m] != w[m - M] || fi[m] != fi[m - M];
+        for (ll j = 0; j < n && !c; j++) c = h[j] != h[j - n];
+        flags[2 * f + 1] = (unsigned char)c;
+    }
 }
 
 /* How far frame f has turned from frame a: the largest change of a coordinate (rad or m, as
@@ -351,10 +446,10 @@ static double root(double v) { return v > 0.0 ? sqrt(v) : (v == v ? 0.0 : NAN); 
    for rule): ints [F, K, C, D = 18 K + C]; combined (A, D) the anchors' outputs weighted by
    the noise variances (keypoints' 3 x 3, rotations' 3 x 3, coordinates'); i0, i1 (F) the
    anchors before and after (i0 < 0: not solved, NaN), t (F) the second's weight; zxy (F, K, 3)
-   the stored angles (deg, NaN taken as 0); hinge (K). Outputs, float32: cov (F, K, 9),
+   float32 the stored angles (deg, NaN taken as 0); hinge (K). Outputs, float32: cov (F, K, 9),
    sd (F, K, 3), zxy_sd (F, K, 3) deg, angle_sd (F, K) deg, coords_sd (F, C). */
 void unc_frames(const ll *ints, const double *combined, const ll *i0, const ll *i1,
-                const double *t, const double *zxy, const unsigned char *hinge, float *cov,
+                const double *t, const float *zxy, const unsigned char *hinge, float *cov,
                 float *sd, float *zxy_sd, float *angle_sd, float *coords_sd) {
     ll F = ints[0], K = ints[1], C = ints[2], D = ints[3];
     const double deg = 180.0 / M_PI, rad = M_PI / 180.0;
@@ -371,19 +466,22 @@ void unc_frames(const ll *ints, const double *combined, const ll *i0, const ll *
             for (int i = 0; i < 9; i++) cov[(f * K + k) * 9 + i] = (float)P[i];
             for (int i = 0; i < 3; i++) sd[(f * K + k) * 3 + i] = (float)root(P[4 * i]);
             angle_sd[f * K + k] = (float)(deg * root(Q[0] + Q[4] + Q[8]));
-            const double *angles = zxy + (f * K + k) * 3;
+            const float *angles = zxy + (f * K + k) * 3; /* as ik.h5 stores them */
             double z = angles[0] == angles[0] ? angles[0] * rad : 0.0;
             double x = angles[1] == angles[1] ? angles[1] * rad : 0.0;
-            double ca = cos(z), sa = sin(z), cb = cos(x), sb = sin(x);
-            /* E^-1's rows, (z, x, y) of the rotation increment: _euler_rates_inverse */
-            double E[3][3] = {{sb * sa / cb, -sb * ca / cb, 1.0},
-                              {ca, sa, 0.0},
-                              {-sa / cb, ca / cb, 0.0}};
+            double ca = cos(z), sa = sin(z), ic = 1.0 / cos(x), sb = sin(x);
+            /* E^-1's rows e_i, (z, x, y) of the rotation increment (_euler_rates_inverse):
+               (sb sa / cb, -sb ca / cb, 1), (ca, sa, 0), (-sa / cb, ca / cb, 0); the variances
+               e_i^T Q e_i of the symmetric Q */
+            double e0 = sb * sa * ic, e1 = -sb * ca * ic, f0 = -sa * ic, f1 = ca * ic;
+            double var[3] = {
+                e0 * e0 * Q[0] + e1 * e1 * Q[4] + Q[8] +
+                    2.0 * (e0 * e1 * Q[1] + e0 * Q[2] + e1 * Q[5]),
+                ca * ca * Q[0] + sa * sa * Q[4] + 2.0 * ca * sa * Q[1],
+                f0 * f0 * Q[0] + f1 * f1 * Q[4] + 2.0 * f0 * f1 * Q[1],
+            };
             for (int i = 0; i < 3; i++) {
-                double s = 0.0;
-                for (int j = 0; j < 3; j++)
-                    for (int m = 0; m < 3; m++) s += E[i][j] * E[i][m] * Q[3 * j + m];
-                double out = deg * root(s);
+                double out = deg * root(var[i]);
                 if (hinge[k] && i > 0) out = out == out ? 0.0 : NAN;
                 zxy_sd[(f * K + k) * 3 + i] = (float)out;
             }

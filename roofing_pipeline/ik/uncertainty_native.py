@@ -50,6 +50,8 @@ def kernel_library(cache_dir: Path) -> ctypes.CDLL:
         lib = ctypes.CDLL(str(library))
         lib.unc_covariances.restype = ctypes.c_int
         lib.unc_covariances.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.unc_pattern.restype = None
+        lib.unc_pattern.argtypes = [ctypes.c_void_p] * 6
         lib.unc_anchors.restype = ctypes.c_longlong
         lib.unc_anchors.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_double, ctypes.c_void_p]
         lib.unc_frames.restype = None
@@ -133,6 +135,14 @@ def kernel_shape(J, outputs: tuple[SparseLayout, ...], order, n_markers: int) ->
     return KernelShape(J, kp, rot, coords, np.asarray(order, np.int64), pairs, n_markers)
 
 
+def _iwork_size(shape: KernelShape) -> int:
+    """The kernel's integer work: the free list and marks (nx each), then each block
+    support's starts and columns and places (the markers', keypoints', rotations')."""
+    blocks = ((shape.n_markers, shape.J), (shape.keypoints.rows // 3, shape.keypoints),
+              (shape.rotations.rows // 3, shape.rotations))  # fmt: skip
+    return 2 * shape.J.cols + sum(n + 1 + 2 * layout.nnz for n, layout in blocks)
+
+
 def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
@@ -157,8 +167,7 @@ def native_covariances(
         c_(sqrt_w, dtype=float), c_(prior_var, dtype=float), c_(errors_m, dtype=float),
         c_(filled, dtype=np.uint8), c_(free, dtype=np.uint8), c_(noise, dtype=np.uint8),
         kp, rot, coords, sums, np.zeros((6 + 2 * G) * nx * nx + nx),
-        np.zeros(2 * nx + K + 1 + 2 * shape.keypoints.nnz + P + 1 + 2 * shape.rotations.nnz,
-                 dtype=np.int64),
+        np.zeros(_iwork_size(shape), dtype=np.int64),
     ]  # fmt: skip
     ints = np.array(
         [
@@ -186,13 +195,29 @@ def native_covariances(
     return (kp, rot, coords), noise_sums
 
 
-def native_anchors(lib, coordinates, R_lab_root, solved, changed, *, stride, anchor_rad):
+def native_pattern(lib, sqrt_w, filled, held, solved, *, settle: int):
+    """ik.uncertainty_chunk's settled(held, frames=settle) and runs' changed mask in C:
+    (held (F, n) bool, settled; flags (F, 2) uint8: solved, changed) from (F, M) sqrt_w and
+    filled, (F, n) held (on a bound) and (F,) solved."""
+    F, n = held.shape
+    sqrt_w = np.ascontiguousarray(sqrt_w, dtype=float)
+    filled = np.ascontiguousarray(filled, dtype=np.uint8)
+    out = np.array(held, dtype=np.uint8, order="C")
+    flags = np.zeros((F, 2), np.uint8)
+    flags[:, 0] = solved
+    ints = np.array([F, sqrt_w.shape[1], n, settle], np.int64)
+    scratch = np.empty(2 * F, np.int64)
+    lib.unc_pattern(_ptr(ints), _ptr(sqrt_w), _ptr(filled), _ptr(out), _ptr(flags), _ptr(scratch))
+    return out.view(bool), flags
+
+
+def native_anchors(lib, coordinates, R_lab_root, flags, *, stride, anchor_rad):
     """ik.uncertainty_chunk.choose_anchors' loop in C: (A,) anchor frames from (F, n)
-    coordinates, (F, 3, 3) rotations, (F,) solved and changed masks."""
+    coordinates, (F, 3, 3) rotations and native_pattern's (F, 2) flags."""
     F, n = coordinates.shape
-    x = np.ascontiguousarray(np.nan_to_num(coordinates), dtype=float)
-    R = np.ascontiguousarray(np.nan_to_num(R_lab_root), dtype=float)
-    flags = np.ascontiguousarray(np.stack([solved, changed], axis=1), dtype=np.uint8)
+    # NaN where not solved: the rule reads solved frames only
+    x = np.ascontiguousarray(coordinates, dtype=float)
+    R = np.ascontiguousarray(R_lab_root, dtype=float)
     ints = np.array([F, n, stride], np.int64)
     out = np.empty(F, np.int64)
     count = lib.unc_anchors(_ptr(ints), _ptr(x), _ptr(R), _ptr(flags), float(anchor_rad), _ptr(out))
@@ -207,14 +232,15 @@ def native_frames_fit(K: int, C: int) -> bool:
 def native_frames(lib, combined, i0, i1, t, zxy_deg, hinge):
     """frame_uncertainty's per-frame part in C: (keypoints_cov_m2, keypoints_sd_m,
     rotations_zxy_sd_deg, rotations_angle_sd_deg, coordinates_sd), float32, from the
-    anchors' weighted outputs combined (A, 18 K + C) and the interpolation (i0, i1, t)."""
+    anchors' weighted outputs combined (A, 18 K + C), the interpolation (i0, i1, t) and
+    the stored angles zxy_deg (F, K, 3), read as float32 (as ik.h5 keeps them)."""
     F, K = len(i0), len(hinge)
     C = combined.shape[1] - 18 * K
     combined = np.ascontiguousarray(combined, dtype=float)
     i0 = np.ascontiguousarray(i0, dtype=np.int64)
     i1 = np.ascontiguousarray(i1, dtype=np.int64)
     t = np.ascontiguousarray(t, dtype=float)
-    zxy = np.ascontiguousarray(zxy_deg, dtype=float)
+    zxy = np.ascontiguousarray(zxy_deg, dtype=np.float32)
     hinge = np.ascontiguousarray(hinge, dtype=np.uint8)
     outs = [np.empty((F, K, 3, 3), np.float32), np.empty((F, K, 3), np.float32),
             np.empty((F, K, 3), np.float32), np.empty((F, K), np.float32),

@@ -13,6 +13,7 @@ by default): the level is that of the filtered markers, which the per-frame cova
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,28 +61,27 @@ def estimate_noise(sums: NoiseSums, *, floor_m: float) -> NoiseLevels:
 
 
 class TrialUncertainty:
-    """The anchors of a trial's chunks, gathered in frame order, and their noise sums."""
+    """The anchors of a trial's chunks, gathered in frame order, and their noise sums;
+    seconds: the time their making took (s, summed over the processes that made them)."""
 
     def __init__(self, n_frames: int) -> None:
         self.noise = NoiseSums.zero()
         self._parts: list[AnchorCovariances] = []
         self.solved = np.zeros(n_frames, bool)
+        self.seconds = 0.0
 
     def add(self, start: int, chunk, solved: np.ndarray) -> None:
         """A batch's ChunkUncertainty (anchor frames: the trial's) whose first frame is
         `start`; solved: its (F,) mask."""
         self.noise = self.noise + chunk.noise.total()
         self._parts.append(chunk.anchors)
+        self.seconds += chunk.seconds
         self.solved[start : start + len(solved)] = solved
 
-    def anchors(self) -> tuple[np.ndarray, AnchorCovariances]:
-        """(global anchor frames (A,), their AnchorCovariances joined)."""
-        parts = self._parts
-        if not parts:
-            return np.zeros(0, int), None
-        names = ("frames", "keypoints", "rotations", "coordinates")
-        frames, *joined = [np.concatenate([getattr(p, n) for p in parts]) for n in names]
-        return frames, AnchorCovariances(frames, *joined)
+    @property
+    def parts(self) -> tuple[AnchorCovariances, ...]:
+        """The batches' AnchorCovariances, in frame order."""
+        return tuple(self._parts)
 
 
 @dataclass(frozen=True)
@@ -130,35 +130,60 @@ def _euler_rates_inverse(zxy_rad: np.ndarray) -> np.ndarray:
     ], -2)  # fmt: skip
 
 
+@dataclass(frozen=True)
+class WeightedAnchors:
+    """The anchors' outputs weighted by the trial's noise variances (1 for the prior), side
+    by side, once per trial: frames (A,) global; values (A, 18 K + C): the keypoints' 3 x 3
+    covariances (m^2), the rotations' (rad^2), the coordinates' variances."""
+
+    frames: np.ndarray
+    values: np.ndarray
+
+
+def weighted_anchors(
+    parts: Sequence[AnchorCovariances], levels: NoiseLevels, *, n_keypoints: int,
+    n_coordinates: int,
+) -> WeightedAnchors:  # fmt: skip
+    """The WeightedAnchors of a trial's anchors, given by batch (TrialUncertainty.parts;
+    none: one row of NaN, no frame)."""
+    frames = np.concatenate([p.frames for p in parts]) if parts else np.zeros(0, int)
+    width = 18 * n_keypoints + n_coordinates
+    if not len(frames):
+        return WeightedAnchors(frames, np.full((1, width), np.nan))
+    scale = np.concatenate([levels.sd_m**2, [1.0]])
+    values = np.empty((len(frames), width))
+    row = 0
+    for part in parts:  # into one array, part by part: no joined copy of the anchors
+        A, column = len(part.frames), 0
+        for name in ("keypoints", "rotations", "coordinates"):
+            block = getattr(part, name).reshape(A, len(scale), -1)
+            out = values[row : row + A, column : column + block.shape[2]]
+            np.einsum("agd,g->ad", block, scale, out=out)
+            column += block.shape[2]
+        row += A
+    return WeightedAnchors(frames, values)
+
+
 def frame_uncertainty(
     frames: np.ndarray,
-    anchor_frames: np.ndarray,
-    anchors: AnchorCovariances | None,
+    weighted: WeightedAnchors,
     solved: np.ndarray,
-    levels: NoiseLevels,
     zxy_deg: np.ndarray,
     hinge: np.ndarray,
     *,
     library=None,
 ) -> FrameUncertainty:
-    """The error bars of `frames` (global indices, (F,)): the anchors' components weighted by
-    the noise variances (1 for the prior), interpolated linearly; zxy_deg: (F, K, 3) the
-    frames' stored angles; hinge: (K,) bool; library: the C kernel's (uncertainty_native:
-    float32 results, the same to rounding), None: NumPy (float64)."""
+    """The error bars of `frames` (global indices, (F,)): the weighted anchors interpolated
+    linearly; zxy_deg: (F, K, 3) the frames' stored angles; hinge: (K,) bool; library: the C
+    kernel's (uncertainty_native: float32 results, the same to rounding), None: NumPy
+    (float64)."""
     F, K = len(frames), len(hinge)
-    C = anchors.coordinates.shape[2] if anchors is not None else 0
-    scale = np.concatenate([levels.sd_m**2, [1.0]])
-    names = ("keypoints", "rotations", "coordinates")
-    if anchors is None or not len(anchor_frames):
-        combined = np.full((1, 2 * K * 9 + C), np.nan)
-        i0, i1, t = np.full(F, -1), np.zeros(F, int), np.zeros(F)
+    combined = weighted.values
+    C = combined.shape[1] - 18 * K
+    if len(weighted.frames):
+        i0, i1, t = _interpolation(frames, weighted.frames, solved)
     else:
-        i0, i1, t = _interpolation(frames, anchor_frames, solved)
-        # the three outputs side by side, one row per anchor, interpolated at once
-        combined = np.concatenate([
-            np.tensordot(getattr(anchors, n), scale, axes=([1], [0])).reshape(
-                len(anchor_frames), -1) for n in names
-        ], axis=1)  # fmt: skip
+        i0, i1, t = np.full(F, -1), np.zeros(F, int), np.zeros(F)
     if library is not None and native_frames_fit(K, C):
         return FrameUncertainty(*native_frames(library, combined, i0, i1, t, zxy_deg, hinge))
     start = combined[np.maximum(i0, 0)]

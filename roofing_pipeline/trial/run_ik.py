@@ -270,12 +270,14 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 raise SolverError(no_frame_solved_reason(problem, markers))
             if uncertainty is not None:
                 applied_hz = cleaned.report.settings.lowpass_hz
+                t_bars = time.perf_counter()
                 levels = write_uncertainty(
                     h5, uncertainty, hinge=hinge, floor_m=options.ik.noise_floor_m,
                     attrs=_uncertainty_attrs(options, applied_hz, markers.rate_hz),
                     library=bars.library(),
                 )  # fmt: skip
                 attrs["uncertainty_noise_levels"] = levels.as_dict()
+                bars_seconds = uncertainty.seconds + time.perf_counter() - t_bars
             seconds, cpu_s = time.perf_counter() - t0, time.process_time() - cpu_start_s
             fill = filler.result(cleaned.report.gaps)
             masks.update(_model_masks(problem.marker_names, fill))
@@ -288,6 +290,8 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
                 "fills (markers/model_filled) included, NaN where missing"
             )
         report = _report(stats, seconds, trial_path, attrs)
+        if uncertainty is not None:  # their own time: covariances (summed over processes), writing
+            report["uncertainty_seconds"] = bars_seconds
         # who solved the chunks: a worker that got few tells of a slow start or a busy machine
         report["chunks"] = len(bounds) - 1
         report["chunks_by_workers"] = list(pool.worker_chunks) if pool else []
