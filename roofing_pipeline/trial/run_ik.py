@@ -59,7 +59,7 @@ from roofing_pipeline.trial.model_fill import ModelFiller, ModelFillResult
 from roofing_pipeline.trial.stats import ErrorStats
 from roofing_pipeline.trial.window import choose_solve_window, cut_to_window
 
-OUTPUT_BATCH_FRAMES = 1000
+OUTPUT_BATCH_FRAMES = 4000
 IK_H5, MOT, STO, REPORT, CLEAN_REPORT = (
     "ik.h5",
     "ik.mot",
@@ -176,8 +176,10 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     rotational = coordinate_rotational(subject.human)
     # A chunk's outputs are made where it was solved in the workers (when that needs no
     # Pinocchio), which this process writes. Solved here, they are made here by batches of
-    # OUTPUT_BATCH_FRAMES: a call per chunk cost more than the outputs of its frames (the
-    # output Jacobians' straight-line code, evicted by each chunk's solve, ran 2.5x slower).
+    # OUTPUT_BATCH_FRAMES: a call per chunk cost more than the outputs of its frames, and each
+    # switch between solving and making outputs refills the caches (with error bars, on the
+    # 6000-frame bench trial: 14 % more time by 1000 frames, 8 % by 4000, of which nothing
+    # beyond the error bars' own time; ~5 kB a frame held).
     hinge = np.array([k.hinge for k in subject.human.definition.keypoints], bool)
     bars = uncertainty_maker(subject.human, problem, cache_dir=cache_dir) if (
         options.ik.uncertainty) else None  # fmt: skip
@@ -241,7 +243,7 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
             chunks = solve_chunks_then(
                 problem, markers, then, on_frames=bar.update, pool=pool, inputs=inputs
             )
-            # outputs by 1000 frames: their cost is mostly per call (HDF5, NumPy per joint);
+            # outputs by OUTPUT_BATCH_FRAMES: their cost is mostly per call (HDF5, NumPy per joint);
             # in parallel, the last chunks alone (batched)
             bounds = chunk_bounds(markers.n_frames, options.ik.chunk_frames)
             alone = bounds[max(len(bounds) - 4, 0)] if pool else None
