@@ -35,8 +35,12 @@ NATIVE_BATCH = 256
 BOUND_TOLERANCE = 1e-10
 # Every NOISE_EVERY-th anchor, and every anchor with filled samples, lends its residuals to
 # the noise estimate (a trial-wide average: a sample of frames tells it; the bench trial's
-# measured noise level with every anchor and with 1 in 8 differ by 0.4 %).
+# measured noise level with every anchor and with 1 in 8 differ by 0.4 %); a chunk with
+# fewer anchors, 1 in fewer, so that at least NOISE_ANCHORS do (1200 frames of 2 mm noise,
+# low-passed, have 60 anchors: 8 of them put the level 11 % above what all of them give,
+# and a batch boundary moved it by 8 %).
 NOISE_EVERY = 8
+NOISE_ANCHORS = 32
 
 
 @dataclass(frozen=True)
@@ -170,9 +174,10 @@ class UncertaintyMaker:
                                     stride=self.stride, anchor_rad=self.anchor_rad)  # fmt: skip
         parts, noise = [], NoiseSums.zero()
         batch_size = BATCH if lib is None else NATIVE_BATCH
+        step = max(1, min(NOISE_EVERY, len(frames) // NOISE_ANCHORS))
         for first in range(0, len(frames), batch_size):
             batch = frames[first : first + batch_size]
-            every = (first + np.arange(len(batch))) % NOISE_EVERY == 0
+            every = (first + np.arange(len(batch))) % step == 0
             flags = every | (filled[batch] & (sqrt_w[batch] > 0)).any(axis=1)
             (kp, rot, coords), sums = self._batch(lib, result, sqrt_w, filled, held, batch, flags)
             parts.append((kp, rot, coords))
