@@ -25,10 +25,10 @@ from roofing_pipeline.ik.core import IKProblem
 from roofing_pipeline.ik.settings import IKSettings
 from roofing_pipeline.model.human import HumanModel
 from roofing_pipeline.model.kinematics import (
-    is_prismatic,
     joint_axis,
     joint_placements_sx,
     joint_translations,
+    point_jacobian_sx,
     point_on_body,
     points_sx,
     skew_sx,
@@ -68,33 +68,6 @@ def _regularization_rows(human: HumanModel, x: ca.SX, sqrt_reg: ca.SX, target: c
     return ca.vertcat(*rows)
 
 
-def _support(model, joint_id: int) -> list[int]:
-    """1-DoF joints from the root's child down to `joint_id` (the marker's chain)."""
-    chain = []
-    while joint_id > 1:
-        chain.append(joint_id)
-        joint_id = model.parents[joint_id]
-    return chain[::-1]
-
-
-def _marker_jacobian(model, placements, R0, p_root, point, joint_id, dvalues, n: int) -> ca.SX:
-    """(3, 6 + n) geometric Jacobian of a point fixed to `joint_id`.
-
-    Columns: root translation (identity), root local rotation increment omega (with
-    R = R0 (I + [omega]x): d/d omega = -R0 [R0^T (point - p_root)]x), then the free
-    coordinates: sum over the chain's joints of (axis x lever, or axis) * d value / d x.
-    """
-    J = ca.SX.zeros(3, 6 + n)
-    J[:, 0:3] = ca.SX.eye(3)
-    J[:, 3:6] = -R0 @ skew_sx(R0.T @ (point - p_root))
-    for j in _support(model, joint_id):
-        R_j, p_j = placements[j]
-        axis = R_j @ ca.DM(joint_axis(model, j))
-        column = axis if is_prismatic(model, j) else ca.cross(axis, point - p_j)
-        J[:, 6:] += column @ dvalues[j - 2]
-    return J
-
-
 def _root_rows(human: HumanModel, p, R0, sqrt_w, target) -> tuple[ca.SX, ca.SX]:
     """Rows sqrt_w * (root coordinate - target) (OpenSim's coordinate tasks on the root) and
     their Jacobian on (p, omega) at omega = 0."""
@@ -130,7 +103,7 @@ def build_residual_function(human: HumanModel, joint_ids: list[int]) -> ca.Funct
     diff = (model_points - targets) @ ca.diag(sqrt_w)
     reg = _regularization_rows(human, x, sqrt_reg, reg_target)
     blocks = [
-        sqrt_w[k] * _marker_jacobian(model, placements, R0, p, model_points[:, k], j, dvalues, n)
+        sqrt_w[k] * point_jacobian_sx(model, placements, R0, p, model_points[:, k], j, dvalues, n)
         for k, j in enumerate(joint_ids)
     ]
     J_reg = ca.horzcat(ca.SX.zeros(reg.shape[0], 6), ca.jacobian(reg, x))

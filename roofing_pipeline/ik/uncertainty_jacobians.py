@@ -7,11 +7,11 @@ coordinates (n)], carried to the outputs by their Jacobians at the solution: the
 delta_theta of R_parent_child, R -> exp([delta_theta]x) R, in the parent body's frame: rad per
 unit of x) and every output coordinate (the six root coordinates, then all model coordinates,
 ik.h5/coordinates' columns). The keypoints' and rotations' are geometric Jacobians of the
-forward kinematics of ik.pose_frames (each joint's lab axis, _JointColumns) chained with the
-drives' derivatives, 8k operations where CasADi's derivative of the whole kinematics took 61k
-(and kept the common ancestors of a relative turn as nonzeros: 351 where 90 are); compiled
-like the IK residual (their nonzeros) and evaluated row by row in C; a worker process
-evaluates them without CasADi or Pinocchio.
+forward kinematics of ik.pose_frames (each joint's lab axis: model.kinematics, as for the IK
+residual) chained with the drives' derivatives: 11k operations where CasADi's derivative of
+the whole kinematics took 61k (and kept a relative turn's common ancestors as nonzeros: 351
+where 90 are). Compiled like the IK residual (their nonzeros) and evaluated row by row in C;
+a worker process evaluates them without CasADi or Pinocchio.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def build_output_jacobians_function(
     """
     import casadi as ca
 
-    from roofing_pipeline.model.kinematics import joint_placements_sx, skew_sx
+    from roofing_pipeline.model import kinematics as kin
 
     model, cmap = human.model, human.coordinate_map
     n, nf = len(cmap.free_indices), len(parent_joints)
@@ -51,83 +51,32 @@ def build_output_jacobians_function(
     local_p, local_R = ca.SX.sym("local_p", 3, nf), ca.SX.sym("local_R", 9, nf)
     R_lab_world = ca.SX.sym("R_lab_world", 3, 3)
     values = cmap.joint_values_sx(x, scales)
-    placements = joint_placements_sx(model, p, R0, values, translations)
-    tree = _JointColumns(model, placements, ca.jacobian(ca.vertcat(*values), x))
-    positions = [placements[j][1] + placements[j][0] @ local_p[:, k]
-                 for k, j in enumerate(parent_joints)]  # fmt: skip
+    dvalues = [ca.jacobian(v, x) for v in values]
+    placements = kin.joint_placements_sx(model, p, R0, values, translations)
     J_keypoints = ca.vertcat(*[
-        ca.horzcat(ca.SX.eye(3), -skew_sx(positions[k] - p) @ R0, tree.point(positions[k], j))
+        kin.point_jacobian_sx(model, placements, R0, p,
+                              placements[j][1] + placements[j][0] @ local_p[:, k], j, dvalues, n)
         for k, j in enumerate(parent_joints[:K])
     ])  # fmt: skip
     rows = []
     for a, b in pairs:
-        chain_b = tree.chain(parent_joints[b])
+        chain_b = kin.chain_joints(model, parent_joints[b])
         if a < 0:  # the lab's rotation is fixed: the root's turn and the whole chain's
-            J = ca.horzcat(ca.SX(3, 3), R0, tree.turn(chain_b, []))
-            rows.append(R_lab_world.T @ J)
+            turn = kin.turn_jacobian_sx(model, placements, chain_b, [], dvalues, n)
+            rows.append(R_lab_world.T @ ca.horzcat(ca.SX(3, 3), R0, turn))
             continue
-        chain_a = tree.chain(parent_joints[a])
+        # only the joints between the two bodies turn one against the other: their common
+        # ancestors' columns are zero by structure, not by cancellation
+        chain_a = kin.chain_joints(model, parent_joints[a])
         plus = [j for j in chain_b if j not in chain_a]
         minus = [j for j in chain_a if j not in chain_b]
+        turn = kin.turn_jacobian_sx(model, placements, plus, minus, dvalues, n)
         R_a = placements[parent_joints[a]][0] @ ca.reshape(local_R[:, a], 3, 3)
-        rows.append(R_a.T @ ca.horzcat(ca.SX(3, 6), tree.turn(plus, minus)))
+        rows.append(R_a.T @ ca.horzcat(ca.SX(3, 6), turn))
     J_rotations = ca.vertcat(*rows) if rows else ca.SX(0, 6 + n)
     inputs = [p, R0, x, translations, scales, local_p, local_R, R_lab_world]
     outputs = [J_keypoints, J_rotations, _coordinates_jacobian(human, p, R0, x)]
     return ca.Function(f"output_jacobians_k{K}_f{nf}_p{len(pairs)}", inputs, outputs)
-
-
-class _JointColumns:
-    """The geometric Jacobian's columns of a joint tree at one pose, chained to the free
-    coordinates: a revolute joint's column is its lab axis (a body's turn) or that axis x
-    (point - joint origin) (a point's motion), a prismatic joint's its lab axis (a point's
-    motion only); times dq/dx, the drives' and couplings' derivatives (CasADi's). Only the
-    joints between two bodies enter a relative turn, so common ancestors' columns are zero
-    by structure, not by cancellation."""
-
-    def __init__(self, model, placements, dq_dx) -> None:
-        import casadi as ca
-
-        from roofing_pipeline.model.kinematics import is_prismatic, joint_axis
-
-        self.model, self.placements, self.dq_dx = model, placements, dq_dx
-        self.nq = model.njoints - 2
-        self.prismatic = {j: is_prismatic(model, j) for j in range(2, model.njoints)}
-        self.axes = {j: placements[j][0] @ ca.DM(joint_axis(model, j))
-                     for j in range(2, model.njoints)}  # fmt: skip
-
-    def chain(self, joint: int) -> list[int]:
-        """The 1-DoF joints from `joint` up to the root (the free flyer excluded)."""
-        out = []
-        while joint > 1:
-            out.append(joint)
-            joint = self.model.parents[joint]
-        return out
-
-    def _column(self, joint: int) -> int:
-        return self.model.joints[joint].idx_q - 7
-
-    def point(self, point, joint: int):
-        """(3, n) d point / dx for a point moved by `joint`'s chain."""
-        import casadi as ca
-
-        Jq = ca.SX(3, self.nq)
-        for j in self.chain(joint):
-            axis = self.axes[j]
-            origin = self.placements[j][1]
-            Jq[:, self._column(j)] = axis if self.prismatic[j] else ca.cross(axis, point - origin)
-        return Jq @ self.dq_dx
-
-    def turn(self, plus: list[int], minus: list[int]):
-        """(3, n) d theta / dx (lab frame) of the turn of `plus` joints less `minus` ones."""
-        import casadi as ca
-
-        Jq = ca.SX(3, self.nq)
-        for sign, joints in ((1.0, plus), (-1.0, minus)):
-            for j in joints:
-                if not self.prismatic[j]:
-                    Jq[:, self._column(j)] = sign * self.axes[j]
-        return Jq @ self.dq_dx
 
 
 def _coordinates_jacobian(human: HumanModel, p, R0, x):

@@ -131,6 +131,46 @@ def skew_sx(v: ca.SX) -> ca.SX:
     )
 
 
+def chain_joints(model: pin.Model, joint_id: int) -> list[int]:
+    """1-DoF joints from the root's child down to `joint_id` (the free flyer excluded)."""
+    chain = []
+    while joint_id > 1:
+        chain.append(joint_id)
+        joint_id = model.parents[joint_id]
+    return chain[::-1]
+
+
+def point_jacobian_sx(model, placements, R0, p_root, point, joint_id, dvalues, n: int) -> ca.SX:
+    """(3, 6 + n) geometric Jacobian of a point fixed to `joint_id`.
+
+    Columns: root translation (identity), root local rotation increment omega (with
+    R = R0 (I + [omega]x): d/d omega = -R0 [R0^T (point - p_root)]x), then the free
+    coordinates: sum over the chain's joints of (axis x lever, or axis) * d value / d x.
+    placements: joint_placements_sx's; dvalues: per joint value (q order), its (1, n)
+    derivative in the free coordinates.
+    """
+    J = ca.SX.zeros(3, 6 + n)
+    J[:, 0:3] = ca.SX.eye(3)
+    J[:, 3:6] = -R0 @ skew_sx(R0.T @ (point - p_root))
+    for j in chain_joints(model, joint_id):
+        R_j, p_j = placements[j]
+        axis = R_j @ ca.DM(joint_axis(model, j))
+        column = axis if is_prismatic(model, j) else ca.cross(axis, point - p_j)
+        J[:, 6:] += column @ dvalues[j - 2]
+    return J
+
+
+def turn_jacobian_sx(model, placements, plus, minus, dvalues, n: int) -> ca.SX:
+    """(3, n) d theta / dx (lab frame) of the turn of the joints `plus` less the joints
+    `minus` (their revolute axes, times d value / d x; prismatic joints do not turn)."""
+    J = ca.SX.zeros(3, n)
+    for sign, joints in ((1.0, plus), (-1.0, minus)):
+        for j in joints:
+            if not is_prismatic(model, j):
+                J += sign * (placements[j][0] @ ca.DM(joint_axis(model, j))) @ dvalues[j - 2]
+    return J
+
+
 def joint_placements_batch(
     model: pin.Model,
     p_lab_root_m: np.ndarray,
