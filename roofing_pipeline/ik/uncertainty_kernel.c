@@ -452,7 +452,8 @@ void unc_frames(const ll *ints, const double *combined, const ll *i0, const ll *
                 const double *t, const float *zxy, const unsigned char *hinge, float *cov,
                 float *sd, float *zxy_sd, float *angle_sd, float *coords_sd) {
     ll F = ints[0], K = ints[1], C = ints[2], D = ints[3];
-    const double deg = 180.0 / M_PI, rad = M_PI / 180.0;
+    const double pi = 3.14159265358979323846; /* M_PI is POSIX, not C11 */
+    const double deg = 180.0 / pi, rad = pi / 180.0;
     double v[18 * 64 + 256];
     for (ll f = 0; f < F; f++) {
         if (i0[f] < 0) {
