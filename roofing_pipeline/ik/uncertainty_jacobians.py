@@ -8,7 +8,7 @@ delta_theta of R_parent_child, R -> exp([delta_theta]x) R, in the parent body's 
 unit of x) and every output coordinate (the six root coordinates, then all model coordinates,
 ik.h5/coordinates' columns). The keypoints' and rotations' are geometric Jacobians of the
 forward kinematics of ik.pose_frames (each joint's lab axis: model.kinematics, as for the IK
-residual) chained with the drives' derivatives: 11k operations where CasADi's derivative of
+residual) chained with the drives' derivatives: 9.6k operations where CasADi's derivative of
 the whole kinematics took 61k (and kept a relative turn's common ancestors as nonzeros: 351
 where 90 are). Compiled like the IK residual (their nonzeros) and evaluated row by row in C;
 a worker process evaluates them without CasADi or Pinocchio.

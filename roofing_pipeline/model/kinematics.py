@@ -163,7 +163,7 @@ def point_jacobian_sx(model, placements, R0, p_root, point, joint_id, dvalues, n
 def turn_jacobian_sx(model, placements, plus, minus, dvalues, n: int) -> ca.SX:
     """(3, n) d theta / dx (lab frame) of the turn of the joints `plus` less the joints
     `minus` (their revolute axes, times d value / d x; prismatic joints do not turn)."""
-    J = ca.SX.zeros(3, n)
+    J = ca.SX(3, n)  # structurally zero: the joints' columns only
     for sign, joints in ((1.0, plus), (-1.0, minus)):
         for j in joints:
             if not is_prismatic(model, j):
