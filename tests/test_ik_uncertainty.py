@@ -308,3 +308,23 @@ def test_every_frames_error_bars_in_c_are_numpys(small):
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), name)
         assert np.isnan(a[5]).all() and np.isfinite(a[10]).all(), name
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * np.nanmax(np.abs(b)), err_msg=name)
+
+
+def test_the_noise_sample_keeps_32_anchors_of_a_trial_whatever_its_chunks(small):
+    """1 anchor in 8 lends its residuals, 1 in fewer where the trial would have fewer than
+    NOISE_ANCHORS: each chunk its share by frames (a parallel run's 250-frame chunks of a
+    long trial stay at 1 in 8)."""
+    import dataclasses
+
+    from roofing_pipeline.ik.uncertainty_chunk import NOISE_ANCHORS, NOISE_EVERY
+
+    human, problem, _, _, _ = small
+    maker = uncertainty_maker(human, problem)
+    assert maker._noise_step(60, 1200) == 1  # a whole short trial: all 60
+    assert maker._noise_step(300, 6000) == NOISE_EVERY
+    long = dataclasses.replace(maker, trial_frames=6000)
+    assert long._noise_step(18, 250) == NOISE_EVERY  # its share: 2 of 18
+    assert long._noise_step(272, 4000) == NOISE_EVERY
+    short = dataclasses.replace(maker, trial_frames=1200)
+    sampled = sum(-(-a // short._noise_step(a, f)) for a, f in ((50, 1000), (10, 200)))
+    assert sampled >= NOISE_ANCHORS  # two chunks of one short trial: still 32 at least

@@ -12,6 +12,7 @@ Covariances that turn by theta between two anchors are off by O(theta^2) in betw
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,10 +36,10 @@ NATIVE_BATCH = 256
 BOUND_TOLERANCE = 1e-10
 # Every NOISE_EVERY-th anchor, and every anchor with filled samples, lends its residuals to
 # the noise estimate (a trial-wide average: a sample of frames tells it; the bench trial's
-# measured noise level with every anchor and with 1 in 8 differ by 0.4 %); a chunk with
-# fewer anchors, 1 in fewer, so that at least NOISE_ANCHORS do (1200 frames of 2 mm noise,
-# low-passed, have 60 anchors: 8 of them put the level 11 % above what all of them give,
-# and a batch boundary moved it by 8 %).
+# measured noise level with every anchor and with 1 in 8 differ by 0.4 %); 1 in fewer where
+# the trial would have fewer than NOISE_ANCHORS, each chunk its share by frames (1200 frames
+# of 2 mm noise, low-passed, have 60 anchors: 8 of them put the level 11 % above what all
+# of them give, and 8 others 8 % below).
 NOISE_EVERY = 8
 NOISE_ANCHORS = 32
 
@@ -141,7 +142,8 @@ class UncertaintyMaker:
     its own (not the solver's buffers); jacobians: the model's OutputJacobians;
     prior_sd: prior_sd(problem); stride, anchor_rad, settle: the anchors' rule (settle:
     settled's frames); shape: the C kernel's uncertainty_native.KernelShape (None: the
-    NumPy path, ik.uncertainty).
+    NumPy path, ik.uncertainty); trial_frames: the trial's frames, which share the noise
+    sample's minimum among its chunks (0: each chunk is a trial).
     """
 
     problem: IKProblem
@@ -152,6 +154,7 @@ class UncertaintyMaker:
     anchor_rad: float
     settle: int
     shape: object = None
+    trial_frames: int = 0
 
     def __call__(
         self, result, sqrt_w: np.ndarray, filled: np.ndarray, *, start: int
@@ -174,7 +177,7 @@ class UncertaintyMaker:
                                     stride=self.stride, anchor_rad=self.anchor_rad)  # fmt: skip
         parts, noise = [], NoiseSums.zero()
         batch_size = BATCH if lib is None else NATIVE_BATCH
-        step = max(1, min(NOISE_EVERY, len(frames) // NOISE_ANCHORS))
+        step = self._noise_step(len(frames), len(sqrt_w))
         for first in range(0, len(frames), batch_size):
             batch = frames[first : first + batch_size]
             every = (first + np.arange(len(batch))) % step == 0
@@ -190,6 +193,12 @@ class UncertaintyMaker:
             coords = np.zeros((0, 3, self.jacobians.n_coordinates))
         anchors = AnchorCovariances(start + frames, kp, rot, coords)
         return ChunkUncertainty(anchors, noise, time.perf_counter() - t0)
+
+    def _noise_step(self, anchors: int, frames: int) -> int:
+        """1 in how many of a chunk's `anchors` (over `frames`) lend their residuals."""
+        share = frames / self.trial_frames if self.trial_frames > frames else 1.0
+        wanted = max(1, math.ceil(NOISE_ANCHORS * share))
+        return max(1, min(NOISE_EVERY, anchors // wanted))
 
     def library(self):
         """The C kernel's library (None: the NumPy path)."""

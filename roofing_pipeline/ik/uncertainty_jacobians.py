@@ -179,9 +179,12 @@ def output_jacobians(human: HumanModel, *, cache_dir: Path | None = None) -> Out
     return OutputJacobians(_COMPILED[key], constants, K, 6 + n, n_coordinates)
 
 
-def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = None):
-    """The UncertaintyMaker of `problem` (built for `human`) with the settings' anchor rule;
-    compiles the output Jacobians once per model structure."""
+def uncertainty_maker(
+    human: HumanModel, problem, *, cache_dir: Path | None = None, trial_frames: int = 0
+):
+    """The UncertaintyMaker of `problem` (built for `human`) with the settings' anchor rule,
+    for a trial of `trial_frames` (0: any); compiles the output Jacobians once per model
+    structure."""
     from roofing_pipeline.ik.problem import _coupled_pairs
     from roofing_pipeline.ik.uncertainty_chunk import UncertaintyMaker, prior_sd, separate_residual
 
@@ -197,6 +200,7 @@ def uncertainty_maker(human: HumanModel, problem, *, cache_dir: Path | None = No
         anchor_rad=float(np.deg2rad(settings.uncertainty_anchor_deg)),
         settle=settings.uncertainty_settle_frames,
         shape=_kernel_shape(problem, jacobians),
+        trial_frames=trial_frames,
     )
 
 

@@ -181,8 +181,10 @@ def _run_ik(trial_path, subject_dir, out_dir, options, *, progress, cache_dir, p
     # 6000-frame bench trial: 14 % more time by 1000 frames, 8 % by 4000, of which nothing
     # beyond the error bars' own time; ~5 kB a frame held).
     hinge = np.array([k.hinge for k in subject.human.definition.keypoints], bool)
-    bars = uncertainty_maker(subject.human, problem, cache_dir=cache_dir) if (
-        options.ik.uncertainty) else None  # fmt: skip
+    bars = None
+    if options.ik.uncertainty:
+        bars = uncertainty_maker(subject.human, problem, cache_dir=cache_dir,
+                                 trial_frames=markers.n_frames)  # fmt: skip
     make = ChunkOutputMaker(maker, rotational, hinge, bars)
     here = in_process(problem, markers, pool=pool)
     then = make if maker.worker_safe and not here else None
