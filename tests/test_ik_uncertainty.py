@@ -328,3 +328,25 @@ def test_the_noise_sample_keeps_32_anchors_of_a_trial_whatever_its_chunks(small)
     short = dataclasses.replace(maker, trial_frames=1200)
     sampled = sum(-(-a // short._noise_step(a, f)) for a, f in ((50, 1000), (10, 200)))
     assert sampled >= NOISE_ANCHORS  # two chunks of one short trial: still 32 at least
+
+
+def test_weighted_anchors_skip_a_batch_without_anchors(small):
+    """A batch none of whose frames was solved has no anchors: the others' weighted
+    values are what they are without it (and in frame order)."""
+    from roofing_pipeline.ik.uncertainty import AnchorCovariances
+
+    human, problem, solution, sqrt_w, filled = small
+    _, chunk, _ = _bars(human, problem, solution, sqrt_w, filled)
+    part = chunk.anchors
+    K, C = part.keypoints.shape[2], part.coordinates.shape[2]
+    empty = AnchorCovariances(np.zeros(0, int), part.keypoints[:0], part.rotations[:0],
+                              part.coordinates[:0])  # fmt: skip
+    later = AnchorCovariances(part.frames + 1000, part.keypoints, part.rotations,
+                              part.coordinates)  # fmt: skip
+    levels = NoiseLevels(np.array([0.002, 0.004]), np.array([0.002, 0.004]), np.array([1, 1]))
+    alone = weighted_anchors([part], levels, n_keypoints=K, n_coordinates=C)
+    joined = weighted_anchors([part, empty, later], levels, n_keypoints=K, n_coordinates=C)
+    A = len(part.frames)
+    np.testing.assert_array_equal(joined.frames, np.concatenate([part.frames, later.frames]))
+    np.testing.assert_array_equal(joined.values[:A], alone.values)
+    np.testing.assert_array_equal(joined.values[A:], alone.values)

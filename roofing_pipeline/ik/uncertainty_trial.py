@@ -155,6 +155,8 @@ def weighted_anchors(
     row = 0
     for part in parts:  # into one array, part by part: no joined copy of the anchors
         A, column = len(part.frames), 0
+        if not A:  # a batch of frames none of which was solved
+            continue
         for name in ("keypoints", "rotations", "coordinates"):
             block = getattr(part, name).reshape(A, len(scale), -1)
             out = values[row : row + A, column : column + block.shape[2]]
