@@ -350,3 +350,39 @@ def test_weighted_anchors_skip_a_batch_without_anchors(small):
     np.testing.assert_array_equal(joined.frames, np.concatenate([part.frames, later.frames]))
     np.testing.assert_array_equal(joined.values[:A], alone.values)
     np.testing.assert_array_equal(joined.values[A:], alone.values)
+
+
+def test_error_bars_of_a_trial_solved_in_parallel_are_those_of_one_process(tmp_path, real_data):
+    """`ik --uncertainty` on worker processes (the pycgm movement in 4 chunks of 100 frames,
+    which the workers make outputs of and this process joins by batches) writes the error
+    bars one process writes, to their anchors' interpolation (a chunk's ends are anchors of
+    its own: 37 against 20 here; median 1 %, 99th percentile 9 %), and counts their time."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cli = str(Path(sys.executable).with_name("roofing-pipeline"))
+    subject = tmp_path / "subject"
+    pycgm = real_data / "pycgm"
+    subprocess.run([cli, "scale", str(pycgm / "Static_trial.c3d"), "--markerset",
+                    "plug_in_gait", "-o", str(subject)],
+                   check=True, capture_output=True)  # fmt: skip
+    bars = {}
+    for workers in (1, 2):
+        config = tmp_path / f"w{workers}.toml"
+        config.write_text(f"[settings.ik]\nworkers = {workers}\nuncertainty = true\n"
+                          "chunk_frames = 100\nmin_parallel_frames = 0\n")  # fmt: skip
+        out = tmp_path / f"trial{workers}"
+        done = subprocess.run([cli, "ik", str(pycgm / "Movement_trial.c3d"), "--subject",
+                               str(subject), "-o", str(out), "--no-progress", "--config",
+                               str(config)], capture_output=True, text=True)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        report = json.loads((out / "ik_report.json").read_text())
+        assert report["uncertainty_seconds"] > 0
+        with h5py.File(out / "ik.h5") as h5:
+            bars[workers] = h5["uncertainty/keypoints_sd_m"][:].astype(float)
+        assert len(report["chunks_by_workers"]) == (0 if workers == 1 else 1), report
+    assert report["chunks_by_workers"][0] > 0  # the worker solved chunks, made their bars
+    assert np.isfinite(bars[2]).all()
+    relative = np.abs(bars[2] - bars[1]) / bars[1]
+    assert np.median(relative) < 0.03 and np.percentile(relative, 99) < 0.15, relative.max()

@@ -205,11 +205,13 @@ def join_chunks(parts: list):
 
 def _join(values: list):
     """Records (dataclasses of per-frame arrays, nested ones too) or arrays, concatenated
-    (fields that are None stay None)."""
+    (fields that are None stay None; a number, a chunk's total such as its seconds, added)."""
     if values[0] is None:
         return None
     if dataclasses.is_dataclass(values[0]):
         return join_chunks(values)
+    if isinstance(values[0], int | float):
+        return sum(values)
     return np.concatenate(values)
 
 
