@@ -31,7 +31,7 @@ from roofing_pipeline.model.kinematics import (
     point_jacobian_sx,
     point_on_body,
     points_sx,
-    skew_sx,
+    root_coordinates_sx,
 )
 
 if TYPE_CHECKING:
@@ -71,12 +71,8 @@ def _regularization_rows(human: HumanModel, x: ca.SX, sqrt_reg: ca.SX, target: c
 def _root_rows(human: HumanModel, p, R0, sqrt_w, target) -> tuple[ca.SX, ca.SX]:
     """Rows sqrt_w * (root coordinate - target) (OpenSim's coordinate tasks on the root) and
     their Jacobian on (p, omega) at omega = 0."""
-    omega = ca.SX.sym("omega", 3)
-    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
-    values = human.root.coordinates_sx(p, R, human.definition.R_model_lab)
-    rows = sqrt_w * (ca.vertcat(*values) - target)
-    J = ca.substitute(ca.jacobian(rows, ca.vertcat(p, omega)), omega, ca.SX.zeros(3))
-    return ca.substitute(rows, omega, ca.SX.zeros(3)), J
+    values, J = root_coordinates_sx(human.root, p, R0, human.definition.R_model_lab)
+    return sqrt_w * (values - target), ca.diag(sqrt_w) @ J
 
 
 def build_residual_function(human: HumanModel, joint_ids: list[int]) -> ca.Function:

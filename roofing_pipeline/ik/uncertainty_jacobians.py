@@ -80,16 +80,13 @@ def build_output_jacobians_function(
 
 
 def _coordinates_jacobian(human: HumanModel, p, R0, x):
-    """(6 + n_coordinates, 6 + n): the root coordinates' derivatives (CasADi's, of their
-    angles from R = R0 (I + [omega]x) at omega = 0) and the model coordinates' (couplings)."""
+    """(6 + n_coordinates, 6 + n): the root coordinates' derivatives
+    (model.kinematics.root_coordinates_sx) and the model coordinates' (couplings)."""
     import casadi as ca
 
-    from roofing_pipeline.model.kinematics import skew_sx
+    from roofing_pipeline.model.kinematics import root_coordinates_sx
 
-    omega = ca.SX.sym("omega", 3)
-    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
-    root = ca.vertcat(*human.root.coordinates_sx(p, R, human.definition.R_model_lab))
-    J_root = ca.substitute(ca.jacobian(root, ca.vertcat(p, omega)), omega, ca.SX.zeros(3))
+    _, J_root = root_coordinates_sx(human.root, p, R0, human.definition.R_model_lab)
     n = x.shape[0]
     J_model = ca.jacobian(ca.vertcat(*human.coordinate_map.full_sx(x)), x)
     return ca.vertcat(

@@ -140,6 +140,18 @@ def chain_joints(model: pin.Model, joint_id: int) -> list[int]:
     return chain[::-1]
 
 
+def root_coordinates_sx(root, p_root, R0, R_model_lab: np.ndarray) -> tuple[ca.SX, ca.SX]:
+    """(values (6,), their Jacobian (6, 6) on (p_root, omega)) of a root's six coordinates
+    (model.root.Root, names order) at R = R0, omega the root's local rotation increment
+    (R = R0 (I + [omega]x), linearised at omega = 0, as the IK's unknowns)."""
+    omega = ca.SX.sym("omega", 3)
+    R = R0 @ (ca.SX.eye(3) + skew_sx(omega))
+    values = ca.vertcat(*root.coordinates_sx(p_root, R, R_model_lab))
+    J = ca.jacobian(values, ca.vertcat(p_root, omega))
+    zero = ca.SX.zeros(3)
+    return ca.substitute(values, omega, zero), ca.substitute(J, omega, zero)
+
+
 def point_jacobian_sx(model, placements, R0, p_root, point, joint_id, dvalues, n: int) -> ca.SX:
     """(3, 6 + n) geometric Jacobian of a point fixed to `joint_id`.
 
@@ -153,9 +165,8 @@ def point_jacobian_sx(model, placements, R0, p_root, point, joint_id, dvalues, n
     J[:, 0:3] = ca.SX.eye(3)
     J[:, 3:6] = -R0 @ skew_sx(R0.T @ (point - p_root))
     for j in chain_joints(model, joint_id):
-        R_j, p_j = placements[j]
-        axis = R_j @ ca.DM(joint_axis(model, j))
-        column = axis if is_prismatic(model, j) else ca.cross(axis, point - p_j)
+        axis = _lab_axis(model, placements, j)
+        column = axis if is_prismatic(model, j) else ca.cross(axis, point - placements[j][1])
         J[:, 6:] += column @ dvalues[j - 2]
     return J
 
@@ -167,8 +178,13 @@ def turn_jacobian_sx(model, placements, plus, minus, dvalues, n: int) -> ca.SX:
     for sign, joints in ((1.0, plus), (-1.0, minus)):
         for j in joints:
             if not is_prismatic(model, j):
-                J += sign * (placements[j][0] @ ca.DM(joint_axis(model, j))) @ dvalues[j - 2]
+                J += sign * _lab_axis(model, placements, j) @ dvalues[j - 2]
     return J
+
+
+def _lab_axis(model, placements, joint_id: int) -> ca.SX:
+    """(3,) a 1-DoF joint's axis in the lab (placements: joint_placements_sx's)."""
+    return placements[joint_id][0] @ ca.DM(joint_axis(model, joint_id))
 
 
 def joint_placements_batch(
