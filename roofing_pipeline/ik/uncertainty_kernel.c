@@ -57,12 +57,13 @@ typedef struct {
     supports Js, Ks, Ps; /* the markers' (J's first 3M rows), keypoints', rotations' blocks */
 } inputs;
 
-/* The supports of `blocks` blocks of 3 rows (into bstart, bcols, place: blocks + 1, nnz,
-   nnz). mark: nx ints, all -1, left so. */
-static supports block_supports(const ll *layout, ll rows, ll blocks, ll *bstart, ll *bcols,
-                               ll *place, ll *mark) {
+/* The supports of `blocks` blocks of 3 rows of a matrix of nnz nonzeros, in blocks + 1 +
+   2 nnz ints taken from *next (which moves past them). mark: nx ints, all -1, left so. */
+static supports block_supports(const ll *layout, ll rows, ll blocks, ll nnz, ll **next,
+                               ll *mark) {
     const ll *rowptr = layout, *col = rowptr + rows + 1;
-    ll n = 0;
+    ll *bstart = *next, *bcols = bstart + blocks + 1, *place = bcols + nnz, n = 0;
+    *next = place + nnz;
     for (ll b = 0; b < blocks; b++) {
         ll first = bstart[b] = n;
         for (ll e = rowptr[3 * b]; e < rowptr[3 * b + 3]; e++)
@@ -340,14 +341,9 @@ int unc_covariances(const ll *ints, void *const *ptr) {
     ll *iwork = ptr[21], *mark = iwork + in.nx, *next = iwork + 2 * in.nx;
     in.free_list = iwork;
     for (ll i = 0; i < in.nx; i++) mark[i] = -1;
-    in.Js = block_supports(in.J_layout, in.R, in.M, next, next + in.M + 1, next + in.M + 1 + in.nJ,
-                           mark);
-    next += in.M + 1 + 2 * in.nJ;
-    in.Ks = block_supports(in.K_layout, 3 * in.K, in.K, next, next + in.K + 1,
-                           next + in.K + 1 + in.nK, mark);
-    next += in.K + 1 + 2 * in.nK;
-    in.Ps = block_supports(in.P_layout, 3 * in.P, in.P, next, next + in.P + 1,
-                           next + in.P + 1 + in.nP, mark);
+    in.Js = block_supports(in.J_layout, in.R, in.M, in.nJ, &next, mark);
+    in.Ks = block_supports(in.K_layout, 3 * in.K, in.K, in.nK, &next, mark);
+    in.Ps = block_supports(in.P_layout, 3 * in.P, in.P, in.nP, &next, mark);
     int failed = 0;
     for (ll a = 0; a < in.A; a++) {
         if (anchor(&in, a)) {
