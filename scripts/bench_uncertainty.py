@@ -17,11 +17,11 @@ import argparse
 import json
 import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from bench_vs_opensim import REAL, _cli, _ratios, _spread, make_trial
+from work_folder import work_folder
 
 
 def _run(trc: Path, subject: Path, work: Path, uncertainty: bool) -> dict:
@@ -63,22 +63,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--work", type=Path)
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="bench_uncertainty_"))
-    work.mkdir(parents=True, exist_ok=True)
-    data = make_trial(work, args.frames)
-    _print(
-        f"OpenSim-made bench trial ({args.frames} frames), 1 process, {args.rounds} rounds",
-        rounds(work / "trial_lab.trc", data["subject"], work, args.rounds),
-    )
-    subject = work / "pycgm_subject"
-    _cli("scale", str(REAL / "pycgm" / "Static_trial.c3d"), "--markerset", "plug_in_gait",
-         "--mass", "85", "-o", str(subject))  # fmt: skip
-    _print(
-        f"real pycgm movement (323 frames), 1 process, {args.rounds} rounds",
-        rounds(REAL / "pycgm" / "Movement_trial.c3d", subject, work, args.rounds),
-    )
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+    with work_folder(args.work, prefix="bench_uncertainty_") as work:
+        data = make_trial(work, args.frames)
+        _print(
+            f"OpenSim-made bench trial ({args.frames} frames), 1 process, {args.rounds} rounds",
+            rounds(work / "trial_lab.trc", data["subject"], work, args.rounds),
+        )
+        subject = work / "pycgm_subject"
+        _cli("scale", str(REAL / "pycgm" / "Static_trial.c3d"), "--markerset", "plug_in_gait",
+             "--mass", "85", "-o", str(subject))  # fmt: skip
+        _print(
+            f"real pycgm movement (323 frames), 1 process, {args.rounds} rounds",
+            rounds(REAL / "pycgm" / "Movement_trial.c3d", subject, work, args.rounds),
+        )
     return 0
 
 

@@ -28,7 +28,6 @@ import json
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -39,6 +38,7 @@ import osim_trials as ot
 import parallel_ceiling
 import tomllib
 from opensim_oracle import call
+from work_folder import work_folder
 
 from roofing_pipeline.markers.io import read_markers
 from roofing_pipeline.markers.trajectories import MarkerTrajectories
@@ -244,30 +244,28 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3, help="rounds of OpenSim against ours")
     parser.add_argument("--scaling-rounds", type=int, default=7, help="rounds of 1 vs 2 processes")
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="bench_vs_opensim_"))
-    work.mkdir(parents=True, exist_ok=True)
-    data = make_trial(work, args.frames)
-    # Rounds of OpenSim, ours on 1 and ours on 2 processes, one after the other: this
-    # machine's speed drifts by a third over minutes, so each round's ratios are paired.
-    theirs, ours = [], {1: [], 2: []}
-    for _ in range(args.runs):
-        theirs.append(run_opensim(work, data))
-        for w in (1, 2):
-            ours[w].append(run_ours(work, data, w))
-    _print_trial(data, theirs, ours)
-    ceiling = parallel_ceiling.measure(work / "trial_lab.trc", data["subject"])
-    alone, together = ceiling["alone_s"], max(ceiling["together_s"])
-    print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once {together:.3f} "
-          f"s each (fastest of 5): 2 processes reach {ceiling['ceiling']:.2f}x one")  # fmt: skip
-    trial = scaling(work, work / "trial_lab.trc", data, args.scaling_rounds)
-    _print_scaling("the trial", trial, ceiling["ceiling"])
-    long = scaling(work, _long_trial(work, args.repeats), data, args.scaling_rounds)
-    _print_scaling(f"long trial (the trial {args.repeats} times)", long, ceiling["ceiling"])
-    for (model, label), (fps, rms) in real_speed(work, args.runs).items():
-        print(f"real {label} ({model}, Plug-in Gait): {_spread(fps)} frames/s, "
-              f"marker RMS {rms:.1f} mm")  # fmt: skip
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+    with work_folder(args.work, prefix="bench_vs_opensim_") as work:
+        data = make_trial(work, args.frames)
+        # Rounds of OpenSim, ours on 1 and ours on 2 processes, one after the other: this
+        # machine's speed drifts by a third over minutes, so each round's ratios are paired.
+        theirs, ours = [], {1: [], 2: []}
+        for _ in range(args.runs):
+            theirs.append(run_opensim(work, data))
+            for w in (1, 2):
+                ours[w].append(run_ours(work, data, w))
+        _print_trial(data, theirs, ours)
+        ceiling = parallel_ceiling.measure(work / "trial_lab.trc", data["subject"])
+        alone, together = ceiling["alone_s"], max(ceiling["together_s"])
+        print(f"machine ceiling: one solve alone {alone:.3f} s, two copies at once "
+              f"{together:.3f} s each (fastest of 5): 2 processes reach "
+              f"{ceiling['ceiling']:.2f}x one")  # fmt: skip
+        trial = scaling(work, work / "trial_lab.trc", data, args.scaling_rounds)
+        _print_scaling("the trial", trial, ceiling["ceiling"])
+        long = scaling(work, _long_trial(work, args.repeats), data, args.scaling_rounds)
+        _print_scaling(f"long trial (the trial {args.repeats} times)", long, ceiling["ceiling"])
+        for (model, label), (fps, rms) in real_speed(work, args.runs).items():
+            print(f"real {label} ({model}, Plug-in Gait): {_spread(fps)} frames/s, "
+                  f"marker RMS {rms:.1f} mm")  # fmt: skip
     return 0
 
 

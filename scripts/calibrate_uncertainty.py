@@ -28,7 +28,6 @@ import json
 import shutil
 import subprocess
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -38,6 +37,7 @@ import osim_trials as ot
 import tomllib
 from opensim_oracle import call
 from scipy.stats import chi2
+from work_folder import work_folder
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data"
@@ -333,19 +333,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="pose2sim, low-pass on, only")
     parser.add_argument("--real", action="store_true", help="the real recordings only")
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="calibrate_uncertainty_"))
-    work.mkdir(parents=True, exist_ok=True)
-    models = () if args.real else ("pose2sim",) if args.quick else ("pose2sim", "rajagopal")
-    for which in models:
-        model = make_model(work, which, args.frames)
-        calibration_tables(model, args.quick)
-        if which == "pose2sim":
-            wrist_gap(model)
-            interpolation_error(model)
-    if not args.quick:
-        real_trials(work)
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+    with work_folder(args.work, prefix="calibrate_uncertainty_") as work:
+        models = () if args.real else ("pose2sim",) if args.quick else ("pose2sim", "rajagopal")
+        for which in models:
+            model = make_model(work, which, args.frames)
+            calibration_tables(model, args.quick)
+            if which == "pose2sim":
+                wrist_gap(model)
+                interpolation_error(model)
+        if not args.quick:
+            real_trials(work)
     return 0
 
 

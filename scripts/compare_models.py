@@ -16,10 +16,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import h5py
@@ -27,6 +25,7 @@ import numpy as np
 import osim_trials as ot
 import tomllib
 from opensim_oracle import call
+from work_folder import work_folder
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO.parent / "shared" / "data" / "real"
@@ -120,29 +119,26 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="compare_models_"))
-    work.mkdir(parents=True, exist_ok=True)
-    data = generated(work / "generated")
-    rows = {}
-    for model in MODELS:
-        rows[model] = real_figures(model, work / model / "real")
-        rows[model].update(generated_figures(model, data, work / "generated" / model))
-    print(
-        "| model | pycgm static RMS | pycgm movement RMS | ktk serve RMS | keypoints to "
-        "OpenSim's joint centres | coordinates to the truth |"
-    )
-    print("|---|---|---|---|---|---|")
-    for model, r in rows.items():
-        coord = f"{r['coordinate_deg']:.2f} deg" if "coordinate_deg" in r else "n/a"
+    with work_folder(args.work, prefix="compare_models_") as work:
+        data = generated(work / "generated")
+        rows = {}
+        for model in MODELS:
+            rows[model] = real_figures(model, work / model / "real")
+            rows[model].update(generated_figures(model, data, work / "generated" / model))
         print(
-            f"| {model} | {r['pycgm_static_rms_mm']:.1f} mm | {r['pycgm_movement_rms_mm']:.1f} "
-            f"mm | {r['ktk_serve_rms_mm']:.1f} mm | {r['keypoint_mm']:.1f} mm | {coord} |"
+            "| model | pycgm static RMS | pycgm movement RMS | ktk serve RMS | keypoints to "
+            "OpenSim's joint centres | coordinates to the truth |"
         )
-    for model, r in rows.items():
-        joints = ", ".join(f"{j} {v:.0f}" for j, v in r["per_joint_mm"].items())
-        print(f"{model} per joint (mm): {joints}")
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+        print("|---|---|---|---|---|---|")
+        for model, r in rows.items():
+            coord = f"{r['coordinate_deg']:.2f} deg" if "coordinate_deg" in r else "n/a"
+            print(
+                f"| {model} | {r['pycgm_static_rms_mm']:.1f} mm | {r['pycgm_movement_rms_mm']:.1f} "
+                f"mm | {r['ktk_serve_rms_mm']:.1f} mm | {r['keypoint_mm']:.1f} mm | {coord} |"
+            )
+        for model, r in rows.items():
+            joints = ", ".join(f"{j} {v:.0f}" for j, v in r["per_joint_mm"].items())
+            print(f"{model} per joint (mm): {joints}")
     return 0
 
 

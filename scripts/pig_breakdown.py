@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import pig_evidence as ev
+from work_folder import work_folder
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO.parent / "shared" / "data" / "real"
@@ -85,45 +84,43 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--opensim", action="store_true", help="OpenSim's IK of the same inputs")
     parser.add_argument("--work", type=Path, help="working folder (default: a temporary one)")
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="pig_breakdown_"))
-    sets = {"now": "plug_in_gait"}
-    if args.before:
-        sets = {"before": str(args.before.resolve()), **sets}
-    runs = {}
-    for label, markerset in sets.items():
-        for recording, data in (("pycgm", PYCGM), ("ktk", KTK)):
-            runs[f"{recording} {label}"] = scale_and_solve(
-                markerset, data, work / label / recording
-            )
-    for recording in ("pycgm", "ktk"):
-        print(f"## Per marker, {recording} (mm)\n")
-        per_marker_table({k: v for k, v in runs.items() if k.startswith(recording)})
-    for label, (subject, _) in runs.items():
-        print(f"## Static pose the placer settled on, {label} (deg)\n")
-        ev.print_static_pose(subject)
-    print("## Generic positions against the model's bony landmarks (mm)\n")
-    ev.print_generic_positions(REPO / "models" / "pose2sim")
-    print("## Model-free evidence, pycgm\n")
-    subject = runs["pycgm now"][0]
-    ev.print_cluster_rigidity(PYCGM[0], PYCGM[1], subject)
-    for label in sets:
-        ev.print_error_directions(runs[f"pycgm {label}"][1], label)
-    ev.print_shoulder_centres(PYCGM[1], subject)
-    if args.opensim:
-        print("## OpenSim 4.6's IK tool on the same model, markers and weights (pycgm)\n")
+    with work_folder(args.work, prefix="pig_breakdown_") as work:
+        sets = {"now": "plug_in_gait"}
+        if args.before:
+            sets = {"before": str(args.before.resolve()), **sets}
+        runs = {}
+        for label, markerset in sets.items():
+            for recording, data in (("pycgm", PYCGM), ("ktk", KTK)):
+                runs[f"{recording} {label}"] = scale_and_solve(
+                    markerset, data, work / label / recording
+                )
+        for recording in ("pycgm", "ktk"):
+            print(f"## Per marker, {recording} (mm)\n")
+            per_marker_table({k: v for k, v in runs.items() if k.startswith(recording)})
+        for label, (subject, _) in runs.items():
+            print(f"## Static pose the placer settled on, {label} (deg)\n")
+            ev.print_static_pose(subject)
+        print("## Generic positions against the model's bony landmarks (mm)\n")
+        ev.print_generic_positions(REPO / "models" / "pose2sim")
+        print("## Model-free evidence, pycgm\n")
+        subject = runs["pycgm now"][0]
+        ev.print_cluster_rigidity(PYCGM[0], PYCGM[1], subject)
         for label in sets:
-            subject, trial = runs[f"pycgm {label}"]
-            theirs = ev.opensim_ik_rms(subject, PYCGM[1], work / label / "opensim")
-            ours = json.loads((trial / "ik_report.json").read_text())["marker_rms_mean_m"]
-            print(f"{label}: OpenSim {theirs * 1000:.1f} mm, ours {ours * 1000:.1f} mm")
-        print()
-    if args.verdicts:
-        import pig_faults
+            ev.print_error_directions(runs[f"pycgm {label}"][1], label)
+        ev.print_shoulder_centres(PYCGM[1], subject)
+        if args.opensim:
+            print("## OpenSim 4.6's IK tool on the same model, markers and weights (pycgm)\n")
+            for label in sets:
+                subject, trial = runs[f"pycgm {label}"]
+                theirs = ev.opensim_ik_rms(subject, PYCGM[1], work / label / "opensim")
+                ours = json.loads((trial / "ik_report.json").read_text())["marker_rms_mean_m"]
+                print(f"{label}: OpenSim {theirs * 1000:.1f} mm, ours {ours * 1000:.1f} mm")
+            print()
+        if args.verdicts:
+            import pig_faults
 
-        print("## Verdicts\n")
-        pig_faults.print_verdicts(work / "faults", runs["pycgm now"], runs["ktk now"], run)
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+            print("## Verdicts\n")
+            pig_faults.print_verdicts(work / "faults", runs["pycgm now"], runs["ktk now"], run)
     return 0
 
 

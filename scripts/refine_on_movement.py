@@ -20,13 +20,13 @@ import dataclasses
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import calibrate_uncertainty as cu
 import numpy as np
 import osim_trials as ot
 import pinocchio as pin
+from work_folder import work_folder
 
 from roofing_pipeline.ik.problem import build_ik_problem
 from roofing_pipeline.ik.settings import IKSettings
@@ -166,12 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path)
     args = parser.parse_args(argv)
-    work = args.work or Path(tempfile.mkdtemp(prefix="refine_on_movement_"))
-    work.mkdir(parents=True, exist_ok=True)
-    real_pycgm(work)
-    opensim_made(work)
-    if args.work is None:
-        shutil.rmtree(work, ignore_errors=True)
+    with work_folder(args.work, prefix="refine_on_movement_") as work:
+        real_pycgm(work)
+        opensim_made(work)
     return 0
 
 
